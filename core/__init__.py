@@ -1,0 +1,12 @@
+"""Visibility Skeleton core: the visibility complex of a polygonal scene, in numpy.
+
+Blender-independent (never imports bpy). Names follow Hoberock, Hornus and Hart, "Radiance
+Space, as Represented by the Visibility 2-Skeleton" (2009).
+"""
+from .errors import Cancelled, SceneError, UnsupportedLight, VisibilityError
+from .lights import AreaLight, light_from_blender
+from .scene import Scene
+from .direct import direct_light
+
+__all__ = ["AreaLight", "Cancelled", "Scene", "SceneError", "UnsupportedLight",
+           "VisibilityError", "direct_light", "light_from_blender"]

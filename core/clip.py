@@ -1,0 +1,62 @@
+"""Vectorized Sutherland–Hodgman clipping of many convex polygons at once.
+
+Polygons are padded arrays ``verts (N,V,D)`` with vertex counts ``nv (N,)``; each row is
+clipped by its own half-space ``{x : n.x + d >= 0}``. Clipping a convex polygon by one plane
+adds at most one vertex, so the output has V+1 slots.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def clip_halfspace(verts: np.ndarray, nv: np.ndarray, n: np.ndarray, d: np.ndarray,
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Keep the part of each polygon where ``n . x + d >= 0``.
+
+    verts (N,V,D), nv (N,), n (N,D), d (N,). Returns (verts (N,V+1,D), nv (N,)); rows that
+    vanish get nv = 0.
+    """
+    N, V, D = verts.shape
+    if N == 0:
+        return np.zeros((0, V + 1, D)), np.zeros(0, dtype=np.int64)
+    idx = np.arange(V)
+    valid = idx[None, :] < nv[:, None]
+    s = np.einsum("nvd,nd->nv", verts, n) + d[:, None]
+    nxt = (idx[None, :] + 1) % np.maximum(nv, 1)[:, None]
+    s_next = np.take_along_axis(s, nxt, axis=1)
+    v_next = np.take_along_axis(verts, nxt[:, :, None], axis=1)
+    keep_cur = valid & (s >= 0)
+    # strict sign change only: a vertex exactly on the plane is kept once, never duplicated
+    crossing = valid & (((s > 0) & (s_next < 0)) | ((s < 0) & (s_next > 0)))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(crossing, s / np.where(crossing, s - s_next, 1.0), 0.0)
+    x_cross = verts + t[:, :, None] * (v_next - verts)
+    cand = np.stack([verts, x_cross], axis=2).reshape(N, 2 * V, D)
+    mask = np.stack([keep_cur, crossing], axis=2).reshape(N, 2 * V)
+    # stable compaction of the kept candidates to the front of each row
+    order = np.argsort(~mask, axis=1, kind="stable")[:, : V + 1]
+    out = np.take_along_axis(cand, order[:, :, None], axis=1)
+    nv_out = mask.sum(axis=1)
+    nv_out = np.where(nv_out >= 3, nv_out, 0)
+    return out, nv_out
+
+
+def polygon_area_2d(verts: np.ndarray, nv: np.ndarray) -> np.ndarray:
+    """Signed areas of padded 2-D polygons (N,V,2)."""
+    N, V, _ = verts.shape
+    idx = np.arange(V)
+    nxt = (idx[None, :] + 1) % np.maximum(nv, 1)[:, None]
+    b = np.take_along_axis(verts, nxt[:, :, None], axis=1)
+    cr = verts[..., 0] * b[..., 1] - verts[..., 1] * b[..., 0]
+    cr = np.where(idx[None, :] < nv[:, None], cr, 0.0)
+    return 0.5 * cr.sum(axis=1)
+
+
+def pad_polygons(polys: list[np.ndarray], D: int) -> tuple[np.ndarray, np.ndarray]:
+    """Pack a list of (K_i,D) polygons into (N,Vmax,D) and counts (N,)."""
+    nv = np.array([len(p) for p in polys], dtype=np.int64)
+    V = int(nv.max()) if len(polys) else 3
+    out = np.zeros((len(polys), V, D))
+    for i, p in enumerate(polys):
+        out[i, : len(p)] = p
+    return out, nv

@@ -1,0 +1,166 @@
+"""Boundary of a visible region  T \\ (O_1 ∪ ... ∪ O_k)  in a target plane, for many queries.
+
+Every query q has one convex *target* polygon T (rank -1) and convex *occluder* polygons O_j
+(rank j >= 0), all counter-clockwise in the target's 2-D frame and already clipped to T. The
+visible region's boundary is made of
+
+* the pieces of T's edges not covered by any occluder (oriented as T), and
+* the pieces of each O_j's edges not covered by another occluder and not lying on T's
+  boundary (reversed: the visible side of an occluder edge is its outside).
+
+Coincident edges are the normal case in aligned scenes (a shared edge between two faces that
+project side by side, an occluder edge flush with the light's edge). They are resolved as the
+limit of dilating occluder j by δ·(1 + j·τ), δ -> 0: an edge lying on a half-plane line of Y is
+inside Y when the two run in opposite directions, or in the same direction and rank(Y) >
+rank(edge's polygon). The limit keeps exactly one copy of a doubled boundary and none of an
+interior seam, so no area is counted twice and no slit is lost.
+
+Everything is flat numpy over (edge, occluder) pairs; no loop per query.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class BoundaryPieces:
+    """Oriented boundary pieces: the visible region is on the left of a -> b.
+
+    query (K,), poly (K,) index of the polygon the piece lies on, slot (K,) its edge slot,
+    a, b (K,2) endpoints, t0, t1 (K,) their parameters along the polygon edge (in its own
+    direction), reversed (K,) bool: True for occluder edges (traversed b->a of the edge).
+    """
+
+    query: np.ndarray
+    poly: np.ndarray
+    slot: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    t0: np.ndarray
+    t1: np.ndarray
+    reversed: np.ndarray
+
+
+def _edges(verts, nv):
+    N, V, _ = verts.shape
+    idx = np.arange(V)
+    nxt = (idx[None, :] + 1) % np.maximum(nv, 1)[:, None]
+    A = verts
+    B = np.take_along_axis(verts, nxt[:, :, None], axis=1)
+    valid = idx[None, :] < nv[:, None]
+    return A, B, valid
+
+
+def _halfplane_d(Y_A, Y_B, X):
+    """Signed distance (inside positive, for a CCW polygon) of points X to lines Y_A->Y_B.
+
+    Y_A, Y_B: (n,V,2); X: (n,2). Returns (n,V)."""
+    dirv = Y_B - Y_A
+    L = np.linalg.norm(dirv, axis=-1)
+    Ls = np.where(L > 0, L, 1.0)
+    m = np.stack([-dirv[..., 1], dirv[..., 0]], axis=-1) / Ls[..., None]
+    return ((X[:, None, :] - Y_A) * m).sum(-1), dirv, L
+
+
+def visible_boundary(verts: np.ndarray, nv: np.ndarray, query: np.ndarray, rank: np.ndarray,
+                     tol: np.ndarray) -> BoundaryPieces:
+    """Boundary pieces of T_q minus the union of the occluders of q, for every query q.
+
+    verts (N,V,2), nv (N,), query (N,) sorted ascending, rank (N,) with exactly one -1 (the
+    target) per query, tol (Q,) absolute coincidence tolerance per query (2-D units).
+    """
+    N, V, _ = verts.shape
+    A, B, valid = _edges(verts, nv)
+    e_poly, e_slot = np.nonzero(valid)
+    eA, eB = A[e_poly, e_slot], B[e_poly, e_slot]
+    e_q = query[e_poly]
+    e_len = np.linalg.norm(eB - eA, axis=1)
+    keep = e_len > tol[e_q]
+    e_poly, e_slot, eA, eB, e_q = e_poly[keep], e_slot[keep], eA[keep], eB[keep], e_q[keep]
+    e_rank = rank[e_poly]
+    E = len(e_poly)
+
+    Q = len(tol)
+    is_occ = rank >= 0
+    occ_idx = np.flatnonzero(is_occ)                 # occluder polygons, sorted by query
+    occ_count = np.bincount(query[occ_idx], minlength=Q)
+    occ_start = np.concatenate([[0], np.cumsum(occ_count)[:-1]])
+    target_of = np.full(Q, -1, np.int64)
+    target_of[query[~is_occ]] = np.flatnonzero(~is_occ)
+
+    # --- occluder edges lying on the target's boundary are not visible boundary
+    drop = np.zeros(E, bool)
+    oe = np.flatnonzero(e_rank >= 0)
+    if len(oe):
+        t = target_of[e_q[oe]]
+        TA, TB = A[t], B[t]
+        d0, dirv, _ = _halfplane_d(TA, TB, eA[oe])
+        d1, _, _ = _halfplane_d(TA, TB, eB[oe])
+        tq = tol[e_q[oe]][:, None]
+        same = ((eB[oe] - eA[oe])[:, None, :] * dirv).sum(-1) > 0
+        on_line = (np.abs(d0) <= tq) & (np.abs(d1) <= tq) & same & valid[t]
+        drop[oe] = on_line.any(axis=1)
+
+    # --- (edge, occluder) pairs within the same query
+    rep = occ_count[e_q]
+    pe = np.repeat(np.arange(E), rep)
+    offs = np.arange(len(pe)) - np.repeat(np.cumsum(rep) - rep, rep)
+    py = occ_idx[occ_start[e_q][pe] + offs]
+    ok = py != e_poly[pe]
+    pe, py = pe[ok], py[ok]
+
+    lo = np.zeros(len(pe))
+    hi = np.ones(len(pe))
+    if len(pe):
+        YA, YB, Yvalid = A[py], B[py], valid[py]
+        d0, dirv, _ = _halfplane_d(YA, YB, eA[pe])
+        d1, _, _ = _halfplane_d(YA, YB, eB[pe])
+        tq = tol[e_q[pe]][:, None]
+        coinc = (np.abs(d0) <= tq) & (np.abs(d1) <= tq)
+        same = ((eB[pe] - eA[pe])[:, None, :] * dirv).sum(-1) > 0
+        coinc_inside = ~same | (rank[py] > e_rank[pe])[:, None]
+        d0 = np.where(np.abs(d0) <= tq, 0.0, d0)
+        d1 = np.where(np.abs(d1) <= tq, 0.0, d1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ts = np.where(d0 != d1, d0 / np.where(d0 != d1, d0 - d1, 1.0), 0.0)
+        h_lo = np.where((d0 < 0) & (d1 >= 0), ts, 0.0)
+        h_hi = np.where((d0 >= 0) & (d1 < 0), ts, 1.0)
+        h_empty = (d0 < 0) & (d1 < 0)
+        h_lo = np.where(coinc, 0.0, h_lo)
+        h_hi = np.where(coinc, 1.0, h_hi)
+        h_empty = np.where(coinc, ~coinc_inside, h_empty)
+        h_lo = np.where(Yvalid, h_lo, 0.0)
+        h_hi = np.where(Yvalid, h_hi, 1.0)
+        h_empty &= Yvalid
+        lo = h_lo.max(axis=1)
+        hi = h_hi.min(axis=1)
+        nonempty = ~h_empty.any(axis=1) & (hi > lo)
+        pe, lo, hi = pe[nonempty], lo[nonempty], hi[nonempty]
+
+    # --- uncovered parts of each edge: [0,1] minus the union of its intervals
+    # sentinels [-1,0] and [1,2] per edge make every gap lie between two sorted intervals
+    ar = np.arange(E)
+    all_e = np.concatenate([pe, ar, ar])
+    all_lo = np.concatenate([lo, np.full(E, -1.0), np.full(E, 1.0)])
+    all_hi = np.concatenate([hi, np.zeros(E), np.full(E, 2.0)])
+    order = np.lexsort((all_lo, all_e))
+    se, slo, shi = all_e[order], all_lo[order], all_hi[order]
+    run_max = np.maximum.accumulate(shi + 4.0 * se) - 4.0 * se   # segmented running max
+    prev_max = np.concatenate([[-np.inf], run_max[:-1]])
+    same_edge = np.concatenate([[False], se[1:] == se[:-1]])
+    gap = same_edge & (slo > prev_max)
+    g_e, g0, g1 = se[gap], prev_max[gap], slo[gap]
+    g0, g1 = np.clip(g0, 0.0, 1.0), np.clip(g1, 0.0, 1.0)
+    good = (g1 - g0) * np.linalg.norm(eB[g_e] - eA[g_e], axis=1) > tol[e_q[g_e]]
+    good &= ~drop[g_e]
+    g_e, g0, g1 = g_e[good], g0[good], g1[good]
+
+    pa = eA[g_e] + g0[:, None] * (eB[g_e] - eA[g_e])
+    pb = eA[g_e] + g1[:, None] * (eB[g_e] - eA[g_e])
+    rev = e_rank[g_e] >= 0
+    a = np.where(rev[:, None], pb, pa)
+    b = np.where(rev[:, None], pa, pb)
+    return BoundaryPieces(query=e_q[g_e], poly=e_poly[g_e], slot=e_slot[g_e], a=a, b=b,
+                          t0=np.where(rev, g1, g0), t1=np.where(rev, g0, g1), reversed=rev)

@@ -1,0 +1,136 @@
+"""Occluders of a target polygon as seen from a point, projected into the target's plane.
+
+For a query (P, T) the only scene points that can hide part of T from P lie in the pyramid
+with apex P over T (the *shaft*). Each candidate piece is culled by bounding boxes and by its
+plane, clipped to the pyramid in 3-D (planes through P and each edge of T, and T's plane),
+then centrally projected from P onto T's plane. The result is a convex polygon inside T: the
+part of T that the piece hides. Faces whose plane contains P hide nothing (they are seen
+edge-on), which is what makes corners of aligned scenes well defined.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .clip import clip_halfspace, polygon_area_2d
+
+
+@dataclass
+class OccluderPool:
+    """Convex polygons that may occlude: (P,V,3) padded, with planes and owning ids."""
+
+    verts: np.ndarray
+    nv: np.ndarray
+    normals: np.ndarray
+    offsets: np.ndarray
+    face: np.ndarray       # id reported for the piece (scene face, or n_faces + light index)
+    edge: np.ndarray       # (P,V) half-edge id of each piece edge (-1 none)
+
+    def __post_init__(self):
+        valid = np.arange(self.verts.shape[1])[None, :] < self.nv[:, None]
+        big = np.where(valid[..., None], self.verts, np.nan)
+        self.lo = np.nanmin(big, axis=1)
+        self.hi = np.nanmax(big, axis=1)
+
+    @classmethod
+    def from_scene(cls, scene) -> "OccluderPool":
+        return cls(scene.piece_verts, scene.piece_nv, scene.piece_normals, scene.piece_offsets,
+                   scene.piece_face, scene.piece_edge)
+
+
+@dataclass
+class ProjectedOccluders:
+    poly: np.ndarray    # (N,V,2) CCW in the target frame
+    nv: np.ndarray      # (N,)
+    query: np.ndarray   # (N,) sorted
+    src: np.ndarray     # (N,) pool index
+    flipped: np.ndarray  # (N,) True where the vertex order was reversed to make it CCW
+
+
+def _reverse_rows(v, nv, rows):
+    V = v.shape[1]
+    idx = np.arange(V)[None, :]
+    n = nv[rows][:, None]
+    ridx = np.where(idx < n, n - 1 - idx, idx)
+    v[rows] = np.take_along_axis(v[rows], ridx[:, :, None], axis=1)
+
+
+def project_occluders(points, targets, tnv, tnormal, origin, u, v, pool: OccluderPool,
+                      exclude_face=None, eps=1e-9, pair_budget=3_000_000) -> ProjectedOccluders:
+    """Project every pool piece that can hide part of target q from point q.
+
+    points (Q,3); targets (Q,K,3) convex, CCW seen from the point; tnv (Q,); tnormal (Q,3) unit
+    normal of the target with the point on its positive side; origin, u, v (Q,3) the target's
+    2-D frame. exclude_face (Q,) pool ``face`` id to skip per query (the target's own face).
+    """
+    Q, K, _ = targets.shape
+    Pn = len(pool.nv)
+    kidx = np.arange(K)
+    tvalid = kidx[None, :] < tnv[:, None]
+    big = np.where(tvalid[..., None], targets, np.nan)
+    qlo = np.minimum(np.nanmin(big, axis=1), points) - eps
+    qhi = np.maximum(np.nanmax(big, axis=1), points) + eps
+    out_poly, out_nv, out_q, out_src, out_flip = [], [], [], [], []
+    step = max(1, pair_budget // max(Pn, 1))
+    for s in range(0, Q, step):
+        sl = slice(s, min(Q, s + step))
+        ov = np.all(qlo[sl, None, :] <= pool.hi[None], axis=2) & np.all(qhi[sl, None, :] >= pool.lo[None], axis=2)
+        qi, pj = np.nonzero(ov)
+        qi = qi + s
+        if exclude_face is not None:
+            k = pool.face[pj] != exclude_face[qi]
+            qi, pj = qi[k], pj[k]
+        # plane tests: a piece whose plane holds P is seen edge-on; one whose plane leaves P
+        # and the whole target on one side cannot come between them
+        sP = (pool.normals[pj] * points[qi]).sum(1) - pool.offsets[pj]
+        sT = np.einsum("nkd,nd->nk", targets[qi], pool.normals[pj]) - pool.offsets[pj][:, None]
+        tv = tvalid[qi]
+        above = np.where(tv, sT >= -eps, True).all(1) & (sP >= -eps)
+        below = np.where(tv, sT <= eps, True).all(1) & (sP <= eps)
+        k = (np.abs(sP) > eps) & ~above & ~below
+        qi, pj = qi[k], pj[k]
+        if len(qi) == 0:
+            continue
+        verts, nv = pool.verts[pj], pool.nv[pj]
+        P = points[qi]
+        T = targets[qi]
+        cen = np.nansum(np.where(tv[k][..., None], T, 0.0), axis=1) / tnv[qi][:, None]
+        for e in range(K):
+            A = T[:, e]
+            B = np.take_along_axis(T, ((e + 1) % np.maximum(tnv[qi], 1))[:, None, None].repeat(3, 2), axis=1)[:, 0]
+            c = np.cross(A - P, B - P)
+            sgn = np.sign((c * (cen - P)).sum(1))
+            c = c * sgn[:, None]
+            use = e < tnv[qi]
+            n = np.where(use[:, None], c, 0.0)
+            d = np.where(use, -(c * P).sum(1), 1.0)
+            verts, nv = clip_halfspace(verts, nv, n, d)
+        tn = tnormal[qi]
+        verts, nv = clip_halfspace(verts, nv, tn, -(tn * T[:, 0]).sum(1))
+        alive = nv >= 3
+        verts, nv, qi, pj, P, T, tn = verts[alive], nv[alive], qi[alive], pj[alive], P[alive], T[alive], tn[alive]
+        if len(qi) == 0:
+            continue
+        hP = (tn * (P - T[:, 0])).sum(1)
+        hx = np.einsum("nvd,nd->nv", verts, tn) - (tn * T[:, 0]).sum(1)[:, None]
+        den = hP[:, None] - hx
+        scale = np.where(den > 0, hP[:, None] / np.where(den > 0, den, 1.0), 0.0)
+        xp = P[:, None, :] + (verts - P[:, None, :]) * scale[..., None]
+        O = origin[qi][:, None, :]
+        p2 = np.stack([((xp - O) * u[qi][:, None, :]).sum(-1), ((xp - O) * v[qi][:, None, :]).sum(-1)], -1)
+        area = polygon_area_2d(p2, nv)
+        flip = area < 0
+        _reverse_rows(p2, nv, np.flatnonzero(flip))
+        keep = np.abs(area) > (eps * eps)
+        out_poly.append(p2[keep]); out_nv.append(nv[keep]); out_q.append(qi[keep])
+        out_src.append(pj[keep]); out_flip.append(flip[keep])
+    if not out_poly:
+        return ProjectedOccluders(np.zeros((0, 3, 2)), np.zeros(0, np.int64), np.zeros(0, np.int64),
+                                  np.zeros(0, np.int64), np.zeros(0, bool))
+    Vm = max(p.shape[1] for p in out_poly)
+    poly = np.concatenate([np.pad(p, ((0, 0), (0, Vm - p.shape[1]), (0, 0))) for p in out_poly])
+    res = ProjectedOccluders(poly, np.concatenate(out_nv), np.concatenate(out_q),
+                             np.concatenate(out_src), np.concatenate(out_flip))
+    order = np.argsort(res.query, kind="stable")
+    return ProjectedOccluders(res.poly[order], res.nv[order], res.query[order], res.src[order], res.flipped[order])

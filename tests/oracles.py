@@ -1,0 +1,139 @@
+"""Independent oracles for the exact results: Monte Carlo with embree shadow rays, scenes.
+
+The Monte Carlo estimator shares nothing with core.direct but the scene's triangles: it samples
+each light by jittered strata, casts one embree shadow ray per sample and averages
+cos(θ_receiver)·cos(θ_light)/(π r²)·area. Its error is measured from independent replicates,
+so a test tolerance can be derived from it rather than chosen.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from core.rays import RayOracle
+
+
+def _sample_polygon(corners, shape, rng):
+    """Jittered-stratified points on a convex polygon, independent per row.
+
+    shape = (M, n): n samples for each of M receivers, stratified over the polygon's area
+    (fan triangles) with a fresh jitter per receiver, so that errors of different receivers
+    are independent. Returns (M,n,3) points and the polygon's area."""
+    c = np.asarray(corners, float)
+    tri = np.stack([np.repeat(c[:1], len(c) - 2, 0), c[1:-1], c[2:]], 1)
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    M, n = shape
+    u = (np.arange(n)[None, :] + rng.random(shape)) / n
+    cum = np.cumsum(area) / area.sum()
+    k = np.minimum(np.searchsorted(cum, u, side="right"), len(tri) - 1)
+    lo = np.concatenate([[0.0], cum[:-1]])[k]
+    w = (u - lo) / (cum[k] - lo)
+    r2 = rng.random(shape)
+    s = np.sqrt(w)
+    b1, b2 = s * (1 - r2), s * r2
+    t = tri[k]
+    return t[..., 0, :] + b1[..., None] * (t[..., 1, :] - t[..., 0, :]) + b2[..., None] * (t[..., 2, :] - t[..., 0, :]), area.sum()
+
+
+def monte_carlo_direct(scene, points, normals, samples=512, replicates=8, seed=1, offset=1e-6):
+    """E/π by shadow rays: returns (mean (M,), standard error (M,), resolution (M,)).
+
+    ``samples`` jittered light samples per replicate per point and light; replicates are
+    independent, so their spread estimates the estimator's own error. ``resolution`` is the
+    largest single-sample contribution divided by the total sample count: the smallest light
+    fraction the estimator can see (a sliver below it may be missed by every sample, with a
+    standard error of 0).
+    """
+    rng = np.random.default_rng(seed)
+    tris, _ = scene.triangles()
+    oracle = RayOracle(tris)
+    points = np.asarray(points, float)
+    normals = np.asarray(normals, float)
+    normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+    M = len(points)
+    reps = np.zeros((replicates, M))
+    resolution = np.zeros(M)
+    step = max(1, 400_000 // samples)
+    for light in scene.lights:
+        for r in range(replicates):
+            for s0 in range(0, M, step):
+                P = points[s0:s0 + step]
+                N = normals[s0:s0 + len(P)]
+                Y, area = _sample_polygon(light.corners, (len(P), samples), rng)
+                d = Y - P[:, None, :]
+                r2 = (d * d).sum(-1)
+                w = d / np.sqrt(r2)[..., None]
+                cr = np.clip((w * N[:, None, :]).sum(-1), 0, None)
+                cl = np.clip(-(w @ light.normal), 0, None)
+                o = np.broadcast_to((P + offset * scene.size * N)[:, None, :], Y.shape)
+                occ = oracle.occluded(o.reshape(-1, 3), Y.reshape(-1, 3), shrink=1e-6)
+                occ = occ.reshape(len(P), samples)
+                x = light.radiance * area * cr * cl / (np.pi * r2)
+                reps[r, s0:s0 + len(P)] += np.where(occ, 0.0, x).mean(1)
+                resolution[s0:s0 + len(P)] = np.maximum(resolution[s0:s0 + len(P)], x.max(1))
+    mean = reps.mean(0)
+    sem = reps.std(0, ddof=1) / np.sqrt(replicates)
+    return mean, sem, resolution * len(scene.lights) / (samples * replicates)
+
+
+def box(center, size, rot_z=0.0):
+    """Closed axis-box (8 vertices, 6 outward quads), rotated about Z."""
+    cx, cy, cz = center
+    sx, sy, sz = np.asarray(size, float) / 2
+    V = np.array([[x, y, z] for z in (-sz, sz) for y in (-sy, sy) for x in (-sx, sx)], float)
+    c, s = np.cos(rot_z), np.sin(rot_z)
+    R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    V = V @ R.T + np.array([cx, cy, cz])
+    F = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]]
+    return V, F
+
+
+def grid(x0, x1, y0, y1, z, n, up=True):
+    """A z=const grid of n×n quads facing +Z (or −Z)."""
+    xs, ys = np.linspace(x0, x1, n + 1), np.linspace(y0, y1, n + 1)
+    X, Y = np.meshgrid(xs, ys, indexing="ij")
+    V = np.stack([X.ravel(), Y.ravel(), np.full(X.size, z)], 1)
+    F = []
+    for i in range(n):
+        for j in range(n):
+            a, b, c, d = i * (n + 1) + j, (i + 1) * (n + 1) + j, (i + 1) * (n + 1) + j + 1, i * (n + 1) + j + 1
+            F.append([a, b, c, d] if up else [a, d, c, b])
+    return V, F
+
+
+def merge(*parts):
+    """Concatenate (V, F) parts into one vertex array and face list."""
+    Vs, Fs, off = [], [], 0
+    for V, F in parts:
+        Vs.append(np.asarray(V, float))
+        Fs.extend([[i + off for i in f] for f in F])
+        off += len(V)
+    return np.concatenate(Vs), Fs
+
+
+def cornell_box(n=8):
+    """The Cornell box in metres: 0.55 m room, two boxes standing on the floor, a rectangular
+    light 1 mm below the ceiling. Walls face inward. Returns (V, F, light corners)."""
+    s = 0.55
+    floor = grid(0, s, 0, s, 0.0, n, up=True)
+    ceil = grid(0, s, 0, s, s, n, up=False)
+    # walls as grids rotated into place
+    def wall(axis, val, inward):
+        V, F = grid(0, s, 0, s, 0.0, n, up=True)
+        if axis == "x":     # plane x = val, normal ±x
+            V = V[:, [2, 0, 1]] + [val, 0, 0]
+        else:               # plane y = val, normal ±y
+            V = V[:, [1, 2, 0]] + [0, val, 0]
+        nrm = np.cross(V[F[0][1]] - V[F[0][0]], V[F[0][2]] - V[F[0][0]])
+        want = {"x": np.array([1.0, 0, 0]), "y": np.array([0, 1.0, 0])}[axis] * inward
+        if nrm @ want < 0:
+            F = [f[::-1] for f in F]
+        return V, F
+    back = wall("y", s, -1)
+    left = wall("x", 0.0, 1)
+    right = wall("x", s, -1)
+    short = box((0.185, 0.17, 0.0825), (0.165, 0.165, 0.165), np.radians(-17))
+    tall = box((0.368, 0.351, 0.165), (0.165, 0.165, 0.33), np.radians(17))
+    V, F = merge(floor, ceil, back, left, right, short, tall)
+    h = s - 0.001
+    light = np.array([[0.213, 0.227, h], [0.213, 0.332, h], [0.343, 0.332, h], [0.343, 0.227, h]])
+    return V, F, light

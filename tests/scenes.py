@@ -1,0 +1,73 @@
+"""Test scenes built in numpy: random tilted occluders over a ground, the Fig. 4a pair."""
+from __future__ import annotations
+
+import numpy as np
+
+import core
+from oracles import box, cornell_box, grid, merge
+
+
+def random_tilted(seed, n_occluders=8, ground_n=6):
+    """A ground grid, random tilted triangles and quads floating between it and a tilted
+    rectangular light, and one random tilted box. Returns a core.Scene."""
+    rng = np.random.default_rng(seed)
+    parts = [grid(-1, 1, -1, 1, 0.0, ground_n)]
+    for _ in range(n_occluders):
+        c = rng.uniform([-0.6, -0.6, 0.2], [0.6, 0.6, 0.8])
+        k = rng.integers(3, 5)
+        ang = np.sort(rng.uniform(0, 2 * np.pi, k))
+        r = rng.uniform(0.08, 0.3)
+        local = np.stack([r * np.cos(ang), r * np.sin(ang), np.zeros(k)], 1)
+        q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        parts.append((local @ q.T + c, [list(range(k))]))
+    V, F = box(rng.uniform([-0.3, -0.3, 0.1], [0.3, 0.3, 0.3]), rng.uniform(0.1, 0.3, 3), rng.uniform(0, 3))
+    parts.append((V, F))
+    V, F = merge(*parts)
+    # light: a tilted rectangle above, facing roughly down
+    t = rng.uniform(-0.4, 0.4, 2)
+    c, s = np.cos(t[0]), np.sin(t[0])
+    Rx = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    c, s = np.cos(t[1]), np.sin(t[1])
+    Ry = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    w, h = rng.uniform(0.2, 0.6, 2)
+    corners = np.array([[-w, -h, 0], [-w, h, 0], [w, h, 0], [w, -h, 0]]) @ (Ry @ Rx).T + [0, 0, 1.2]
+    light = core.AreaLight(corners, 5.0)
+    if light.normal[2] > 0:
+        light = core.AreaLight(corners[::-1], 5.0)
+    return core.Scene.from_polygons(V, F, [light])
+
+
+def cornell_scene(n=8, radiance=10.0):
+    V, F, lc = cornell_box(n)
+    return core.Scene.from_polygons(V, F, [core.AreaLight(lc, radiance)])
+
+
+def shadow_hole_scene():
+    """Paper Fig. 4a: a small triangle in front of a larger one, seen from the light, over a
+    ground: the larger triangle's shadow has the small one's shadow inside it."""
+    ground = grid(-1, 1, -1, 1, 0.0, 4)
+    big = (np.array([[-0.5, -0.4, 0.4], [0.5, -0.4, 0.4], [0.0, 0.5, 0.4]]), [[0, 1, 2]])
+    small = (np.array([[-0.1, -0.08, 0.7], [0.1, -0.08, 0.7], [0.0, 0.1, 0.7]]), [[0, 1, 2]])
+    V, F = merge(ground, big, small)
+    lc = np.array([[-0.1, -0.1, 1.0], [-0.1, 0.1, 1.0], [0.1, 0.1, 1.0], [0.1, -0.1, 1.0]])
+    return core.Scene.from_polygons(V, F, [core.AreaLight(lc, 5.0)])
+
+
+def surface_samples(scene, n, seed):
+    """n random points on the scene's faces (area-weighted) with their face normals."""
+    rng = np.random.default_rng(seed)
+    tris, owner = scene.triangles()
+    area = 0.5 * np.linalg.norm(np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0]), axis=1)
+    k = rng.choice(len(tris), n, p=area / area.sum())
+    r1, r2 = rng.random(n), rng.random(n)
+    s = np.sqrt(r1)
+    t = tris[k]
+    p = t[:, 0] * (1 - s)[:, None] + t[:, 1] * (s * (1 - r2))[:, None] + t[:, 2] * (s * r2)[:, None]
+    return p, scene.face_normals[owner[k]], owner[k]
+
+
+def corners(scene):
+    """Every face corner with its face normal, as the CORNER-domain bake sees them."""
+    idx = np.concatenate(scene.faces)
+    f = np.repeat(np.arange(scene.n_faces), [len(x) for x in scene.faces])
+    return scene.vertices[idx], scene.face_normals[f]
