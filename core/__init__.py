@@ -7,6 +7,8 @@ from .errors import Cancelled, SceneError, UnsupportedLight, VisibilityError
 from .lights import AreaLight, light_from_blender
 from .scene import Scene
 from .direct import direct_light
+from .polyhedron import VCell, VEHalfCell, VisibilityPolyhedron, visibility_polyhedron
 
-__all__ = ["AreaLight", "Cancelled", "Scene", "SceneError", "UnsupportedLight",
-           "VisibilityError", "direct_light", "light_from_blender"]
+__all__ = ["AreaLight", "Cancelled", "Scene", "SceneError", "UnsupportedLight", "VCell",
+           "VEHalfCell", "VisibilityError", "VisibilityPolyhedron", "direct_light",
+           "light_from_blender", "visibility_polyhedron"]

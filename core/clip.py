@@ -10,15 +10,18 @@ import numpy as np
 
 
 def clip_halfspace(verts: np.ndarray, nv: np.ndarray, n: np.ndarray, d: np.ndarray,
-                   ) -> tuple[np.ndarray, np.ndarray]:
+                   labels: np.ndarray | None = None, plane_label: int = -1):
     """Keep the part of each polygon where ``n . x + d >= 0``.
 
     verts (N,V,D), nv (N,), n (N,D), d (N,). Returns (verts (N,V+1,D), nv (N,)); rows that
-    vanish get nv = 0.
+    vanish get nv = 0. With ``labels`` (N,V) — a label per edge, edge k running from vertex
+    k to k+1 — returns (verts, nv, labels (N,V+1)): kept parts of an edge keep its label and
+    the new edge along the plane gets ``plane_label``.
     """
     N, V, D = verts.shape
     if N == 0:
-        return np.zeros((0, V + 1, D)), np.zeros(0, dtype=np.int64)
+        empty = (np.zeros((0, V + 1, D)), np.zeros(0, dtype=np.int64))
+        return empty if labels is None else empty + (np.zeros((0, V + 1), dtype=np.int64),)
     idx = np.arange(V)
     valid = idx[None, :] < nv[:, None]
     s = np.einsum("nvd,nd->nv", verts, n) + d[:, None]
@@ -38,7 +41,13 @@ def clip_halfspace(verts: np.ndarray, nv: np.ndarray, n: np.ndarray, d: np.ndarr
     out = np.take_along_axis(cand, order[:, :, None], axis=1)
     nv_out = mask.sum(axis=1)
     nv_out = np.where(nv_out >= 3, nv_out, 0)
-    return out, nv_out
+    if labels is None:
+        return out, nv_out
+    # the edge leaving a kept vertex continues its edge; the edge leaving a crossing point
+    # runs along the plane when the polygon was leaving the half-space there
+    lab_cross = np.where(s >= 0, plane_label, labels)
+    cand_lab = np.stack([labels, lab_cross], axis=2).reshape(N, 2 * V)
+    return out, nv_out, np.take_along_axis(cand_lab, order, axis=1)
 
 
 def polygon_area_2d(verts: np.ndarray, nv: np.ndarray) -> np.ndarray:

@@ -96,11 +96,11 @@ def visible_boundary(verts: np.ndarray, nv: np.ndarray, query: np.ndarray, rank:
     if len(oe):
         t = target_of[e_q[oe]]
         TA, TB = A[t], B[t]
-        d0, dirv, _ = _halfplane_d(TA, TB, eA[oe])
+        d0, dirv, TL = _halfplane_d(TA, TB, eA[oe])
         d1, _, _ = _halfplane_d(TA, TB, eB[oe])
         tq = tol[e_q[oe]][:, None]
         same = ((eB[oe] - eA[oe])[:, None, :] * dirv).sum(-1) > 0
-        on_line = (np.abs(d0) <= tq) & (np.abs(d1) <= tq) & same & valid[t]
+        on_line = (np.abs(d0) <= tq) & (np.abs(d1) <= tq) & same & valid[t] & (TL > tq)
         drop[oe] = on_line.any(axis=1)
 
     # --- (edge, occluder) pairs within the same query
@@ -114,10 +114,13 @@ def visible_boundary(verts: np.ndarray, nv: np.ndarray, query: np.ndarray, rank:
     lo = np.zeros(len(pe))
     hi = np.ones(len(pe))
     if len(pe):
-        YA, YB, Yvalid = A[py], B[py], valid[py]
-        d0, dirv, _ = _halfplane_d(YA, YB, eA[pe])
+        YA, YB = A[py], B[py]
+        d0, dirv, YL = _halfplane_d(YA, YB, eA[pe])
         d1, _, _ = _halfplane_d(YA, YB, eB[pe])
         tq = tol[e_q[pe]][:, None]
+        # an edge shorter than the tolerance has no reliable direction: a convex polygon is
+        # the same without its half-plane
+        Yvalid = valid[py] & (YL > tq)
         coinc = (np.abs(d0) <= tq) & (np.abs(d1) <= tq)
         same = ((eB[pe] - eA[pe])[:, None, :] * dirv).sum(-1) > 0
         coinc_inside = ~same | (rank[py] > e_rank[pe])[:, None]

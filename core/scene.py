@@ -167,9 +167,17 @@ class Scene:
     def n_faces(self) -> int:
         return len(self.faces)
 
-    def triangles(self) -> tuple[np.ndarray, np.ndarray]:
-        """Fan triangulation of the convex pieces: (T,3,3) corners and (T,) owning face."""
+    def triangles(self, include_lights: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Fan triangulation of the convex pieces: (T,3,3) corners and (T,) owning face.
+
+        With ``include_lights`` the light polygons follow as faces n_faces + l (lights do not
+        cast shadows in Cycles, so the shadow computations leave them out)."""
         tris, owner = [], []
+        if include_lights:
+            for i, l in enumerate(self.lights):
+                c = l.corners
+                tris.append(np.stack([np.repeat(c[:1], len(c) - 2, 0), c[1:-1], c[2:]], 1))
+                owner.append(np.full(len(c) - 2, self.n_faces + i))
         for k in range(1, self.piece_verts.shape[1] - 1):
             ok = self.piece_nv > k + 1
             t = np.stack([self.piece_verts[ok, 0], self.piece_verts[ok, k], self.piece_verts[ok, k + 1]], 1)
@@ -186,13 +194,15 @@ class Scene:
             self._rays.tri_face = owner
         return self._rays
 
-    def ray_oracle(self, backend: str | None = None) -> RayOracle:
-        tris, owner = self.triangles()
+    def ray_oracle(self, backend: str | None = None, include_lights: bool = False) -> RayOracle:
+        tris, owner = self.triangles(include_lights)
         r = RayOracle(tris, backend=backend)
         r.tri_face = owner
         return r
 
-    def first_face(self, origins, directions) -> np.ndarray:
-        """Face first hit along each ray (-1 for none), by the ray oracle."""
-        tri, _ = self.rays.first_hit(origins, directions)
-        return np.where(tri >= 0, self.rays.tri_face[np.maximum(tri, 0)], -1)
+    def first_face(self, origins, directions, include_lights: bool = False) -> np.ndarray:
+        """Face first hit along each ray (-1 for none), by the ray oracle; lights are faces
+        n_faces + l when ``include_lights``."""
+        oracle = self.ray_oracle(include_lights=True) if include_lights else self.rays
+        tri, _ = oracle.first_hit(origins, directions)
+        return np.where(tri >= 0, oracle.tri_face[np.maximum(tri, 0)], -1)

@@ -46,14 +46,26 @@ class ProjectedOccluders:
     query: np.ndarray   # (N,) sorted
     src: np.ndarray     # (N,) pool index
     flipped: np.ndarray  # (N,) True where the vertex order was reversed to make it CCW
+    labels: np.ndarray  # (N,V) per edge: pool edge label, CLIP_SHAFT or CLIP_TARGET_PLANE
 
 
-def _reverse_rows(v, nv, rows):
+#: edge labels of clipped occluders: along the shaft's side (lies on the target's boundary)
+#: and along the target's plane (the occluder passes through the target: an intersection)
+CLIP_SHAFT = -4
+CLIP_TARGET_PLANE = -3
+
+
+def reverse_rows(v, nv, rows, labels=None):
+    """Reverse the vertex order of the given rows in place (edge labels follow their edge)."""
     V = v.shape[1]
     idx = np.arange(V)[None, :]
     n = nv[rows][:, None]
     ridx = np.where(idx < n, n - 1 - idx, idx)
     v[rows] = np.take_along_axis(v[rows], ridx[:, :, None], axis=1)
+    if labels is not None:
+        # new edge i runs w_i -> w_{i+1} = v_{n-1-i} -> v_{n-2-i}: old edge n-2-i, reversed
+        lidx = np.where(idx < n, (n - 2 - idx) % np.maximum(n, 1), idx)
+        labels[rows] = np.take_along_axis(labels[rows], lidx, axis=1)
 
 
 def project_occluders(points, targets, tnv, tnormal, origin, u, v, pool: OccluderPool,
@@ -71,7 +83,7 @@ def project_occluders(points, targets, tnv, tnormal, origin, u, v, pool: Occlude
     big = np.where(tvalid[..., None], targets, np.nan)
     qlo = np.minimum(np.nanmin(big, axis=1), points) - eps
     qhi = np.maximum(np.nanmax(big, axis=1), points) + eps
-    out_poly, out_nv, out_q, out_src, out_flip = [], [], [], [], []
+    out_poly, out_nv, out_q, out_src, out_flip, out_lab = [], [], [], [], [], []
     step = max(1, pair_budget // max(Pn, 1))
     for s in range(0, Q, step):
         sl = slice(s, min(Q, s + step))
@@ -92,7 +104,7 @@ def project_occluders(points, targets, tnv, tnormal, origin, u, v, pool: Occlude
         qi, pj = qi[k], pj[k]
         if len(qi) == 0:
             continue
-        verts, nv = pool.verts[pj], pool.nv[pj]
+        verts, nv, lab = pool.verts[pj], pool.nv[pj], pool.edge[pj]
         P = points[qi]
         T = targets[qi]
         cen = np.nansum(np.where(tv[k][..., None], T, 0.0), axis=1) / tnv[qi][:, None]
@@ -105,11 +117,12 @@ def project_occluders(points, targets, tnv, tnormal, origin, u, v, pool: Occlude
             use = e < tnv[qi]
             n = np.where(use[:, None], c, 0.0)
             d = np.where(use, -(c * P).sum(1), 1.0)
-            verts, nv = clip_halfspace(verts, nv, n, d)
+            verts, nv, lab = clip_halfspace(verts, nv, n, d, lab, CLIP_SHAFT)
         tn = tnormal[qi]
-        verts, nv = clip_halfspace(verts, nv, tn, -(tn * T[:, 0]).sum(1))
+        verts, nv, lab = clip_halfspace(verts, nv, tn, -(tn * T[:, 0]).sum(1), lab, CLIP_TARGET_PLANE)
         alive = nv >= 3
         verts, nv, qi, pj, P, T, tn = verts[alive], nv[alive], qi[alive], pj[alive], P[alive], T[alive], tn[alive]
+        lab = lab[alive]
         if len(qi) == 0:
             continue
         hP = (tn * (P - T[:, 0])).sum(1)
@@ -121,16 +134,16 @@ def project_occluders(points, targets, tnv, tnormal, origin, u, v, pool: Occlude
         p2 = np.stack([((xp - O) * u[qi][:, None, :]).sum(-1), ((xp - O) * v[qi][:, None, :]).sum(-1)], -1)
         area = polygon_area_2d(p2, nv)
         flip = area < 0
-        _reverse_rows(p2, nv, np.flatnonzero(flip))
+        reverse_rows(p2, nv, np.flatnonzero(flip), lab)
         keep = np.abs(area) > (eps * eps)
         out_poly.append(p2[keep]); out_nv.append(nv[keep]); out_q.append(qi[keep])
-        out_src.append(pj[keep]); out_flip.append(flip[keep])
+        out_src.append(pj[keep]); out_flip.append(flip[keep]); out_lab.append(lab[keep])
     if not out_poly:
         return ProjectedOccluders(np.zeros((0, 3, 2)), np.zeros(0, np.int64), np.zeros(0, np.int64),
-                                  np.zeros(0, np.int64), np.zeros(0, bool))
+                                  np.zeros(0, np.int64), np.zeros(0, bool), np.zeros((0, 3), np.int64))
     Vm = max(p.shape[1] for p in out_poly)
     poly = np.concatenate([np.pad(p, ((0, 0), (0, Vm - p.shape[1]), (0, 0))) for p in out_poly])
-    res = ProjectedOccluders(poly, np.concatenate(out_nv), np.concatenate(out_q),
-                             np.concatenate(out_src), np.concatenate(out_flip))
-    order = np.argsort(res.query, kind="stable")
-    return ProjectedOccluders(res.poly[order], res.nv[order], res.query[order], res.src[order], res.flipped[order])
+    labs = np.concatenate([np.pad(l, ((0, 0), (0, Vm - l.shape[1])), constant_values=-1) for l in out_lab])
+    order = np.argsort(np.concatenate(out_q), kind="stable")
+    return ProjectedOccluders(poly[order], np.concatenate(out_nv)[order], np.concatenate(out_q)[order],
+                              np.concatenate(out_src)[order], np.concatenate(out_flip)[order], labs[order])

@@ -1,0 +1,96 @@
+"""Exact direct light against a jittered Monte Carlo estimator with embree shadow rays.
+
+Tolerances come from the estimator's own error: per point, |exact − MC| must be below
+6 standard errors (measured from 32 independent replicates, so Student's t with 31 degrees of
+freedom: a false alarm has probability ~1e-6 per point) plus 5 × the estimator's resolution
+(the smallest light fraction it can see; a penumbra sliver thinner than that is missed by every
+sample). Over all points the pooled z-score of the differences must stay within 4, and the same
+statistic must flag the exact result scaled by 1.01: a 1 % error cannot pass.
+"""
+import numpy as np
+import pytest
+
+import core
+from oracles import monte_carlo_direct
+from scenes import cornell_scene, corners, random_tilted, shadow_hole_scene, surface_samples
+
+SCENES = {
+    "cornell": cornell_scene,
+    "tilted-0": lambda: random_tilted(0),
+    "tilted-1": lambda: random_tilted(1),
+    "tilted-2": lambda: random_tilted(2),
+    "fig4a-hole": shadow_hole_scene,
+}
+
+
+def receivers(scene, n_surface, seed):
+    p, n, _ = surface_samples(scene, n_surface, seed)
+    pc, nc = corners(scene)
+    return np.concatenate([p, pc]), np.concatenate([n, nc])
+
+
+@pytest.mark.parametrize("name", SCENES)
+def test_exact_light_agrees_with_monte_carlo(name):
+    scene = SCENES[name]()
+    P, N = receivers(scene, 2000, seed=11)
+    exact = core.direct_light(scene, P, N)
+    mc, se, res = monte_carlo_direct(scene, P, N, samples=64, replicates=32, seed=7)
+    bound = 6 * se + 5 * res
+    bad = np.abs(exact - mc) > bound
+    assert not bad.any(), (f"{bad.sum()} of {len(P)} points off: exact {exact[bad][:5]}, "
+                           f"MC {mc[bad][:5]} ± {se[bad][:5]}")
+    sigma = np.sqrt((se ** 2).sum())
+    pooled = (exact - mc).sum() / sigma
+    assert abs(pooled) < 4, pooled
+    assert (1.01 * exact - mc).sum() / sigma > 4, "the check could not see a 1 % error"
+    assert len(P) > 2000 and exact.max() > 0
+
+
+def test_batched_path_equals_per_point_visibility_polyhedron():
+    from core.polyhedron import visibility_polyhedron
+    for make in SCENES.values():
+        scene = make()
+        P, N, _ = surface_samples(scene, 25, seed=3)
+        batched = core.direct_light(scene, P, N) / scene.lights[0].radiance
+        per_point = [visibility_polyhedron(scene, p, n).light_factor(0) for p, n in zip(P, N)]
+        np.testing.assert_allclose(per_point, batched, rtol=1e-9, atol=1e-13)
+
+
+def test_progress_is_reported_and_can_cancel():
+    scene = cornell_scene()
+    P, N = corners(scene)
+    seen = []
+    core.direct_light(scene, P, N, progress=lambda f: seen.append(f) or True, chunk=200)
+    assert seen == sorted(seen) and seen[-1] == pytest.approx(1.0) and len(seen) > 3
+    with pytest.raises(core.Cancelled):
+        core.direct_light(scene, P, N, progress=lambda f: False, chunk=200)
+
+
+def test_numpy_ray_fallback_matches_embree():
+    from core.rays import RayOracle, embree_available
+    scene = random_tilted(4)
+    tris, _ = scene.triangles()
+    rng = np.random.default_rng(0)
+    o = rng.uniform(-1, 1, (20000, 3)) * [1, 1, 0.6] + [0, 0, 0.6]
+    d = rng.normal(size=(20000, 3))
+    tn, t_np = RayOracle(tris, backend="numpy").first_hit(o, d)
+    assert (tn >= 0).mean() > 0.2        # the rays do hit things
+    if not embree_available():
+        pytest.skip("embree not importable here: the numpy path is the only one")
+    te, t_em = RayOracle(tris, backend="embree").first_hit(o, d)
+    agree = te == tn
+    assert agree.mean() > 0.999
+    # where they differ the two hits are at the same distance (a shared edge, float32)
+    both = ~agree & (te >= 0) & (tn >= 0)
+    assert np.allclose(t_np[both], t_em[both], rtol=1e-4)
+
+
+def test_environment_switch_forces_the_numpy_backend(monkeypatch):
+    monkeypatch.setenv("VISIBILITY_SKELETON_NO_EMBREE", "1")
+    scene = shadow_hole_scene()
+    assert scene.rays.backend == "numpy"
+    # the Monte Carlo oracle still runs on it and agrees with the exact answer
+    P, N, _ = surface_samples(scene, 200, seed=2)
+    exact = core.direct_light(scene, P, N)
+    mc, se, res = monte_carlo_direct(scene, P, N, samples=64, replicates=16, seed=3)
+    assert np.all(np.abs(exact - mc) <= 6 * se + 5 * res)

@@ -1,0 +1,107 @@
+"""V_P against ray casting: the face a V-cell claims along a direction is embree's first hit."""
+import numpy as np
+import pytest
+
+from core.polyhedron import visibility_polyhedron
+from scenes import cornell_scene, random_tilted, shadow_hole_scene, surface_samples
+
+ANGULAR_EPS = 1e-5   # radians: embree is float32, so its hits near an edge are this uncertain
+
+
+def arc_distance(d, a, b):
+    """Angular distance from unit directions d (K,3) to the great-circle arcs a->b (E,3)."""
+    n = np.cross(a, b)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    off = d @ n.T                                    # sine of the distance to each circle
+    proj = d[:, None, :] - off[..., None] * n[None]
+    inside = (np.einsum("kei,ei->ke", np.cross(a[None], proj), n) >= 0) & \
+             (np.einsum("kei,ei->ke", np.cross(proj, b[None]), n) >= 0)
+    an = a / np.linalg.norm(a, axis=1, keepdims=True)
+    bn = b / np.linalg.norm(b, axis=1, keepdims=True)
+    to_ends = np.minimum(np.arccos(np.clip(d @ an.T, -1, 1)), np.arccos(np.clip(d @ bn.T, -1, 1)))
+    return np.where(inside, np.arcsin(np.clip(np.abs(off), 0, 1)), to_ends).min(axis=1)
+
+
+def query_points():
+    cases = []
+    s = cornell_scene()
+    for p in ([0.1, 0.1, 0.0], [0.275, 0.275, 0.0], [0.0, 0.3, 0.2], [0.2, 0.3, 0.3], [0.45, 0.1, 0.0]):
+        cases.append(("cornell", s, np.array(p), None))
+    for seed in range(3):
+        s = random_tilted(seed)
+        P, N, _ = surface_samples(s, 2, seed)
+        cases += [(f"tilted-{seed}", s, P[i], N[i]) for i in range(2)]
+        cases.append((f"tilted-{seed}-free", s, np.array([0.05, 0.1, 0.6]), None))
+    s = shadow_hole_scene()
+    cases += [("fig4a", s, np.array([0.0, 0.0, 0.0]), None), ("fig4a-free", s, np.array([0.0, 0.0, 0.9]), None)]
+    return cases
+
+
+CASES = query_points()
+
+
+@pytest.mark.parametrize("case", range(len(CASES)), ids=[c[0] for c in CASES])
+def test_face_at_agrees_with_embree_first_hit(case):
+    name, scene, P, N = CASES[case]
+    vp = visibility_polyhedron(scene, P, N)
+    rng = np.random.default_rng(case)
+    d = rng.normal(size=(100_000, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    origin = P
+    if vp.normal is not None:                 # a surface point looks into its hemisphere
+        d[d @ vp.normal < 0] *= -1
+        origin = P + 1e-6 * scene.size * vp.normal
+    claimed = vp.face_at(d)
+    hit = scene.first_face(np.broadcast_to(origin, d.shape), d, include_lights=True)
+    agree = claimed == hit
+    assert agree.mean() >= 0.9999, (name, agree.mean())
+    if not agree.all():
+        starts = np.array([hc.start for hc in vp.halfcells]) - P
+        ends = np.array([hc.end for hc in vp.halfcells]) - P
+        dist = arc_distance(d[~agree], starts, ends)
+        assert dist.max() <= ANGULAR_EPS, (name, dist.max())
+
+
+@pytest.mark.parametrize("case", range(len(CASES)), ids=[c[0] for c in CASES])
+def test_every_boundary_chain_closes_into_loops(case):
+    name, scene, P, N = CASES[case]
+    vp = visibility_polyhedron(scene, P, N)
+    assert vp.open_chains == []
+    assert len(vp.vcells) > 0
+    used = sum(len(loop) for c in vp.vcells for loop in c.boundaries)
+    assert used == len(vp.halfcells)          # every VE half-cell is in exactly one loop
+    for cell in vp.vcells:
+        for k, loop in enumerate(cell.boundaries):
+            for a, b in zip(loop, loop[1:] + loop[:1]):
+                assert np.allclose(a.end, b.start, atol=1e-7 * scene.size)   # FormLoops: end -> start
+            assert all(hc.downface == cell.downface and hc.upface == cell.upface for hc in loop)
+
+
+def test_fig4a_hole_is_an_inner_loop_of_the_larger_triangles_vcell():
+    scene = shadow_hole_scene()
+    big, small = scene.n_faces - 2, scene.n_faces - 1
+    # from just under the light, the small triangle hides the middle of the larger one
+    vp = visibility_polyhedron(scene, np.array([0.0, 0.0, 0.95]))
+    on_big = [c for c in vp.vcells if c.downface == big]
+    assert len(on_big) == 1 and len(on_big[0].boundaries) == 2, "outer loop and one hole"
+    outer, hole = on_big[0].boundaries
+    assert len(outer) == 3 and len(hole) == 3
+    # the hole is traced clockwise (ve.opp-like, §5.1) and sits inside the outer loop
+    from core.polyhedron import _winding
+    O, U, W, _ = vp.frames[big]
+    to2 = lambda loop: np.array([[(hc.start - O) @ U, (hc.start - O) @ W] for hc in loop])
+    assert _winding(to2(outer)) == 1 and _winding(to2(hole)) == -1
+    # the hole's edges are the small triangle's edges seen from P; the small triangle's own
+    # V-cell is a simple triangle
+    assert {hc.e for hc in hole} <= set(np.flatnonzero(scene.mesh.left == small))
+    on_small = [c for c in vp.vcells if c.downface == small]
+    assert len(on_small) == 1 and len(on_small[0].boundaries) == 1
+
+
+def test_surface_point_takes_its_face_as_up_blocker():
+    scene = cornell_scene()
+    vp = visibility_polyhedron(scene, np.array([0.3, 0.05, 0.0]))
+    assert vp.upface >= 0 and scene.face_normals[vp.upface] @ [0, 0, 1] == pytest.approx(1)
+    assert all(c.upface == vp.upface for c in vp.vcells)
+    below = vp.face_at(np.array([[0.1, 0.2, -1.0]]))
+    assert below[0] == vp.upface
