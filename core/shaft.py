@@ -68,8 +68,47 @@ def reverse_rows(v, nv, rows, labels=None):
         labels[rows] = np.take_along_axis(labels[rows], lidx, axis=1)
 
 
+def _candidate_pairs(qlo, qhi, pool, pair_budget, points, targets, tvalid, eps, block=64):
+    """(query, piece) pairs whose bounding boxes overlap, in batches of about pair_budget.
+
+    Two levels: queries sorted along a coarse grid are grouped in blocks; a block's box, and
+    the planes of the pieces against all of the block's points and target corners, select
+    the pieces worth testing one by one (a loop per block, not per point)."""
+    Q = len(qlo)
+    if Q == 0 or len(pool.nv) == 0:
+        return
+    c = 0.5 * (qlo + qhi)
+    span = np.maximum(np.ptp(c, axis=0), 1e-300)
+    cell = np.floor((c - c.min(0)) / span * 15.999).astype(np.int64)
+    order = np.lexsort((cell[:, 2], cell[:, 1], cell[:, 0]))
+    acc_q, acc_p, n_acc = [], [], 0
+    for b0 in range(0, Q, block):
+        qs = order[b0:b0 + block]
+        blo, bhi = qlo[qs].min(0), qhi[qs].max(0)
+        cand = np.flatnonzero(np.all(pool.hi >= blo, axis=1) & np.all(pool.lo <= bhi, axis=1))
+        if len(cand) == 0:
+            continue
+        # a piece whose plane has every point and target corner of the block on one side
+        # (or on it) comes between none of them
+        X = np.concatenate([points[qs], targets[qs][tvalid[qs]]])
+        sX = X @ pool.normals[cand].T - pool.offsets[cand]
+        split = ~(np.all(sX >= -eps, axis=0) | np.all(sX <= eps, axis=0))
+        cand = cand[split]
+        if len(cand) == 0:
+            continue
+        ov = np.all(qlo[qs, None, :] <= pool.hi[cand][None], axis=2) & \
+            np.all(qhi[qs, None, :] >= pool.lo[cand][None], axis=2)
+        a, b = np.nonzero(ov)
+        acc_q.append(qs[a]); acc_p.append(cand[b]); n_acc += len(a)
+        if n_acc >= pair_budget:
+            yield np.concatenate(acc_q), np.concatenate(acc_p)
+            acc_q, acc_p, n_acc = [], [], 0
+    if acc_q:
+        yield np.concatenate(acc_q), np.concatenate(acc_p)
+
+
 def project_occluders(points, targets, tnv, tnormal, origin, u, v, pool: OccluderPool,
-                      exclude_face=None, eps=1e-9, pair_budget=3_000_000) -> ProjectedOccluders:
+                      exclude_face=None, eps=1e-9, pair_budget=400_000) -> ProjectedOccluders:
     """Project every pool piece that can hide part of target q from point q.
 
     points (Q,3); targets (Q,K,3) convex, CCW seen from the point; tnv (Q,); tnormal (Q,3) unit
@@ -77,19 +116,13 @@ def project_occluders(points, targets, tnv, tnormal, origin, u, v, pool: Occlude
     2-D frame. exclude_face (Q,) pool ``face`` id to skip per query (the target's own face).
     """
     Q, K, _ = targets.shape
-    Pn = len(pool.nv)
     kidx = np.arange(K)
     tvalid = kidx[None, :] < tnv[:, None]
     big = np.where(tvalid[..., None], targets, np.nan)
     qlo = np.minimum(np.nanmin(big, axis=1), points) - eps
     qhi = np.maximum(np.nanmax(big, axis=1), points) + eps
     out_poly, out_nv, out_q, out_src, out_flip, out_lab = [], [], [], [], [], []
-    step = max(1, pair_budget // max(Pn, 1))
-    for s in range(0, Q, step):
-        sl = slice(s, min(Q, s + step))
-        ov = np.all(qlo[sl, None, :] <= pool.hi[None], axis=2) & np.all(qhi[sl, None, :] >= pool.lo[None], axis=2)
-        qi, pj = np.nonzero(ov)
-        qi = qi + s
+    for qi, pj in _candidate_pairs(qlo, qhi, pool, pair_budget, points, targets, tvalid, eps):
         if exclude_face is not None:
             k = pool.face[pj] != exclude_face[qi]
             qi, pj = qi[k], pj[k]
