@@ -35,8 +35,13 @@ class OccluderPool:
 
     @classmethod
     def from_scene(cls, scene) -> "OccluderPool":
-        return cls(scene.piece_verts, scene.piece_nv, scene.piece_normals, scene.piece_offsets,
-                   scene.piece_face, scene.piece_edge)
+        """The scene's convex pieces (cached on the scene: chunked bakes reuse it)."""
+        pool = getattr(scene, "_occluder_pool", None)
+        if pool is None:
+            pool = cls(scene.piece_verts, scene.piece_nv, scene.piece_normals, scene.piece_offsets,
+                       scene.piece_face, scene.piece_edge)
+            scene._occluder_pool = pool
+        return pool
 
 
 @dataclass
