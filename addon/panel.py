@@ -1,0 +1,56 @@
+"""The sidebar tab "Visibility" of the 3D Viewport.
+
+The panel is drawn as a list of sections (``SECTIONS``), each a function of (layout, context);
+later features (skeleton counts, V-cell and discontinuity overlays) add a section.
+"""
+import bpy
+
+from . import reporting
+from .op_bake import VISIBILITY_OT_bake_direct_light
+from .op_overlays import VISIBILITY_OT_clear_overlays, VISIBILITY_OT_show_visibility
+from .settings import BAKE_OPTION_NAMES
+
+
+def draw_bake(layout, context):
+    settings = context.scene.visibility
+    box = layout.box()
+    box.label(text="Exact Direct Light", icon='LIGHT_AREA')
+    col = box.column()
+    col.use_property_split = True
+    col.use_property_decorate = False
+    col.prop(settings, "attribute_name")
+    col.prop(settings, "domain")
+    col.prop(settings, "include_albedo")
+    col.prop(settings, "selected_only")
+    col.prop(settings, "disk_segments")
+    col.prop(settings, "epsilon")
+    op = box.operator(VISIBILITY_OT_bake_direct_light.bl_idname, icon='RENDER_STILL')
+    for name in BAKE_OPTION_NAMES:
+        setattr(op, name, getattr(settings, name))
+
+
+def draw_overlays(layout, context):
+    box = layout.box()
+    box.label(text="Overlays", icon='OVERLAY')
+    box.operator(VISIBILITY_OT_show_visibility.bl_idname, icon='PIVOT_CURSOR')
+    box.operator(VISIBILITY_OT_clear_overlays.bl_idname, icon='TRASH')
+
+
+def draw_last_report(layout, context):
+    message = reporting.last_message()
+    if message:
+        layout.label(text=message, icon='INFO')
+
+
+SECTIONS = [draw_bake, draw_overlays, draw_last_report]
+
+
+class VIEW3D_PT_visibility(bpy.types.Panel):
+    bl_space_type = 'VIEW_3D'
+    bl_region_type = 'UI'
+    bl_category = "Visibility"
+    bl_label = "Visibility Skeleton"
+
+    def draw(self, context):
+        for section in SECTIONS:
+            section(self.layout, context)

@@ -1,0 +1,51 @@
+"""Panel settings stored on the Scene (``scene.visibility``), mirrored by the bake operator."""
+import bpy
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
+
+DOMAIN_ITEMS = (
+    ('CORNER', "Face Corner", "One value per face corner: exact per face"),
+    ('POINT', "Vertex", "Mean of the corners of each vertex, as Cycles does for vertex colors"),
+)
+
+
+def bake_properties(cls):
+    """Add the bake options to a PropertyGroup or an Operator class (one definition for both)."""
+    ann = cls.__dict__.get("__annotations__", {})
+    cls.__annotations__ = ann
+    ann["attribute_name"] = StringProperty(
+        name="Attribute", default="ExactDirect",
+        description="Color attribute (FLOAT_COLOR) that receives the direct light")
+    ann["domain"] = EnumProperty(name="Domain", items=DOMAIN_ITEMS, default='CORNER',
+                                 description="Where the values are stored")
+    ann["include_albedo"] = BoolProperty(
+        name="Include Albedo", default=False,
+        description="Multiply by the material's base color (Cycles' DIRECT + COLOR)")
+    ann["selected_only"] = BoolProperty(
+        name="Selected Only", default=False,
+        description="Bake only the selected meshes; all visible meshes still cast shadows")
+    ann["disk_segments"] = IntProperty(
+        name="Disk Segments", default=32, min=3, max=1024,
+        description="Sides of the equal-area polygon that stands for a disk or ellipse light")
+    ann["epsilon"] = FloatProperty(
+        name="Epsilon", default=0.0, min=0.0, precision=6, step=0.0001,
+        description="Robustness tolerance ε of the visibility computations, in scene units "
+                    "(0: automatic, relative to the scene's size)")
+    return cls
+
+
+@bake_properties
+class VisibilitySettings(bpy.types.PropertyGroup):
+    """Options shown in the sidebar; the bake button passes them to the operator."""
+
+
+BAKE_OPTION_NAMES = ("attribute_name", "domain", "include_albedo", "selected_only",
+                     "disk_segments", "epsilon")
+
+
+def attach():
+    bpy.types.Scene.visibility = bpy.props.PointerProperty(type=VisibilitySettings)
+
+
+def detach():
+    if hasattr(bpy.types.Scene, "visibility"):
+        del bpy.types.Scene.visibility
