@@ -154,9 +154,10 @@ def union_boundary(T2, tnv, occ, tol):
 class VisibilityPolyhedron:
     """V_P: the V-cells at a point. See the module docstring.
 
-    Attributes: point (3,), normal (3,) or None, upface (own face or -1), vcells (list of
-    VCell), halfcells (all VE half-cells), open_chains (half-cells that did not close; empty
-    unless the input is broken), frames {face: (origin, u, v, n)}.
+    Attributes: point (3,), normal (3,) or None, upface (own face, or -1 in free space),
+    vcells (list of VCell, each once), oriented_cells (a free point's cells from both ends),
+    halfcells (all VE half-cells), open_chains (half-cells that did not close; empty unless
+    the input is broken), frames {face: (origin, u, v, n)}.
     """
 
     def __init__(self, scene, point, normal=None, include_lights=True):
@@ -177,64 +178,118 @@ class VisibilityPolyhedron:
         scene, P = self.scene, self.point
         verts, nv, face, normals, offsets, labels, pool = targets_and_pool(scene, include_lights)
         self.n_faces = scene.n_faces
+        self._pool = pool
         eps = scene.epsilon
+        # every face seen from P, oriented so that P is on its positive side (CCW seen from P)
         h = normals @ P - offsets
         keep = np.abs(h) > eps
         verts, nv, face, normals, labels = verts[keep].copy(), nv[keep], face[keep], normals[keep].copy(), labels[keep].copy()
-        h = h[keep]
-        back = np.flatnonzero(h < 0)
+        back = np.flatnonzero(h[keep] < 0)
         reverse_rows(verts, nv, back, labels)
         normals[back] *= -1
-        forward_dir = np.ones(len(nv), bool)
-        forward_dir[back] = False
         if self.normal is not None:
             n = np.broadcast_to(self.normal, (len(nv), 3))
             verts, nv, labels = clip_halfspace(verts, nv, n, -(n * P).sum(1), labels, HORIZON)
         alive = nv >= 3
-        verts, nv, face, normals, labels = verts[alive], nv[alive], face[alive], normals[alive], labels[alive]
-        forward_dir = forward_dir[alive]
+        T = _Targets(verts[alive], nv[alive], face[alive], normals[alive], labels[alive])
         # one 2-D frame per blocker face so that the pieces of a face share coordinates
         frames = {}
-        for f in np.unique(face):
-            rows = np.flatnonzero(face == f)
-            n = normals[rows[0]]
-            u, v = plane_frame(n)
-            r0 = rows[0]
-            frames[int(f)] = (verts[r0, : nv[r0]].mean(0), u, v, n)
+        for f in np.unique(T.face):
+            r0 = np.flatnonzero(T.face == f)[0]
+            u, v = plane_frame(T.normals[r0])
+            frames[int(f)] = (T.verts[r0, : T.nv[r0]].mean(0), u, v, T.normals[r0])
         self.frames = frames
-        Q = len(nv)
-        O = np.array([frames[int(f)][0] for f in face]).reshape(-1, 3)
-        U = np.array([frames[int(f)][1] for f in face]).reshape(-1, 3)
-        W = np.array([frames[int(f)][2] for f in face]).reshape(-1, 3)
-        occ = project_occluders(np.broadcast_to(P, (Q, 3)), verts, nv, normals, O, U, W, pool,
-                                exclude_face=face, eps=eps)
-        T2 = np.stack([((verts - O[:, None]) * U[:, None]).sum(-1), ((verts - O[:, None]) * W[:, None]).sum(-1)], -1)
-        ext = np.array([np.ptp(T2[i, : nv[i]], axis=0).max() for i in range(Q)]) if Q else np.zeros(0)
-        bp, is_t, src = union_boundary(T2, nv, occ, REGION_TOLERANCE * np.maximum(ext, 1e-300))
-        pt, ps = is_t[bp.poly], src[bp.poly]
-        lab = np.full(len(ps), DIAGONAL, np.int64)
-        lab[pt] = labels[ps[pt], bp.slot[pt]]
-        lab[~pt] = occ.labels[ps[~pt], bp.slot[~pt]]
-        # diagonals inside a face are seams of the convex split, not boundaries
-        keep = ~(pt & (lab == DIAGONAL))
-        q = bp.query[keep]
-        lab = lab[keep]
-        a2, b2 = bp.a[keep], bp.b[keep]
-        fwd = np.ones(len(ps), bool)
-        fwd[pt] = forward_dir[bp.query[pt]]
-        fwd[~pt] = ~occ.flipped[ps[~pt]]
-        fwd = (fwd ^ bp.reversed)[keep]
-        a3 = O[q] + a2[:, :1] * U[q] + a2[:, 1:] * W[q]
-        b3 = O[q] + b2[:, :1] * U[q] + b2[:, 1:] * W[q]
-        down = face[q]
-        self.halfcells = [VEHalfCell(self.upface, P, int(lab[i]), int(down[i]), a3[i], b3[i], bool(fwd[i]), i)
+        T.frame(frames)
+        front = project_occluders(T.points(P), T.verts, T.nv, T.normals, T.O, T.U, T.W, pool,
+                                  exclude_face=T.face, eps=eps)
+        if self.normal is not None:
+            # a point on a surface: its own face is the up blocker of every direction
+            pieces = _pieces(T, T.T2(), T.nv, T.labels, [front], np.arange(len(T.nv)))
+            up = np.full(len(pieces[0]), self.upface, np.int64)
+        else:
+            pieces, up = self._free_point_pieces(T, front, pool)
+        q, lab, a2, b2 = pieces
+        down = T.face[q]
+        a3 = T.O[q] + a2[:, :1] * T.U[q] + a2[:, 1:] * T.W[q]
+        b3 = T.O[q] + b2[:, :1] * T.U[q] + b2[:, 1:] * T.W[q]
+        fwd = self._forward(lab, a3, b3)
+        self.halfcells = [VEHalfCell(int(up[i]), P, int(lab[i]), int(down[i]), a3[i], b3[i], bool(fwd[i]), i)
                           for i in range(len(q))]
-        self._form_vcells(np.asarray(down), a2, b2)
+        self._form_vcells(np.asarray(down), np.asarray(up), a2, b2)
 
-    def _form_vcells(self, down, a2, b2):
-        self.vcells, self.open_chains = [], []
-        for f in np.unique(down):
-            idx = np.flatnonzero(down == f)
+    def _free_point_pieces(self, T, front, pool):
+        """V-cells of a point in free space: the segments through P have a blocker at each end.
+
+        For every pair of faces (A behind, B in front) the directions d with B first along d
+        and A first along -d form T_B ∩ anti(T_A) minus the occluders in front (between P and
+        B) and behind (between P and A), all in B's plane; anti() is the central projection
+        through P. Directions whose back ray leaves the scene get up blocker -1."""
+        scene, P, eps = self.scene, self.point, self.scene.epsilon
+        Q = len(T.nv)
+        # point reflection through P turns the back cone into the front cone
+        rpool = OccluderPool(2 * P - pool.verts, pool.nv, pool.normals, 2 * (pool.normals @ P) - pool.offsets,
+                             pool.face, pool.edge)
+        # anti(T_A) ∩ T_B: project the reflected pieces onto a far copy of T_B (behind all of
+        # the scene), then scale back: planes parallel to B map by a homothety about P
+        hB = (T.normals * (P - T.O)).sum(1)
+        lo, hi = rpool.lo.min(0), rpool.hi.max(0)
+        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        depth = ((P[None, :, None] - corners.T[None]) * T.normals[:, :, None]).sum(1).max(1)
+        lam = np.maximum(1.0, (depth + 0.01 * scene.size) / hB) * 2.0
+        far = P + lam[:, None, None] * (T.verts - P)
+        anti = project_occluders(T.points(P), far, T.nv, T.normals, P + lam[:, None] * (T.O - P), T.U, T.W,
+                                 rpool, eps=eps)
+        anti.poly = anti.poly / lam[anti.query][:, None, None]
+        anti.labels = _resolve_clip_labels(anti, T.T2(), T.nv, T.labels)
+        # queries: one per (B piece, A piece) pair, plus one per B for "nothing behind"
+        n_pair = len(anti.query)
+        C2 = anti.poly
+        Cnv = anti.nv
+        C3 = T.O[anti.query][:, None, :] + C2[..., :1] * T.U[anti.query][:, None, :] + C2[..., 1:] * T.W[anti.query][:, None, :]
+        b_of = anti.query
+        a_face = pool.face[anti.src]
+        fr = project_occluders(np.broadcast_to(P, (n_pair, 3)), C3, Cnv, T.normals[b_of], T.O[b_of], T.U[b_of],
+                               T.W[b_of], pool, exclude_face=T.face[b_of], eps=eps)
+        bk = _back_occluders(P, C3, Cnv, anti.src, rpool, T, b_of, eps)
+        pairs = _pieces(T, C2, Cnv, anti.labels, [fr, bk], b_of)
+        up_pairs = a_face[pairs[0]]
+        # nothing behind: T_B minus the front occluders and minus every anti(T_A)
+        esc = _pieces(T, T.T2(), T.nv, T.labels, [front, anti], np.arange(Q))
+        up_esc = np.full(len(esc[0]), -1, np.int64)
+        q = np.concatenate([b_of[pairs[0]], esc[0]])
+        lab = np.concatenate([pairs[1], esc[1]])
+        a2 = np.concatenate([pairs[2], esc[2]])
+        b2 = np.concatenate([pairs[3], esc[3]])
+        return (q, lab, a2, b2), np.concatenate([up_pairs, up_esc])
+
+    def _forward(self, lab, a3, b3):
+        """Whether each piece turns around P the same way as its edge e (start -> end)."""
+        scene, P = self.scene, self.point
+        H = len(scene.mesh)
+        fwd = np.ones(len(lab), bool)
+        ends = np.full((len(lab), 2, 3), np.nan)
+        m = (lab >= 0) & (lab < H)
+        ends[m, 0] = scene.vertices[scene.mesh.start[lab[m]]]
+        ends[m, 1] = scene.vertices[scene.mesh.end[lab[m]]]
+        base = H
+        for l in scene.lights:
+            k = len(l.corners)
+            ml = (lab >= base) & (lab < base + k)
+            i = lab[ml] - base
+            ends[ml, 0] = l.corners[i]
+            ends[ml, 1] = l.corners[(i + 1) % k]
+            base += k
+        have = ~np.isnan(ends[:, 0, 0])
+        me = np.cross(ends[have, 0] - P, ends[have, 1] - P)
+        mp = np.cross(a3[have] - P, b3[have] - P)
+        fwd[have] = (me * mp).sum(1) >= 0
+        return fwd
+
+    def _form_vcells(self, down, up, a2, b2):
+        self.oriented_cells, self.open_chains = [], []
+        pairs = np.unique(np.stack([up, down], 1), axis=0) if len(down) else np.zeros((0, 2), np.int64)
+        for upf, f in pairs:
+            idx = np.flatnonzero((down == f) & (up == upf))
             loops, open_ = _form_loops(a2[idx], b2[idx])
             self.open_chains.extend(int(idx[i]) for c in open_ for i in c)
             if not loops:
@@ -254,24 +309,39 @@ class VisibilityPolyhedron:
                 else:
                     self.open_chains.extend(int(idx[i]) for i in loops[hk])
             for k, members in cells.items():
-                self.vcells.append(VCell(self.upface, self.point, int(f),
-                                         [[self.halfcells[int(idx[i])] for i in loops[m]] for m in members]))
+                self.oriented_cells.append(VCell(int(upf), self.point, int(f),
+                                                 [[self.halfcells[int(idx[i])] for i in loops[m]] for m in members]))
+        # a free point's cell (A, P, B) is also traced from the other side as (B, P, A)
+        self.vcells = [c for c in self.oriented_cells
+                       if self.normal is not None or c.upface < 0 or c.upface < c.downface]
 
     # ------------------------------------------------------------------ queries
-    def face_at(self, directions, chunk=20000) -> np.ndarray:
+    def face_at(self, directions) -> np.ndarray:
         """Face first seen from P along each direction (K,3): (K,) index, -1 for nothing.
 
         Lights count as faces n_faces + l. Directions below a surface point's horizon see
         its own face."""
         d = np.asarray(directions, float).reshape(-1, 3)
+        cell = self.cell_at(d)
+        down = np.array([c.downface for c in self.oriented_cells] + [-1])
+        out = down[cell]
+        if self.normal is not None:
+            out = np.where(d @ self.normal < 0, self.upface, out)
+        return out
+
+    def cell_at(self, directions, chunk=20000) -> np.ndarray:
+        """Index into ``oriented_cells`` of the V-cell holding each direction (-1: none).
+
+        ``oriented_cells`` lists every V-cell of a free point twice, once per direction of its
+        segments (down blocker ahead, up blocker behind); ``vcells`` lists each once."""
+        d = np.asarray(directions, float).reshape(-1, 3)
         out = np.full(len(d), -1, np.int64)
-        if not self.vcells:
-            if self.normal is not None:
-                out[d @ self.normal < 0] = self.upface
+        cells = self.oriented_cells
+        if not cells:
             return out
         # flatten every loop edge of every cell, in the cell's 2-D frame
-        ea, eb, ecell, cn, coff, cO, cU, cW, cface = [], [], [], [], [], [], [], [], []
-        for c, cell in enumerate(self.vcells):
+        ea, eb, ecell, cn, coff, cO, cU, cW = [], [], [], [], [], [], [], []
+        for c, cell in enumerate(cells):
             O, U, W, n = self.frames[cell.downface]
             for loop in cell.boundaries:
                 s = np.array([hc.start for hc in loop])
@@ -279,10 +349,9 @@ class VisibilityPolyhedron:
                 ea.append(s2)
                 eb.append(np.roll(s2, -1, 0))
                 ecell.append(np.full(len(s2), c))
-            cn.append(n); coff.append(n @ O); cO.append(O); cU.append(U); cW.append(W); cface.append(cell.downface)
+            cn.append(n); coff.append(n @ O); cO.append(O); cU.append(U); cW.append(W)
         ea, eb, ecell = np.concatenate(ea), np.concatenate(eb), np.concatenate(ecell)
         cn, coff, cO, cU, cW = map(np.array, (cn, coff, cO, cU, cW))
-        cface = np.array(cface)
         P = self.point
         for s0 in range(0, len(d), chunk):
             dd = d[s0:s0 + chunk]
@@ -290,29 +359,24 @@ class VisibilityPolyhedron:
             with np.errstate(divide="ignore", invalid="ignore"):
                 t = (coff - cn @ P)[None, :] / den
             t = np.where(np.isfinite(t) & (t > 0), t, np.inf)
-            X = P[None, None, :] + t[..., None] * dd[:, None, :]
-            X = np.where(np.isfinite(X), X, 0.0)
+            X = P[None, None, :] + np.where(np.isfinite(t), t, 0.0)[..., None] * dd[:, None, :]
             x2u = ((X - cO[None]) * cU[None]).sum(-1)
             x2v = ((X - cO[None]) * cW[None]).sum(-1)
             px, py = x2u[:, ecell], x2v[:, ecell]            # (k, E)
             cond = (ea[None, :, 1] > py) != (eb[None, :, 1] > py)
             with np.errstate(divide="ignore", invalid="ignore"):
                 xc = ea[None, :, 0] + (py - ea[None, :, 1]) * (eb[None, :, 0] - ea[None, :, 0]) / (eb[None, :, 1] - ea[None, :, 1])
-            cross = cond & (xc > px)
-            counts = _segment_sum(cross, ecell, len(self.vcells))
+            counts = _segment_sum(cond & (xc > px), ecell, len(cells))
             inside = (counts % 2 == 1) & np.isfinite(t)
             tt = np.where(inside, t, np.inf)
             k = np.argmin(tt, axis=1)
-            hit = np.isfinite(tt[np.arange(len(k)), k])
-            res = np.where(hit, cface[k], -1)
-            if self.normal is not None:
-                res = np.where(dd @ self.normal < 0, self.upface, res)
-            out[s0:s0 + chunk] = res
+            out[s0:s0 + chunk] = np.where(np.isfinite(tt[np.arange(len(k)), k]), k, -1)
         return out
 
     def boundary_polylines(self) -> list:
-        """Every boundary loop of every V-cell as a closed (n,3) polyline on its blocker."""
-        return [np.array([hc.start for hc in loop]) for cell in self.vcells for loop in cell.boundaries]
+        """Every boundary loop of every V-cell as a closed (n,3) polyline on its down blocker
+        (for a free point, on both of its blockers)."""
+        return [np.array([hc.start for hc in loop]) for cell in self.oriented_cells for loop in cell.boundaries]
 
     def light_factor(self, light_index: int, normal=None) -> float:
         """E/(π L) at P from the V-cells whose down blocker is the given light (§6.1).
@@ -324,7 +388,7 @@ class VisibilityPolyhedron:
             return 0.0
         f = self.n_faces + light_index
         g = 0.0
-        for cell in self.vcells:
+        for cell in self.oriented_cells:
             if cell.downface != f:
                 continue
             for loop in cell.boundaries:
@@ -332,6 +396,131 @@ class VisibilityPolyhedron:
                 b = np.array([hc.end for hc in loop]) - self.point
                 g += edge_terms(a, b, np.broadcast_to(n, a.shape)).sum()
         return -g / (2.0 * np.pi)
+
+
+class _Targets:
+    """Oriented convex target polygons seen from P, with their faces' 2-D frames."""
+
+    def __init__(self, verts, nv, face, normals, labels):
+        self.verts, self.nv, self.face, self.normals, self.labels = verts, nv, face, normals, labels
+
+    def frame(self, frames):
+        self.O = np.array([frames[int(f)][0] for f in self.face]).reshape(-1, 3)
+        self.U = np.array([frames[int(f)][1] for f in self.face]).reshape(-1, 3)
+        self.W = np.array([frames[int(f)][2] for f in self.face]).reshape(-1, 3)
+
+    def points(self, P):
+        return np.broadcast_to(P, (len(self.nv), 3))
+
+    def T2(self):
+        d = self.verts - self.O[:, None]
+        return np.stack([(d * self.U[:, None]).sum(-1), (d * self.W[:, None]).sum(-1)], -1)
+
+
+def _merge_occluders(parts):
+    """Concatenate several ProjectedOccluders (same queries) into one, sorted by query."""
+    from .shaft import ProjectedOccluders
+    parts = [p for p in parts if len(p.query)]
+    if not parts:
+        return ProjectedOccluders(np.zeros((0, 3, 2)), np.zeros(0, np.int64), np.zeros(0, np.int64),
+                                  np.zeros(0, np.int64), np.zeros(0, bool), np.zeros((0, 3), np.int64))
+    V = max(p.poly.shape[1] for p in parts)
+    poly = np.concatenate([np.pad(p.poly, ((0, 0), (0, V - p.poly.shape[1]), (0, 0))) for p in parts])
+    lab = np.concatenate([np.pad(p.labels, ((0, 0), (0, V - p.labels.shape[1])), constant_values=-1) for p in parts])
+    q = np.concatenate([p.query for p in parts])
+    o = np.argsort(q, kind="stable")
+    cat = lambda name: np.concatenate([getattr(p, name) for p in parts])[o]
+    return ProjectedOccluders(poly[o], cat("nv"), q[o], cat("src"), cat("flipped"), lab[o])
+
+
+def _pieces(T, C2, Cnv, Clabels, occluder_parts, target_of):
+    """Visible boundary pieces of targets C (2-D, in the frame of target row target_of[q]).
+
+    Returns (query, label, a2, b2) with seams of a face's convex split removed."""
+    occ = _merge_occluders(occluder_parts)
+    ext = _extent(C2, Cnv)
+    bp, is_t, src = union_boundary(C2, Cnv, occ, REGION_TOLERANCE * np.maximum(ext, 1e-300))
+    pt, ps = is_t[bp.poly], src[bp.poly]
+    lab = np.full(len(ps), DIAGONAL, np.int64)
+    lab[pt] = Clabels[ps[pt], bp.slot[pt]]
+    lab[~pt] = occ.labels[ps[~pt], bp.slot[~pt]]
+    keep = ~(pt & (lab == DIAGONAL))
+    return bp.query[keep], lab[keep], bp.a[keep], bp.b[keep]
+
+
+def _extent(poly, nv):
+    """Largest side of each padded 2-D polygon's bounding box (N,)."""
+    if len(nv) == 0:
+        return np.zeros(0)
+    valid = (np.arange(poly.shape[1])[None, :] < nv[:, None])[..., None]
+    hi = np.where(valid, poly, -np.inf).max(1)
+    lo = np.where(valid, poly, np.inf).min(1)
+    return np.where(nv >= 1, (hi - lo).max(1), 0.0)
+
+
+def _resolve_clip_labels(occ, T2, tnv, tlabels, rel_tol=1e-7):
+    """Edges that a shaft clip put on the target's boundary get the target edge's label."""
+    from .shaft import CLIP_SHAFT
+    lab = occ.labels.copy()
+    r, k = np.nonzero(lab == CLIP_SHAFT)
+    if len(r) == 0:
+        return lab
+    V = occ.poly.shape[1]
+    a = occ.poly[r, k]
+    b = occ.poly[r, (k + 1) % np.maximum(occ.nv[r], 1)]
+    t = occ.query[r]
+    TA = T2[t]
+    TB = np.take_along_axis(T2[t], ((np.arange(T2.shape[1])[None, :] + 1) % tnv[t][:, None])[..., None], axis=1)
+    d = TB - TA
+    L = np.linalg.norm(d, axis=-1)
+    m = np.stack([-d[..., 1], d[..., 0]], -1) / np.where(L > 0, L, 1.0)[..., None]
+    da = np.abs(((a[:, None] - TA) * m).sum(-1))
+    db = np.abs(((b[:, None] - TA) * m).sum(-1))
+    scale = np.nanmax(np.abs(T2[t]), axis=(1, 2))[:, None]
+    ok = (da <= rel_tol * scale) & (db <= rel_tol * scale) & (np.arange(T2.shape[1])[None, :] < tnv[t][:, None]) & (L > 0)
+    best = np.argmin(np.where(ok, da + db, np.inf), axis=1)
+    lab[r, k] = np.where(ok.any(1), tlabels[t, best], CLIP_SHAFT)
+    return lab
+
+
+def _back_occluders(P, C3, Cnv, a_src, rpool, T, b_of, eps):
+    """Occluders between P and A (behind P) of each pair query, projected into B's frame.
+
+    C3: the pair's region on B's plane; a_src: the reflected A piece (row of rpool) of the pair.
+    The region is carried onto the reflected A plane, occluders are found there with the
+    reflected pool, then carried back onto B's plane through P."""
+    from .shaft import ProjectedOccluders
+    nA, oA = rpool.normals[a_src].copy(), rpool.offsets[a_src].copy()
+    s = nA @ P - oA
+    nA[s < 0] *= -1
+    oA[s < 0] *= -1
+    # central projection of C3 onto the reflected A plane
+    den = ((C3 - P) * nA[:, None]).sum(-1)
+    tt = (oA - nA @ P)[:, None] / np.where(np.abs(den) > 0, den, 1.0)
+    CA = P + (C3 - P) * tt[..., None]
+    u = np.zeros_like(nA)
+    w = np.zeros_like(nA)
+    for i in range(len(nA)):
+        u[i], w[i] = plane_frame(nA[i])
+    OA = CA[:, 0]
+    occ = project_occluders(np.broadcast_to(P, (len(nA), 3)), CA, Cnv, nA, OA, u, w, rpool,
+                            exclude_face=rpool.face[a_src], eps=eps)
+    if len(occ.query) == 0:
+        return occ
+    q = occ.query
+    X = OA[q][:, None] + occ.poly[..., :1] * u[q][:, None] + occ.poly[..., 1:] * w[q][:, None]
+    nB, OB = T.normals[b_of[q]], T.O[b_of[q]]
+    den = ((X - P) * nB[:, None]).sum(-1)
+    tb = ((OB - P) * nB).sum(1)[:, None] / np.where(np.abs(den) > 0, den, 1.0)
+    XB = P + (X - P) * tb[..., None]
+    d = XB - OB[:, None]
+    poly = np.stack([(d * T.U[b_of[q]][:, None]).sum(-1), (d * T.W[b_of[q]][:, None]).sum(-1)], -1)
+    from .clip import polygon_area_2d
+    area = polygon_area_2d(poly, occ.nv)
+    lab = occ.labels.copy()
+    flip = area < 0
+    reverse_rows(poly, occ.nv, np.flatnonzero(flip), lab)
+    return ProjectedOccluders(poly, occ.nv, q, occ.src, occ.flipped ^ flip, lab)
 
 
 def _segment_sum(mask, seg, nseg):

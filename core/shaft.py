@@ -152,7 +152,10 @@ def project_occluders(points, targets, tnv, tnormal, origin, u, v, pool: Occlude
             c = np.cross(A - P, B - P)
             sgn = np.sign((c * (cen - P)).sum(1))
             c = c * sgn[:, None]
-            use = e < tnv[qi]
+            # an edge of (nearly) zero length, a clipping by-product, spans no plane with P:
+            # its rounding-noise normal would cut the shaft at random
+            scale = np.linalg.norm(A - P, axis=1) * np.linalg.norm(B - P, axis=1)
+            use = (e < tnv[qi]) & (np.linalg.norm(c, axis=1) > 1e-9 * scale)
             n = np.where(use[:, None], c, 0.0)
             d = np.where(use, -(c * P).sum(1), 1.0)
             verts, nv, lab = clip_halfspace(verts, nv, n, d, lab, CLIP_SHAFT)

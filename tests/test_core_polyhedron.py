@@ -68,9 +68,9 @@ def test_every_boundary_chain_closes_into_loops(case):
     vp = visibility_polyhedron(scene, P, N)
     assert vp.open_chains == []
     assert len(vp.vcells) > 0
-    used = sum(len(loop) for c in vp.vcells for loop in c.boundaries)
+    used = sum(len(loop) for c in vp.oriented_cells for loop in c.boundaries)
     assert used == len(vp.halfcells)          # every VE half-cell is in exactly one loop
-    for cell in vp.vcells:
+    for cell in vp.oriented_cells:
         for k, loop in enumerate(cell.boundaries):
             for a, b in zip(loop, loop[1:] + loop[:1]):
                 assert np.allclose(a.end, b.start, atol=1e-7 * scene.size)   # FormLoops: end -> start
@@ -82,8 +82,10 @@ def test_fig4a_hole_is_an_inner_loop_of_the_larger_triangles_vcell():
     big, small = scene.n_faces - 2, scene.n_faces - 1
     # from just under the light, the small triangle hides the middle of the larger one
     vp = visibility_polyhedron(scene, np.array([0.0, 0.0, 0.95]))
-    on_big = [c for c in vp.vcells if c.downface == big]
+    light = scene.n_faces
+    on_big = [c for c in vp.oriented_cells if c.downface == big]
     assert len(on_big) == 1 and len(on_big[0].boundaries) == 2, "outer loop and one hole"
+    assert on_big[0].upface == light            # the segments end on the light behind P
     outer, hole = on_big[0].boundaries
     assert len(outer) == 3 and len(hole) == 3
     # the hole is traced clockwise (ve.opp-like, §5.1) and sits inside the outer loop
@@ -94,7 +96,7 @@ def test_fig4a_hole_is_an_inner_loop_of_the_larger_triangles_vcell():
     # the hole's edges are the small triangle's edges seen from P; the small triangle's own
     # V-cell is a simple triangle
     assert {hc.e for hc in hole} <= set(np.flatnonzero(scene.mesh.left == small))
-    on_small = [c for c in vp.vcells if c.downface == small]
+    on_small = [c for c in vp.oriented_cells if c.downface == small]
     assert len(on_small) == 1 and len(on_small[0].boundaries) == 1
 
 
@@ -105,3 +107,36 @@ def test_surface_point_takes_its_face_as_up_blocker():
     assert all(c.upface == vp.upface for c in vp.vcells)
     below = vp.face_at(np.array([[0.1, 0.2, -1.0]]))
     assert below[0] == vp.upface
+
+
+FREE = [i for i, c in enumerate(CASES) if c[3] is None and "free" in c[0] or c[0] == "cornell" and i == 3]
+
+
+@pytest.mark.parametrize("case", FREE, ids=[CASES[i][0] for i in FREE])
+def test_free_point_vcells_have_the_face_behind_as_up_blocker(case):
+    """In free space a segment through P has a blocker at each end: the V-cell holding d is
+    (face first hit along -d, P, face first hit along d)."""
+    name, scene, P, _ = CASES[case]
+    vp = visibility_polyhedron(scene, P)
+    assert vp.upface == -1
+    rng = np.random.default_rng(100 + case)
+    d = rng.normal(size=(100_000, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    cell = vp.cell_at(d)
+    up = np.array([c.upface for c in vp.oriented_cells] + [-1])[cell]
+    down = np.array([c.downface for c in vp.oriented_cells] + [-1])[cell]
+    O = np.broadcast_to(P, d.shape)
+    ahead = scene.first_face(O, d, include_lights=True)
+    behind = scene.first_face(O, -d, include_lights=True)
+    # cells are stored by the blocker ahead; where nothing is ahead (an open scene), the
+    # segment's cell is the one holding -d, with nothing behind it
+    none_ahead = cell < 0
+    back_cell = vp.cell_at(-d[none_ahead])
+    up[none_ahead] = np.array([c.downface for c in vp.oriented_cells] + [-1])[back_cell]
+    assert np.all(np.array([c.upface for c in vp.oriented_cells] + [-1])[back_cell][back_cell >= 0] == -1)
+    agree = (up == behind) & (down == ahead)
+    assert agree.mean() >= 0.9999, (name, agree.mean())
+    # every cell (A, P, B) between two faces is traced from both ends, and listed once
+    pairs = {(c.upface, c.downface) for c in vp.oriented_cells}
+    assert all((b, a) in pairs for a, b in pairs if a >= 0 and b >= 0)
+    assert len(vp.vcells) == sum(1 for c in vp.oriented_cells if c.upface < 0 or c.upface < c.downface)
