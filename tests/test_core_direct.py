@@ -46,6 +46,38 @@ def test_exact_light_agrees_with_monte_carlo(name):
     assert len(P) > 2000 and exact.max() > 0
 
 
+def test_points_a_hair_off_the_corners_agree_with_monte_carlo():
+    """Cycles samples a color-attribute corner 1e-4 (object units) inside its triangle: points
+    just beside box-floor contacts and beside the light's plane are the hard case."""
+    scene = cornell_scene(12)
+    P, N = corners(scene)
+    f = np.repeat(np.arange(scene.n_faces), [len(x) for x in scene.faces])
+    centre = np.array([scene.vertices[x].mean(0) for x in scene.faces])[f]
+    P = P + 1e-4 * (centre - P) / np.linalg.norm(centre - P, axis=1, keepdims=True)
+    exact = core.direct_light(scene, P, N)
+    assert exact.min() >= 0
+    mc, se, res = monte_carlo_direct(scene, P, N, samples=64, replicates=32, seed=5, offset=1e-7)
+    assert np.all(np.abs(exact - mc) <= 6 * se + 5 * res)
+    assert abs((exact - mc).sum() / np.sqrt((se ** 2).sum())) < 4
+
+
+def test_horizon_through_a_light_corner():
+    """A horizon through a light corner (to rounding) leaves a near-duplicate vertex; the
+    rounding-noise edge it makes must not cut the shaft (it once hid half an occluder)."""
+    rng = np.random.default_rng(4)
+    L = core.AreaLight([[-0.5, -0.5, 1], [-0.5, 0.5, 1], [0.5, 0.5, 1], [0.5, -0.5, 1]], 1.0)
+    V = np.array([[-2, -2, 0], [2, -2, 0], [2, 2, 0], [-2, 2, 0],
+                  [-0.3, -0.3, 0.5], [0.3, -0.3, 0.5], [0.3, 0.3, 0.5], [-0.3, 0.3, 0.5]], float)
+    scene = core.Scene.from_polygons(V, [[0, 1, 2, 3], [4, 5, 6, 7]], [L])
+    P = np.c_[rng.uniform(-0.4, 0.4, (400, 2)), np.zeros(400)]
+    corner = L.corners[rng.integers(0, 4, 400)]
+    N = np.cross(corner - P, rng.normal(size=(400, 3)))
+    N *= np.sign(N[:, 2:3])
+    exact = core.direct_light(scene, P, N)
+    mc, se, res = monte_carlo_direct(scene, P, N, samples=64, replicates=32, seed=9)
+    assert np.all(np.abs(exact - mc) <= 6 * se + 5 * res)
+
+
 def test_batched_path_equals_per_point_visibility_polyhedron():
     from core.polyhedron import visibility_polyhedron
     for make in SCENES.values():
