@@ -143,3 +143,26 @@ def test_disk_and_ellipse_become_equal_area_polygons(shape, sx, sy):
 def test_spread_below_180_is_refused_with_the_lights_name():
     with pytest.raises(core.UnsupportedLight, match="'Softbox'.*spread 90.0°"):
         light_from_blender(np.eye(4), "SQUARE", 1.0, 1.0, 1.0, spread=math.pi / 2, name="Softbox")
+
+
+def disk_factor(r, h, a):
+    """Closed form: form factor from a point to a parallel disk of radius r at height h whose
+    axis passes at horizontal distance a."""
+    s = h * h + a * a
+    return 0.5 * (1 - (s - r * r) / math.sqrt((s + r * r) ** 2 - 4 * a * a * r * r))
+
+
+def test_disk_polygon_converges_to_the_disk():
+    """The equal-area regular polygon that stands in for a DISK light: its error against the
+    exact disk falls like segments^-4 on axis and is ~1e-6 at the default 32 segments."""
+    M = np.eye(4)
+    M[2, 3] = 0.5
+    errors = []
+    for n in (16, 32, 64):
+        L = light_from_blender(M, "DISK", 0.4, 0.4, 1.0, segments=n)
+        s = floor_scene([L])
+        got = core.direct_light(s, [[0, 0, 0], [0.3, 0.1, 0]], [[0, 0, 1]] * 2) / L.radiance
+        want = [disk_factor(0.2, 0.5, 0.0), disk_factor(0.2, 0.5, math.hypot(0.3, 0.1))]
+        errors.append(np.abs(got / want - 1))
+    assert errors[1].max() < 2e-6
+    assert np.all(errors[0] / errors[1] > 12) and np.all(errors[1] / errors[2] > 12)
