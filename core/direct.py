@@ -14,12 +14,8 @@ from .clip import clip_halfspace
 from .errors import Cancelled
 from .lambert import edge_terms, polygon_factor
 from .polygons import plane_frame
-from .region import visible_boundary
+from .region import coincidence_tolerance, union_boundary
 from .shaft import OccluderPool, project_occluders
-
-#: coincidence tolerance of the 2-D union, relative to the light's size
-REGION_TOLERANCE = 1e-9
-
 
 def horizon_clipped_light(light, points, normals):
     """The light polygon above each point's horizon: (M,K+1,3), counts (M,).
@@ -59,24 +55,12 @@ def light_factor(scene, light, points, normals, pool=None) -> np.ndarray:
     shaded = np.unique(occ.query)               # local indices into act
     remap = np.full(len(act), -1, np.int64)
     remap[shaded] = np.arange(len(shaded))
-    # target polygons in 2-D (rank -1) followed by their occluders (rank 0, 1, ...)
+    occ.query = remap[occ.query]
     T3 = Th[act[shaded]]
     T2 = np.stack([(T3 - O) @ u, (T3 - O) @ v], -1)
-    Vm = max(T2.shape[1], occ.poly.shape[1])
-    T2 = np.pad(T2, ((0, 0), (0, Vm - T2.shape[1]), (0, 0)))
-    O2 = np.pad(occ.poly, ((0, 0), (0, Vm - occ.poly.shape[1]), (0, 0)))
-    oq = remap[occ.query]
-    first = np.concatenate([[True], oq[1:] != oq[:-1]])
-    start = np.flatnonzero(first)
-    rank_occ = np.arange(len(oq)) - np.repeat(start, np.diff(np.append(start, len(oq))))
-    polys = np.concatenate([T2, O2])
-    pnv = np.concatenate([nv[act[shaded]], occ.nv])
-    pq = np.concatenate([np.arange(len(shaded)), oq])
-    prank = np.concatenate([np.full(len(shaded), -1), rank_occ])
-    order = np.argsort(pq, kind="stable")
     ext = np.ptp(light.corners @ np.stack([u, v], 1), axis=0).max()
-    bp = visible_boundary(polys[order], pnv[order], pq[order], prank[order],
-                          np.full(len(shaded), REGION_TOLERANCE * ext))
+    bp, _, _ = union_boundary(T2, nv[act[shaded]], occ,
+                              coincidence_tolerance(np.full(len(shaded), ext), scene.epsilon))
     gi = act[shaded][bp.query]
     a3 = O + bp.a[:, :1] * u + bp.a[:, 1:] * v - points[gi]
     b3 = O + bp.b[:, :1] * u + bp.b[:, 1:] * v - points[gi]

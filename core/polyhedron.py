@@ -23,14 +23,13 @@ import numpy as np
 from .clip import clip_halfspace
 from .lambert import edge_terms
 from .polygons import plane_frame
-from .region import visible_boundary
-from .shaft import OccluderPool, project_occluders, reverse_rows
+from .region import coincidence_tolerance, thin_polygons, union_boundary
+from .shaft import OccluderPool, ProjectedOccluders, project_occluders, reverse_rows
 
 #: special values of VEHalfCell.e (scene half-edges are >= 0; light edges follow them)
 DIAGONAL = -1          # seam between convex pieces of one face (never a boundary)
 HORIZON = -2           # the plane of P's own face: the up blocker's own boundary
 INTERSECTION = -3      # an occluder passing through the blocker face
-REGION_TOLERANCE = 1e-9
 
 
 @dataclass
@@ -124,33 +123,6 @@ def targets_and_pool(scene, include_lights=True):
     return verts, nv, face, normals, offsets, labels, pool
 
 
-def union_boundary(T2, tnv, occ, tol):
-    """visible_boundary over targets (rank -1) and their projected occluders (ranks 0..).
-
-    T2 (Q,K,2) target polygons in their 2-D frames; occ: ProjectedOccluders with queries
-    0..Q-1. Returns the BoundaryPieces and, per polygon row, (is_target, source row)."""
-    Q = len(T2)
-    Vm = max(T2.shape[1], occ.poly.shape[1])
-    T2p = np.pad(T2, ((0, 0), (0, Vm - T2.shape[1]), (0, 0)))
-    O2 = np.pad(occ.poly, ((0, 0), (0, Vm - occ.poly.shape[1]), (0, 0)))
-    oq = occ.query
-    if len(oq):
-        first = np.concatenate([[True], oq[1:] != oq[:-1]])
-        start = np.flatnonzero(first)
-        rank_occ = np.arange(len(oq)) - np.repeat(start, np.diff(np.append(start, len(oq))))
-    else:
-        rank_occ = np.zeros(0, np.int64)
-    polys = np.concatenate([T2p, O2])
-    pnv = np.concatenate([tnv, occ.nv])
-    pq = np.concatenate([np.arange(Q), oq])
-    prank = np.concatenate([np.full(Q, -1), rank_occ])
-    src = np.concatenate([np.arange(Q), np.arange(len(oq))])
-    is_t = np.concatenate([np.ones(Q, bool), np.zeros(len(oq), bool)])
-    order = np.argsort(pq, kind="stable")
-    bp = visible_boundary(polys[order], pnv[order], pq[order], prank[order], tol)
-    return bp, is_t[order], src[order]
-
-
 class VisibilityPolyhedron:
     """V_P: the V-cells at a point. See the module docstring.
 
@@ -204,7 +176,7 @@ class VisibilityPolyhedron:
                                   exclude_face=T.face, eps=eps)
         if self.normal is not None:
             # a point on a surface: its own face is the up blocker of every direction
-            pieces = _pieces(T, T.T2(), T.nv, T.labels, [front], np.arange(len(T.nv)))
+            pieces = _pieces(T, T.T2(), T.nv, T.labels, [front], np.arange(len(T.nv)), eps)
             up = np.full(len(pieces[0]), self.upface, np.int64)
         else:
             pieces, up = self._free_point_pieces(T, front, pool)
@@ -241,6 +213,10 @@ class VisibilityPolyhedron:
                                  rpool, eps=eps)
         anti.poly = anti.poly / lam[anti.query][:, None, None]
         anti.labels = _resolve_clip_labels(anti, T.T2(), T.nv, T.labels)
+        # a pair region thinner than ε is an edge-on touch between two faces' cones, no cell
+        keep = ~thin_polygons(anti.poly, anti.nv, coincidence_tolerance(_extent(T.T2(), T.nv), eps)[anti.query])
+        anti = ProjectedOccluders(anti.poly[keep], anti.nv[keep], anti.query[keep], anti.src[keep],
+                                  anti.flipped[keep], anti.labels[keep])
         # queries: one per (B piece, A piece) pair, plus one per B for "nothing behind"
         n_pair = len(anti.query)
         C2 = anti.poly
@@ -251,10 +227,10 @@ class VisibilityPolyhedron:
         fr = project_occluders(np.broadcast_to(P, (n_pair, 3)), C3, Cnv, T.normals[b_of], T.O[b_of], T.U[b_of],
                                T.W[b_of], pool, exclude_face=T.face[b_of], eps=eps)
         bk = _back_occluders(P, C3, Cnv, anti.src, rpool, T, b_of, eps)
-        pairs = _pieces(T, C2, Cnv, anti.labels, [fr, bk], b_of)
+        pairs = _pieces(T, C2, Cnv, anti.labels, [fr, bk], b_of, eps)
         up_pairs = a_face[pairs[0]]
         # nothing behind: T_B minus the front occluders and minus every anti(T_A)
-        esc = _pieces(T, T.T2(), T.nv, T.labels, [front, anti], np.arange(Q))
+        esc = _pieces(T, T.T2(), T.nv, T.labels, [front, anti], np.arange(Q), eps)
         up_esc = np.full(len(esc[0]), -1, np.int64)
         q = np.concatenate([b_of[pairs[0]], esc[0]])
         lab = np.concatenate([pairs[1], esc[1]])
@@ -433,13 +409,13 @@ def _merge_occluders(parts):
     return ProjectedOccluders(poly[o], cat("nv"), q[o], cat("src"), cat("flipped"), lab[o])
 
 
-def _pieces(T, C2, Cnv, Clabels, occluder_parts, target_of):
+def _pieces(T, C2, Cnv, Clabels, occluder_parts, target_of, epsilon):
     """Visible boundary pieces of targets C (2-D, in the frame of target row target_of[q]).
 
     Returns (query, label, a2, b2) with seams of a face's convex split removed."""
     occ = _merge_occluders(occluder_parts)
     ext = _extent(C2, Cnv)
-    bp, is_t, src = union_boundary(C2, Cnv, occ, REGION_TOLERANCE * np.maximum(ext, 1e-300))
+    bp, is_t, src = union_boundary(C2, Cnv, occ, coincidence_tolerance(ext, epsilon))
     pt, ps = is_t[bp.poly], src[bp.poly]
     lab = np.full(len(ps), DIAGONAL, np.int64)
     lab[pt] = Clabels[ps[pt], bp.slot[pt]]

@@ -167,3 +167,56 @@ def visible_boundary(verts: np.ndarray, nv: np.ndarray, query: np.ndarray, rank:
     b = np.where(rev[:, None], pa, pb)
     return BoundaryPieces(query=e_q[g_e], poly=e_poly[g_e], slot=e_slot[g_e], a=a, b=b,
                           t0=np.where(rev, g1, g0), t1=np.where(rev, g0, g1), reversed=rev)
+
+
+#: coincidence tolerance of the 2-D union relative to the target's size, the floor under the
+#: scene's ε (which merges features smaller than ε, as ε-visibility does)
+RELATIVE_TOLERANCE = 1e-9
+
+
+def coincidence_tolerance(extent, epsilon):
+    """Per-query tolerance: the larger of ε and 1e-9 of the target's extent (2-D units)."""
+    return np.maximum(RELATIVE_TOLERANCE * np.asarray(extent, float), max(float(epsilon), 1e-300))
+
+
+def thin_polygons(poly, nv, tol):
+    """True for padded 2-D polygons narrower than ``tol`` (N,): twice the area over the
+    perimeter is their mean width. Such a polygon is a line seen edge-on: it hides nothing
+    measurable, and its near-parallel sides would only confuse the coincidence rules."""
+    from .clip import polygon_area_2d
+    V = poly.shape[1]
+    idx = np.arange(V)
+    nxt = (idx[None, :] + 1) % np.maximum(nv, 1)[:, None]
+    b = np.take_along_axis(poly, nxt[:, :, None], axis=1)
+    L = np.where(idx[None, :] < nv[:, None], np.linalg.norm(b - poly, axis=-1), 0.0).sum(1)
+    width = 2 * np.abs(polygon_area_2d(poly, nv)) / np.maximum(L, 1e-300)
+    return (width <= tol) | (nv < 3)
+
+
+def union_boundary(T2, tnv, occ, tol):
+    """visible_boundary over targets (rank -1) and their projected occluders (ranks 0..).
+
+    T2 (Q,K,2) target polygons in their 2-D frames; occ: ProjectedOccluders with queries
+    0..Q-1. Returns the BoundaryPieces and, per polygon row, (is_target, source row)."""
+    Q = len(T2)
+    Vm = max(T2.shape[1], occ.poly.shape[1])
+    T2p = np.pad(T2, ((0, 0), (0, Vm - T2.shape[1]), (0, 0)))
+    O2 = np.pad(occ.poly, ((0, 0), (0, Vm - occ.poly.shape[1]), (0, 0)))
+    oq = occ.query
+    if len(oq):
+        first = np.concatenate([[True], oq[1:] != oq[:-1]])
+        start = np.flatnonzero(first)
+        rank_occ = np.arange(len(oq)) - np.repeat(start, np.diff(np.append(start, len(oq))))
+    else:
+        rank_occ = np.zeros(0, np.int64)
+    polys = np.concatenate([T2p, O2])
+    pnv = np.concatenate([tnv, occ.nv])
+    pq = np.concatenate([np.arange(Q), oq])
+    prank = np.concatenate([np.full(Q, -1), rank_occ])
+    src = np.concatenate([np.arange(Q), np.arange(len(oq))])
+    is_t = np.concatenate([np.ones(Q, bool), np.zeros(len(oq), bool)])
+    order = np.argsort(pq, kind="stable")
+    bp = visible_boundary(polys[order], pnv[order], pq[order], prank[order], tol)
+    return bp, is_t[order], src[order]
+
+

@@ -140,3 +140,24 @@ def test_free_point_vcells_have_the_face_behind_as_up_blocker(case):
     pairs = {(c.upface, c.downface) for c in vp.oriented_cells}
     assert all((b, a) in pairs for a, b in pairs if a >= 0 and b >= 0)
     assert len(vp.vcells) == sum(1 for c in vp.oriented_cells if c.upface < 0 or c.upface < c.downface)
+
+
+def test_a_hair_of_motion_does_not_change_v_p_in_a_degenerate_configuration():
+    """From P = (-0.2, -0.1, 0.3) the light's anti-projection through P touches a floor edge
+    exactly. Moving P by 1e-9 (float32 rounding of the 3D cursor) must not create or drop
+    cells: features below ε are merged (it once dropped a whole V-cell)."""
+    import core
+    from oracles import box, grid, merge
+    V, F = merge(grid(-1, 1, -1, 1, 0.0, 2), box((0.3, 0.2, 0.6), (0.5, 0.5, 0.5)))
+    light = core.AreaLight([[-0.5, -0.5, 1.5], [-0.5, 0.5, 1.5], [0.5, 0.5, 1.5], [0.5, -0.5, 1.5]], 1.0)
+    scene = core.Scene.from_polygons(V, F, [light])
+    P = np.array([-0.2, -0.1, 0.3])
+    shape = lambda vp: sorted((c.upface, c.downface, len(c.boundaries)) for c in vp.oriented_cells)
+    ref = shape(visibility_polyhedron(scene, P))
+    rng = np.random.default_rng(0)
+    for _ in range(4):
+        moved = visibility_polyhedron(scene, P + rng.normal(size=3) * 3e-9)
+        assert shape(moved) == ref
+        assert moved.open_chains == []
+    assert np.array(P, np.float32).astype(float) @ [1, 1, 1] != P @ [1, 1, 1]  # float32 moves it
+    assert shape(visibility_polyhedron(scene, np.array(P, np.float32).astype(float))) == ref
