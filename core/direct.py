@@ -15,7 +15,8 @@ from .errors import Cancelled
 from .lambert import edge_terms, polygon_factor
 from .polygons import plane_frame
 from .region import coincidence_tolerance, union_boundary
-from .shaft import OccluderPool, project_occluders
+from .occluders import merged_pool
+from .shaft import project_occluders
 
 def horizon_clipped_light(light, points, normals):
     """The light polygon above each point's horizon: (M,K+1,3), counts (M,).
@@ -38,7 +39,7 @@ def light_factor(scene, light, points, normals, pool=None) -> np.ndarray:
     points = np.asarray(points, np.float64)
     normals = np.asarray(normals, np.float64)
     M = len(points)
-    pool = pool if pool is not None else OccluderPool.from_scene(scene)
+    pool = pool if pool is not None else merged_pool(scene)
     Th, nv = horizon_clipped_light(light, points, normals)
     factor = polygon_factor(points, normals, Th, nv)
     act = np.flatnonzero(nv >= 3)
@@ -83,7 +84,7 @@ def direct_light(scene, points, normals, *, rgb: bool = False, progress=None, ch
     normals = normals / np.where(ln > 0, ln, 1.0)[:, None]
     M = len(points)
     out = np.zeros((M, 3) if rgb else M)
-    pool = OccluderPool.from_scene(scene)
+    pool = merged_pool(scene)
     lights = list(scene.lights)
     total = max(1, len(lights) * M)
     done = 0
