@@ -26,10 +26,11 @@ def _hull_2d(p):
 
     def half(points):
         out = []
-        for q in points:
-            while len(out) >= 2 and np.cross(out[-1] - out[-2], q - out[-2]) <= 0:
+        for x, y in points.tolist():
+            while len(out) >= 2 and ((out[-1][0] - out[-2][0]) * (y - out[-2][1])
+                                     - (out[-1][1] - out[-2][1]) * (x - out[-2][0])) <= 0:
                 out.pop()
-            out.append(q)
+            out.append((x, y))
         return out
     lower, upper = half(p), half(p[::-1])
     return np.array(lower[:-1] + upper[:-1])
@@ -50,23 +51,23 @@ def _drop_collinear(h, eps):
 
 
 def _components(scene, coplanar):
-    """Union-find over faces joined by a shared edge where ``coplanar(f, g)`` holds."""
+    """Connected components of faces joined by a shared edge where ``coplanar(f, g)`` holds:
+    min-label propagation with pointer jumping, vectorized over the joining edges."""
     mesh = scene.mesh
-    parent = np.arange(scene.n_faces)
-
-    def find(a):
-        while parent[a] != a:
-            parent[a] = parent[parent[a]]
-            a = parent[a]
-        return a
     h = np.flatnonzero(mesh.opp >= 0)
     f, g = mesh.left[h], mesh.left[mesh.opp[h]]
     ok = (f < g) & coplanar(f, g)
-    for a, b in zip(f[ok], g[ok]):
-        ra, rb = find(a), find(b)
-        if ra != rb:
-            parent[max(ra, rb)] = min(ra, rb)
-    return np.array([find(a) for a in range(scene.n_faces)])
+    f, g = f[ok], g[ok]
+    label = np.arange(scene.n_faces)
+    while True:
+        m = np.minimum(label[f], label[g])
+        new = label.copy()
+        np.minimum.at(new, f, m)
+        np.minimum.at(new, g, m)
+        new = new[new]                      # pointer jumping
+        if np.array_equal(new, label):
+            return label
+        label = new
 
 
 def merged_pool(scene) -> OccluderPool:
@@ -89,13 +90,17 @@ def merged_pool(scene) -> OccluderPool:
         return ((n[f] * n[g]).sum(1) > 0.5) & near & (pieces_per_face[f] == 1) & (pieces_per_face[g] == 1)
     comp = _components(scene, coplanar)
     roots, inverse, counts = np.unique(comp, return_inverse=True, return_counts=True)
+    mesh = scene.mesh
+    across = np.where(mesh.opp >= 0, comp[mesh.left[np.maximum(mesh.opp, 0)]], -1)
+    border = across != comp[mesh.left]
+    boundary_start, boundary_face = mesh.start[border], mesh.left[border]
     keep_piece = np.ones(len(scene.piece_nv), bool)
     new_polys = []
     for k in np.flatnonzero(counts > 1):
         faces = np.flatnonzero(inverse == k)
         nn = n[faces[0]]
         u, v = plane_frame(nn)
-        idx = np.unique(np.concatenate([scene.faces[f] for f in faces]))
+        idx = np.unique(boundary_start[np.isin(boundary_face, faces)])   # the hull of a union is that of its border
         X = scene.vertices[idx]
         hull = _drop_collinear(_hull_2d(np.stack([X @ u, X @ v], 1)), eps)
         if len(hull) < 3:

@@ -415,8 +415,7 @@ def _pieces(T, C2, Cnv, Clabels, occluder_parts, target_of, epsilon):
     Returns (query, label, a2, b2) with seams of a face's convex split removed."""
     occ = _merge_occluders(occluder_parts)
     ext = _extent(C2, Cnv)
-    bp, is_t, src = union_boundary(C2, Cnv, occ, coincidence_tolerance(ext, epsilon))
-    pt, ps = is_t[bp.poly], src[bp.poly]
+    bp, pt, ps = union_boundary(C2, Cnv, occ, coincidence_tolerance(ext, epsilon))
     lab = np.full(len(ps), DIAGONAL, np.int64)
     lab[pt] = Clabels[ps[pt], bp.slot[pt]]
     lab[~pt] = occ.labels[ps[~pt], bp.slot[~pt]]

@@ -64,6 +64,50 @@ def _halfplane_d(Y_A, Y_B, X):
     return ((X[:, None, :] - Y_A) * m).sum(-1), dirv, L
 
 
+def _pair_intervals(A, B, valid, nv, pe, py, eA, eB, e_q, e_rank, rank, tol):
+    """For each (edge, occluder) pair, the parameter interval [lo, hi] of the edge inside the
+    occluder. Pairs are grouped by the occluder's vertex count so that a 4-gon is tested on
+    4 half-planes even when a 33-gon light shares the padded arrays."""
+    lo = np.zeros(len(pe))
+    hi = np.ones(len(pe))
+    nonempty = np.zeros(len(pe), bool)
+    if len(pe) == 0:
+        return lo, hi, nonempty
+    ny = nv[py]
+    width = 2 ** np.ceil(np.log2(np.maximum(ny, 3))).astype(np.int64)
+    for w in np.unique(width):
+        g = np.flatnonzero(width == w)
+        w = int(min(w, A.shape[1]))
+        pg, yg = pe[g], py[g]
+        YA, YB = A[yg, :w], B[yg, :w]
+        d0, dirv, YL = _halfplane_d(YA, YB, eA[pg])
+        d1, _, _ = _halfplane_d(YA, YB, eB[pg])
+        tq = tol[e_q[pg]][:, None]
+        # an edge shorter than the tolerance has no reliable direction: a convex polygon is
+        # the same without its half-plane
+        Yvalid = valid[yg, :w] & (YL > tq)
+        coinc = (np.abs(d0) <= tq) & (np.abs(d1) <= tq)
+        same = ((eB[pg] - eA[pg])[:, None, :] * dirv).sum(-1) > 0
+        coinc_inside = ~same | (rank[yg] > e_rank[pg])[:, None]
+        d0 = np.where(np.abs(d0) <= tq, 0.0, d0)
+        d1 = np.where(np.abs(d1) <= tq, 0.0, d1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ts = np.where(d0 != d1, d0 / np.where(d0 != d1, d0 - d1, 1.0), 0.0)
+        h_lo = np.where((d0 < 0) & (d1 >= 0), ts, 0.0)
+        h_hi = np.where((d0 >= 0) & (d1 < 0), ts, 1.0)
+        h_empty = (d0 < 0) & (d1 < 0)
+        h_lo = np.where(coinc, 0.0, h_lo)
+        h_hi = np.where(coinc, 1.0, h_hi)
+        h_empty = np.where(coinc, ~coinc_inside, h_empty)
+        h_lo = np.where(Yvalid, h_lo, 0.0)
+        h_hi = np.where(Yvalid, h_hi, 1.0)
+        h_empty &= Yvalid
+        lo[g] = h_lo.max(axis=1)
+        hi[g] = h_hi.min(axis=1)
+        nonempty[g] = ~h_empty.any(axis=1) & (hi[g] > lo[g])
+    return lo, hi, nonempty
+
+
 def visible_boundary(verts: np.ndarray, nv: np.ndarray, query: np.ndarray, rank: np.ndarray,
                      tol: np.ndarray) -> BoundaryPieces:
     """Boundary pieces of T_q minus the union of the occluders of q, for every query q.
@@ -111,36 +155,8 @@ def visible_boundary(verts: np.ndarray, nv: np.ndarray, query: np.ndarray, rank:
     ok = py != e_poly[pe]
     pe, py = pe[ok], py[ok]
 
-    lo = np.zeros(len(pe))
-    hi = np.ones(len(pe))
-    if len(pe):
-        YA, YB = A[py], B[py]
-        d0, dirv, YL = _halfplane_d(YA, YB, eA[pe])
-        d1, _, _ = _halfplane_d(YA, YB, eB[pe])
-        tq = tol[e_q[pe]][:, None]
-        # an edge shorter than the tolerance has no reliable direction: a convex polygon is
-        # the same without its half-plane
-        Yvalid = valid[py] & (YL > tq)
-        coinc = (np.abs(d0) <= tq) & (np.abs(d1) <= tq)
-        same = ((eB[pe] - eA[pe])[:, None, :] * dirv).sum(-1) > 0
-        coinc_inside = ~same | (rank[py] > e_rank[pe])[:, None]
-        d0 = np.where(np.abs(d0) <= tq, 0.0, d0)
-        d1 = np.where(np.abs(d1) <= tq, 0.0, d1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ts = np.where(d0 != d1, d0 / np.where(d0 != d1, d0 - d1, 1.0), 0.0)
-        h_lo = np.where((d0 < 0) & (d1 >= 0), ts, 0.0)
-        h_hi = np.where((d0 >= 0) & (d1 < 0), ts, 1.0)
-        h_empty = (d0 < 0) & (d1 < 0)
-        h_lo = np.where(coinc, 0.0, h_lo)
-        h_hi = np.where(coinc, 1.0, h_hi)
-        h_empty = np.where(coinc, ~coinc_inside, h_empty)
-        h_lo = np.where(Yvalid, h_lo, 0.0)
-        h_hi = np.where(Yvalid, h_hi, 1.0)
-        h_empty &= Yvalid
-        lo = h_lo.max(axis=1)
-        hi = h_hi.min(axis=1)
-        nonempty = ~h_empty.any(axis=1) & (hi > lo)
-        pe, lo, hi = pe[nonempty], lo[nonempty], hi[nonempty]
+    lo, hi, nonempty = _pair_intervals(A, B, valid, nv, pe, py, eA, eB, e_q, e_rank, rank, tol)
+    pe, lo, hi = pe[nonempty], lo[nonempty], hi[nonempty]
 
     # --- uncovered parts of each edge: [0,1] minus the union of its intervals
     # sentinels [-1,0] and [1,2] per edge make every gap lie between two sorted intervals
@@ -193,16 +209,46 @@ def thin_polygons(poly, nv, tol):
     return (width <= tol) | (nv < 3)
 
 
-def union_boundary(T2, tnv, occ, tol):
+def union_boundary(T2, tnv, occ, tol, pair_budget=2_000_000):
     """visible_boundary over targets (rank -1) and their projected occluders (ranks 0..).
 
     T2 (Q,K,2) target polygons in their 2-D frames; occ: ProjectedOccluders with queries
-    0..Q-1. Returns the BoundaryPieces and, per polygon row, (is_target, source row)."""
+    0..Q-1; tol (Q,). Occluders thinner than the tolerance are left out. Queries go through
+    in groups of about ``pair_budget`` (edge, occluder, half-plane) triples, which bounds the
+    memory whatever the polygons' sizes. Returns the BoundaryPieces and, per piece, whether it
+    lies on the target and the row (target q, or occluder row of ``occ``) it lies on."""
+    from .shaft import ProjectedOccluders
     Q = len(T2)
+    if len(occ.query):
+        keep = ~thin_polygons(occ.poly, occ.nv, tol[occ.query])
+        if not keep.all():
+            occ = ProjectedOccluders(occ.poly[keep], occ.nv[keep], occ.query[keep], occ.src[keep],
+                                     occ.flipped[keep], occ.labels[keep])
     Vm = max(T2.shape[1], occ.poly.shape[1])
+    n_occ = np.bincount(occ.query, minlength=Q)
+    edges = tnv + np.bincount(occ.query, weights=occ.nv, minlength=Q).astype(np.int64)
+    cost = edges * np.maximum(n_occ, 1) * Vm
+    group = np.cumsum(cost) // max(pair_budget, 1)
+    o_start = np.concatenate([[0], np.cumsum(n_occ)])
+    parts = []
+    for g in np.unique(group):
+        qs = np.flatnonzero(group == g)
+        q0, q1 = qs[0], qs[-1] + 1
+        r0, r1 = o_start[q0], o_start[q1]
+        parts.append(_union_group(T2[q0:q1], tnv[q0:q1], occ.poly[r0:r1], occ.nv[r0:r1],
+                                  occ.query[r0:r1] - q0, tol[q0:q1], Vm, q0, r0))
+    if not parts:
+        return _union_group(T2[:0], tnv[:0], occ.poly[:0], occ.nv[:0], occ.query[:0], tol[:0], Vm, 0, 0)
+    bps, is_t, src = zip(*parts)
+    cat = lambda name: np.concatenate([getattr(b, name) for b in bps])
+    bp = BoundaryPieces(**{k: cat(k) for k in ("query", "poly", "slot", "a", "b", "t0", "t1", "reversed")})
+    return bp, np.concatenate(is_t), np.concatenate(src)
+
+
+def _union_group(T2, tnv, opoly, onv, oq, tol, Vm, q_offset, row_offset):
+    Q = len(T2)
     T2p = np.pad(T2, ((0, 0), (0, Vm - T2.shape[1]), (0, 0)))
-    O2 = np.pad(occ.poly, ((0, 0), (0, Vm - occ.poly.shape[1]), (0, 0)))
-    oq = occ.query
+    O2 = np.pad(opoly, ((0, 0), (0, Vm - opoly.shape[1]), (0, 0)))
     if len(oq):
         first = np.concatenate([[True], oq[1:] != oq[:-1]])
         start = np.flatnonzero(first)
@@ -210,13 +256,13 @@ def union_boundary(T2, tnv, occ, tol):
     else:
         rank_occ = np.zeros(0, np.int64)
     polys = np.concatenate([T2p, O2])
-    pnv = np.concatenate([tnv, occ.nv])
+    pnv = np.concatenate([tnv, onv])
     pq = np.concatenate([np.arange(Q), oq])
     prank = np.concatenate([np.full(Q, -1), rank_occ])
-    src = np.concatenate([np.arange(Q), np.arange(len(oq))])
+    src = np.concatenate([np.arange(Q) + q_offset, np.arange(len(oq)) + row_offset])
     is_t = np.concatenate([np.ones(Q, bool), np.zeros(len(oq), bool)])
     order = np.argsort(pq, kind="stable")
     bp = visible_boundary(polys[order], pnv[order], pq[order], prank[order], tol)
-    return bp, is_t[order], src[order]
-
-
+    pis, psrc = is_t[order][bp.poly], src[order][bp.poly]
+    bp.query = bp.query + q_offset
+    return bp, pis, psrc

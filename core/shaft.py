@@ -127,7 +127,9 @@ def project_occluders(points, targets, tnv, tnormal, origin, u, v, pool: Occlude
     qlo = np.minimum(np.nanmin(big, axis=1), points) - eps
     qhi = np.maximum(np.nanmax(big, axis=1), points) + eps
     out_poly, out_nv, out_q, out_src, out_flip, out_lab = [], [], [], [], [], []
-    for qi, pj in _candidate_pairs(qlo, qhi, pool, pair_budget, points, targets, tvalid, eps):
+    # memory per pair grows with the vertices a clipped piece can reach (V + K)
+    budget = max(2_000, min(pair_budget, 8_000_000 // (pool.verts.shape[1] + K)))
+    for qi, pj in _candidate_pairs(qlo, qhi, pool, budget, points, targets, tvalid, eps):
         if exclude_face is not None:
             k = pool.face[pj] != exclude_face[qi]
             qi, pj = qi[k], pj[k]
@@ -146,19 +148,32 @@ def project_occluders(points, targets, tnv, tnormal, origin, u, v, pool: Occlude
         P = points[qi]
         T = targets[qi]
         cen = np.nansum(np.where(tv[k][..., None], T, 0.0), axis=1) / tnv[qi][:, None]
-        for e in range(K):
-            A = T[:, e]
-            B = np.take_along_axis(T, ((e + 1) % np.maximum(tnv[qi], 1))[:, None, None].repeat(3, 2), axis=1)[:, 0]
-            c = np.cross(A - P, B - P)
-            sgn = np.sign((c * (cen - P)).sum(1))
-            c = c * sgn[:, None]
-            # an edge of (nearly) zero length, a clipping by-product, spans no plane with P:
-            # its rounding-noise normal would cut the shaft at random
-            scale = np.linalg.norm(A - P, axis=1) * np.linalg.norm(B - P, axis=1)
-            use = (e < tnv[qi]) & (np.linalg.norm(c, axis=1) > 1e-9 * scale)
-            n = np.where(use[:, None], c, 0.0)
-            d = np.where(use, -(c * P).sum(1), 1.0)
-            verts, nv, lab = clip_halfspace(verts, nv, n, d, lab, CLIP_SHAFT)
+        # the shaft's side planes, one per target edge, oriented inwards
+        nxt = (np.arange(K)[None, :] + 1) % np.maximum(tnv[qi], 1)[:, None]
+        A = T
+        B = np.take_along_axis(T, nxt[:, :, None], axis=1)
+        c = np.cross(A - P[:, None], B - P[:, None])                     # (n,K,3)
+        c *= np.sign((c * (cen - P)[:, None]).sum(-1))[..., None]
+        # an edge of (nearly) zero length, a clipping by-product, spans no plane with P:
+        # its rounding-noise normal would cut the shaft at random
+        scale = np.linalg.norm(A - P[:, None], axis=-1) * np.linalg.norm(B - P[:, None], axis=-1)
+        use = (np.arange(K)[None, :] < tnv[qi][:, None]) & (np.linalg.norm(c, axis=-1) > 1e-9 * scale)
+        d = -(c * P[:, None]).sum(-1)
+        # only planes that cut a piece need clipping; a piece wholly outside one is culled
+        s = np.einsum("nkd,nvd->nkv", c, verts) + d[..., None]
+        vvalid = np.arange(verts.shape[1])[None, None, :] < nv[:, None, None]
+        outside = use & np.all(np.where(vvalid, s < 0, True), axis=2)
+        cuts = use & np.any(vvalid & (s < 0), axis=2)
+        alive = ~outside.any(1)
+        order = np.argsort(~cuts, axis=1, kind="stable")
+        m = int(cuts[alive].sum(1).max()) if alive.any() else 0
+        for j in range(m):
+            e = order[:, j]
+            cut = np.take_along_axis(cuts, e[:, None], axis=1)[:, 0] & alive
+            n = np.where(cut[:, None], np.take_along_axis(c, e[:, None, None].repeat(3, 2), axis=1)[:, 0], 0.0)
+            dd = np.where(cut, np.take_along_axis(d, e[:, None], axis=1)[:, 0], 1.0)
+            verts, nv, lab = clip_halfspace(verts, nv, n, dd, lab, CLIP_SHAFT)
+        nv = np.where(alive, nv, 0)
         tn = tnormal[qi]
         verts, nv, lab = clip_halfspace(verts, nv, tn, -(tn * T[:, 0]).sum(1), lab, CLIP_TARGET_PLANE)
         alive = nv >= 3

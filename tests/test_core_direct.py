@@ -126,3 +126,23 @@ def test_environment_switch_forces_the_numpy_backend(monkeypatch):
     exact = core.direct_light(scene, P, N)
     mc, se, res = monte_carlo_direct(scene, P, N, samples=64, replicates=16, seed=3)
     assert np.all(np.abs(exact - mc) <= 6 * se + 5 * res)
+
+
+def test_merging_coplanar_occluders_changes_nothing_but_the_count():
+    """The bake merges coplanar convex components (a subdivided box side) into one polygon;
+    the light must be the same as with every face on its own, and an L-shaped (non-convex)
+    union must stay unmerged."""
+    from core.direct import light_factor
+    from core.occluders import merged_pool
+    from core.shaft import OccluderPool
+    scene = cornell_scene(8)
+    assert len(merged_pool(scene).nv) == 17            # 5 walls + 2 boxes × 6 sides
+    P, N, _ = surface_samples(scene, 1500, seed=21)
+    light = scene.lights[0]
+    merged = light_factor(scene, light, P, N)
+    single = light_factor(scene, light, P, N, pool=OccluderPool.from_scene(scene))
+    np.testing.assert_allclose(merged, single, rtol=1e-9, atol=1e-12)
+    # an L of three unit squares stays three pieces
+    V = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [0, 1, 0], [1, 1, 0], [2, 1, 0], [0, 2, 0], [1, 2, 0]], float)
+    L = core.Scene.from_polygons(V, [[0, 1, 4, 3], [1, 2, 5, 4], [3, 4, 7, 6]], [])
+    assert len(merged_pool(L).nv) == 3
