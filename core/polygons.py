@@ -20,19 +20,6 @@ def plane_frame(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return u, np.cross(n, u)
 
 
-def signed_area_2d(poly: np.ndarray) -> float:
-    """Signed area of a 2-D polygon (K,2); positive for counter-clockwise."""
-    x, y = poly[:, 0], poly[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
-
-
-def is_convex_2d(poly: np.ndarray, tol: float) -> bool:
-    """True when a counter-clockwise 2-D polygon has no reflex corner (beyond ``tol``)."""
-    d = np.roll(poly, -1, axis=0) - poly
-    cross = d[:, 0] * np.roll(d[:, 1], -1) - d[:, 1] * np.roll(d[:, 0], -1)
-    return bool(np.all(cross >= -tol))
-
-
 def ear_clip(poly: np.ndarray) -> list[tuple[int, int, int]]:
     """Triangulate a simple counter-clockwise 2-D polygon (K,2) by ear clipping.
 

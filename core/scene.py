@@ -12,13 +12,114 @@ import numpy as np
 
 from .errors import SceneError
 from .halfedge import HalfEdgeMesh
-from .lights import AreaLight
-from .polygons import ear_clip, is_convex_2d, newell, plane_frame
+from .polygons import ear_clip, plane_frame
 from .rays import RayOracle
 
 #: default ε relative to the scene size (bounding-box diagonal); Blender stores float32
 #: coordinates, so coplanarity in a Blender scene only holds to about 1e-7 of its size.
 DEFAULT_RELATIVE_EPSILON = 1e-6
+
+
+def _newell_rows(P, nv):
+    """Newell normals of padded polygons (n,V,3) with counts (n,): (n,3), length 2 × area."""
+    V = P.shape[1]
+    idx = np.arange(V)
+    nxt = (idx[None, :] + 1) % np.maximum(nv, 1)[:, None]
+    Q = np.take_along_axis(P, nxt[:, :, None], axis=1)
+    c = np.cross(P, Q)
+    return np.where((idx[None, :] < nv[:, None])[..., None], c, 0.0).sum(1)
+
+
+def _face_planes(V, faces_in, eps):
+    """Faces kept (consecutive repeated indices collapsed; fewer than 3 left, or zero area:
+    dropped), with unit normals, plane offsets and areas, vectorized by face size."""
+    F = len(faces_in)
+    sizes = np.array([len(f) for f in faces_in], np.int64)
+    cleaned = list(faces_in)
+    for f in np.flatnonzero(sizes > 1):      # rare: a face that repeats a vertex
+        idx = faces_in[f]
+        if np.any(idx == np.roll(idx, -1)):
+            idx = idx[np.concatenate([[True], idx[1:] != idx[:-1]])]
+            if len(idx) > 1 and idx[0] == idx[-1]:
+                idx = idx[:-1]
+            cleaned[f] = idx
+            sizes[f] = len(idx)
+    normal = np.zeros((F, 3))
+    area2 = np.zeros(F)
+    offset = np.zeros(F)
+    for k in np.unique(sizes[sizes >= 3]):
+        rows = np.flatnonzero(sizes == k)
+        I = np.stack([cleaned[f] for f in rows])
+        P = V[I]
+        nn = _newell_rows(P, np.full(len(rows), k))
+        a2 = np.linalg.norm(nn, axis=1)
+        normal[rows] = nn / np.where(a2 > 0, a2, 1.0)[:, None]
+        area2[rows] = a2
+        offset[rows] = (normal[rows] * P.mean(1)).sum(1)
+    good = (sizes >= 3) & (area2 > eps * eps)
+    src = np.flatnonzero(good)
+    return ([cleaned[f] for f in src], normal[src], offset[src], 0.5 * area2[src], src,
+            int(F - len(src)))
+
+
+def _convex_pieces(V, faces, normals, offsets, mesh, eps):
+    """Convex pieces of the faces: a planar convex face is its own piece (vectorized by face
+    size); a non-convex or non-planar one is ear-clipped into triangles (a loop over those
+    rare faces only). Returns padded piece vertices, counts, owning face, the half-edge of
+    each piece edge (-1 for a diagonal) and the number of non-planar faces."""
+    sizes = np.array([len(f) for f in faces], np.int64)
+    simple = np.zeros(len(faces), bool)
+    nonplanar = np.zeros(len(faces), bool)
+    for k in np.unique(sizes):
+        rows = np.flatnonzero(sizes == k)
+        P = V[np.stack([faces[f] for f in rows])]               # (n,k,3)
+        n = normals[rows]
+        dev = np.abs((P * n[:, None]).sum(-1) - offsets[rows][:, None]).max(1)
+        helper = np.where((np.abs(n[:, 0]) < 0.9)[:, None], [1.0, 0, 0], [0, 1.0, 0])
+        u = np.cross(helper, n)
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        w = np.cross(n, u)
+        P2 = np.stack([(P * u[:, None]).sum(-1), (P * w[:, None]).sum(-1)], -1)
+        d = np.roll(P2, -1, axis=1) - P2
+        cr = d[..., 0] * np.roll(d[..., 1], -1, axis=1) - d[..., 1] * np.roll(d[..., 0], -1, axis=1)
+        ext = (P2.max(1) - P2.min(1)).max(1)
+        convex = np.all(cr >= -(eps * ext)[:, None], axis=1)
+        simple[rows] = (dev <= eps) & convex
+        nonplanar[rows] = dev > eps
+    Vmax = int(sizes.max())
+    s_rows = np.flatnonzero(simple)
+    pv = np.zeros((len(s_rows), Vmax, 3))
+    pe = np.full((len(s_rows), Vmax), -1, np.int64)
+    for k in np.unique(sizes[s_rows]):
+        sel = np.flatnonzero(sizes[s_rows] == k)
+        fr = s_rows[sel]
+        pv[sel, :k] = V[np.stack([faces[f] for f in fr])]
+        pe[sel, :k] = mesh.face_start[fr][:, None] + np.arange(k)[None, :]
+    pnv = sizes[s_rows].copy()
+    pface = s_rows.copy()
+    extra_v, extra_e, extra_f = [], [], []
+    for f in np.flatnonzero(~simple):
+        idx = faces[f]
+        P3 = V[idx]
+        u, w = plane_frame(normals[f])
+        P2 = np.stack([P3 @ u, P3 @ w], axis=1)
+        he = np.arange(mesh.face_start[f], mesh.face_start[f + 1])
+        K = len(idx)
+        for (i, j, k) in ear_clip(P2):
+            extra_v.append(P3[[i, j, k]])
+            extra_e.append([he[i] if j == (i + 1) % K else -1, he[j] if k == (j + 1) % K else -1,
+                            he[k] if i == (k + 1) % K else -1])
+            extra_f.append(f)
+    if extra_v:
+        ev = np.zeros((len(extra_v), Vmax, 3))
+        ev[:, :3] = np.array(extra_v)
+        ee = np.full((len(extra_v), Vmax), -1, np.int64)
+        ee[:, :3] = np.array(extra_e)
+        pv = np.concatenate([pv, ev])
+        pe = np.concatenate([pe, ee])
+        pnv = np.concatenate([pnv, np.full(len(extra_v), 3)])
+        pface = np.concatenate([pface, extra_f])
+    return pv, pnv, pface.astype(np.int64), pe, int(nonplanar.sum())
 
 
 @dataclass
@@ -83,82 +184,29 @@ class Scene:
         size = float(np.linalg.norm(allp.max(0) - allp.min(0))) or 1.0
         eps = float(epsilon) if epsilon is not None else DEFAULT_RELATIVE_EPSILON * size
 
-        kept, normals, offsets, areas, dropped = [], [], [], [], 0
-        kept_src = []
-        for f, idx in enumerate(faces_in):
-            # collapse repeated consecutive indices (duplicate vertices inside a face)
-            if len(idx) > 1:
-                idx = idx[np.concatenate([[True], idx[1:] != idx[:-1]])]
-                if len(idx) > 1 and idx[0] == idx[-1]:
-                    idx = idx[:-1]
-            if len(idx) < 3:
-                dropped += 1
-                continue
-            nn = newell(V[idx])
-            a2 = float(np.linalg.norm(nn))
-            if a2 <= (eps * eps):
-                dropped += 1
-                continue
-            n = nn / a2
-            kept.append(idx)
-            kept_src.append(f)
-            normals.append(n)
-            offsets.append(float(n @ V[idx].mean(0)))
-            areas.append(0.5 * a2)
+        kept, normals, offsets, areas, kept_src, dropped = _face_planes(V, faces_in, eps)
         if dropped:
             report.append(f"{dropped} degenerate faces (zero area or fewer than 3 distinct vertices) skipped")
         if not kept:
             raise SceneError("The scene has no usable faces (no mesh, or every face is degenerate)")
-        kept_src = np.array(kept_src, np.int64)
         mesh = HalfEdgeMesh(kept, len(V))
         report.extend(mesh.report())
         uniq, counts = np.unique(np.round(V[used] / max(eps, 1e-300)), axis=0, return_counts=True)
         if (counts > 1).any():
             report.append(f"{int((counts > 1).sum())} positions hold more than one vertex (duplicates): handled")
-
-        pieces, pface, pedge = [], [], []
-        nonplanar = 0
-        for f, idx in enumerate(kept):
-            P3 = V[idx]
-            n = normals[f]
-            he = np.arange(mesh.face_start[f], mesh.face_start[f + 1])
-            dev = np.abs(P3 @ n - offsets[f]).max()
-            u, w = plane_frame(n)
-            P2 = np.stack([P3 @ u, P3 @ w], axis=1)
-            if dev <= eps and is_convex_2d(P2, eps * np.linalg.norm(P2.max(0) - P2.min(0))):
-                pieces.append(P3)
-                pface.append(f)
-                pedge.append(he)
-                continue
-            if dev > eps:
-                nonplanar += 1
-            for (i, j, k) in ear_clip(P2):
-                pieces.append(P3[[i, j, k]])
-                pface.append(f)
-                K = len(idx)
-                pedge.append(np.array([he[i] if j == (i + 1) % K else -1,
-                                       he[j] if k == (j + 1) % K else -1,
-                                       he[k] if i == (k + 1) % K else -1]))
+        pv, pnv, pface, pe, nonplanar = _convex_pieces(V, kept, normals, offsets, mesh, eps)
         if nonplanar:
             report.append(f"{nonplanar} non-planar faces split into triangles")
-        Vmax = max(len(p) for p in pieces)
-        pv = np.zeros((len(pieces), Vmax, 3))
-        pe = np.full((len(pieces), Vmax), -1, np.int64)
-        pnv = np.array([len(p) for p in pieces], np.int64)
-        for i, p in enumerate(pieces):
-            pv[i, : len(p)] = p
-            pe[i, : len(p)] = pedge[i]
-        pn = np.zeros((len(pieces), 3))
-        for i, p in enumerate(pieces):
-            nn = newell(p)
-            pn[i] = nn / np.linalg.norm(nn)
-        pc = np.array([p.mean(0) for p in pieces])
+        nn = _newell_rows(pv, pnv)
+        pn = nn / np.linalg.norm(nn, axis=1, keepdims=True)
+        valid = np.arange(pv.shape[1])[None, :] < pnv[:, None]
+        pc = np.where(valid[..., None], pv, 0.0).sum(1) / pnv[:, None]
         return cls(
             vertices=V, faces=kept, lights=list(lights),
-            face_normals=np.array(normals), face_offsets=np.array(offsets), face_area=np.array(areas),
+            face_normals=normals, face_offsets=offsets, face_area=areas,
             face_object=fo[kept_src] if len(fo) == F_in else np.zeros(len(kept), np.int64),
             object_names=names, mesh=mesh,
-            piece_verts=pv, piece_nv=pnv, piece_face=np.array(pface, np.int64),
+            piece_verts=pv, piece_nv=pnv, piece_face=pface,
             piece_normals=pn, piece_offsets=(pn * pc).sum(1), piece_edge=pe,
             size=size, epsilon=eps, report=report, input_face_index=kept_src)
 
