@@ -32,14 +32,26 @@ DEFAULT_OUT = ROOT / "sample_blends" / "out"
 ATTRIBUTE = "ExactDirect"
 
 
-def load_addon():
-    """Register the add-on from the source tree as package ``visibility_skeleton``."""
+def import_source_package():
+    """Import this source tree as the extension package ``visibility_skeleton`` (no install,
+    no registration); the same module object on every call."""
+    if "visibility_skeleton" in sys.modules:
+        return sys.modules["visibility_skeleton"]
     spec = importlib.util.spec_from_file_location(
         "visibility_skeleton", ROOT / "__init__.py", submodule_search_locations=[str(ROOT)])
     mod = importlib.util.module_from_spec(spec)
     sys.modules["visibility_skeleton"] = mod
     spec.loader.exec_module(mod)
-    mod.register()
+    return mod
+
+
+def load_addon():
+    """Register the add-on from the source tree as package ``visibility_skeleton``."""
+    import bpy
+    mod = import_source_package()
+    ours = mod.addon.op_bake.VISIBILITY_OT_bake_direct_light
+    if getattr(bpy.types, ours.__name__, None) is not ours:
+        mod.register()
     return mod
 
 

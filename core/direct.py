@@ -38,7 +38,6 @@ def light_factor(scene, light, points, normals, pool=None) -> np.ndarray:
     """
     points = np.asarray(points, np.float64)
     normals = np.asarray(normals, np.float64)
-    M = len(points)
     pool = pool if pool is not None else merged_pool(scene)
     Th, nv = horizon_clipped_light(light, points, normals)
     factor = polygon_factor(points, normals, Th, nv)

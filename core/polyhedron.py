@@ -440,7 +440,6 @@ def _resolve_clip_labels(occ, T2, tnv, tlabels, rel_tol=1e-7):
     r, k = np.nonzero(lab == CLIP_SHAFT)
     if len(r) == 0:
         return lab
-    V = occ.poly.shape[1]
     a = occ.poly[r, k]
     b = occ.poly[r, (k + 1) % np.maximum(occ.nv[r], 1)]
     t = occ.query[r]

@@ -8,7 +8,6 @@ Import into a test module with ``from addon_fixtures import *`` (pytest puts tes
 """
 from __future__ import annotations
 
-import importlib.util
 import math
 import pathlib
 import sys
@@ -28,14 +27,8 @@ __all__ = ["bpy", "np", "addon", "fresh", "pkg", "core", "add_grid", "add_area_l
 
 def load_package():
     """Import the repository as the extension package (without installing it)."""
-    if PACKAGE in sys.modules:
-        return sys.modules[PACKAGE]
-    spec = importlib.util.spec_from_file_location(
-        PACKAGE, ROOT / "__init__.py", submodule_search_locations=[str(ROOT)])
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[PACKAGE] = module
-    spec.loader.exec_module(module)
-    return module
+    from bake_sample import import_source_package   # tests/conftest.py puts the root on sys.path
+    return import_source_package()
 
 
 @pytest.fixture(scope="session")

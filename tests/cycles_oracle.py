@@ -265,16 +265,12 @@ def _point_triangle_distance(p, a, b, c):
 
 def load_source_tree():
     """Register the add-on from the repository as package ``visibility_skeleton`` (contract)."""
-    import bpy  # noqa: F401
-    if "visibility_skeleton" in sys.modules:
-        return sys.modules["visibility_skeleton"]
-    spec = importlib.util.spec_from_file_location(
-        "visibility_skeleton", ROOT / "__init__.py", submodule_search_locations=[str(ROOT)])
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["visibility_skeleton"] = mod
-    spec.loader.exec_module(mod)
-    mod.register()
-    return mod
+    sys.path.insert(0, str(ROOT))
+    try:
+        from bake_sample import load_addon
+    finally:
+        sys.path.remove(str(ROOT))
+    return load_addon()
 
 
 def install_zip(zip_path: Path):
