@@ -36,14 +36,18 @@ def _face_planes(V, faces_in, eps):
     F = len(faces_in)
     sizes = np.array([len(f) for f in faces_in], np.int64)
     cleaned = list(faces_in)
-    for f in np.flatnonzero(sizes > 1):      # rare: a face that repeats a vertex
+    repeats = []
+    for k in np.unique(sizes[sizes > 1]):
+        rows = np.flatnonzero(sizes == k)
+        I = np.stack([faces_in[f] for f in rows])
+        repeats.append(rows[np.any(I == np.roll(I, -1, axis=1), axis=1)])
+    for f in np.concatenate(repeats) if repeats else []:   # rare: a face that repeats a vertex
         idx = faces_in[f]
-        if np.any(idx == np.roll(idx, -1)):
-            idx = idx[np.concatenate([[True], idx[1:] != idx[:-1]])]
-            if len(idx) > 1 and idx[0] == idx[-1]:
-                idx = idx[:-1]
-            cleaned[f] = idx
-            sizes[f] = len(idx)
+        idx = idx[np.concatenate([[True], idx[1:] != idx[:-1]])]
+        if len(idx) > 1 and idx[0] == idx[-1]:
+            idx = idx[:-1]
+        cleaned[f] = idx
+        sizes[f] = len(idx)
     normal = np.zeros((F, 3))
     area2 = np.zeros(F)
     offset = np.zeros(F)

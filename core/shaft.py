@@ -167,12 +167,20 @@ def project_occluders(points, targets, tnv, tnormal, origin, u, v, pool: Occlude
         alive = ~outside.any(1)
         order = np.argsort(~cuts, axis=1, kind="stable")
         m = int(cuts[alive].sum(1).max()) if alive.any() else 0
+        # room for one more vertex per cut; each step clips only the rows its plane cuts
+        verts = np.pad(verts, ((0, 0), (0, m), (0, 0)))
+        lab = np.pad(lab, ((0, 0), (0, m)), constant_values=-1)
+        width = verts.shape[1] - m
         for j in range(m):
             e = order[:, j]
-            cut = np.take_along_axis(cuts, e[:, None], axis=1)[:, 0] & alive
-            n = np.where(cut[:, None], np.take_along_axis(c, e[:, None, None].repeat(3, 2), axis=1)[:, 0], 0.0)
-            dd = np.where(cut, np.take_along_axis(d, e[:, None], axis=1)[:, 0], 1.0)
-            verts, nv, lab = clip_halfspace(verts, nv, n, dd, lab, CLIP_SHAFT)
+            rows = np.flatnonzero(np.take_along_axis(cuts, e[:, None], axis=1)[:, 0] & alive)
+            er = e[rows]
+            n = c[rows, er]
+            v2, nv2, l2 = clip_halfspace(verts[rows, :width], nv[rows], n, d[rows, er],
+                                         lab[rows, :width], CLIP_SHAFT)
+            width += 1
+            verts[rows, :width], nv[rows], lab[rows, :width] = v2, nv2, l2
+        verts, lab = verts[:, :width], lab[:, :width]
         nv = np.where(alive, nv, 0)
         tn = tnormal[qi]
         verts, nv, lab = clip_halfspace(verts, nv, tn, -(tn * T[:, 0]).sum(1), lab, CLIP_TARGET_PLANE)
