@@ -20,6 +20,15 @@ def plane_frame(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return u, np.cross(n, u)
 
 
+def plane_frames(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``plane_frame`` for many unit normals (n,3) at once: (u (n,3), v (n,3))."""
+    n = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+    helper = np.where((np.abs(n[:, 0]) < 0.9)[:, None], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+    u = np.cross(helper, n)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    return u, np.cross(n, u)
+
+
 def ear_clip(poly: np.ndarray) -> list[tuple[int, int, int]]:
     """Triangulate a simple counter-clockwise 2-D polygon (K,2) by ear clipping.
 

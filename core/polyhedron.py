@@ -22,7 +22,7 @@ import numpy as np
 
 from .clip import clip_halfspace
 from .lambert import edge_terms
-from .polygons import plane_frame
+from .polygons import plane_frame, plane_frames
 from .region import coincidence_tolerance, thin_polygons, union_boundary
 from .shaft import OccluderPool, ProjectedOccluders, project_occluders, reverse_rows
 
@@ -472,10 +472,7 @@ def _back_occluders(P, C3, Cnv, a_src, rpool, T, b_of, eps):
     den = ((C3 - P) * nA[:, None]).sum(-1)
     tt = (oA - nA @ P)[:, None] / np.where(np.abs(den) > 0, den, 1.0)
     CA = P + (C3 - P) * tt[..., None]
-    u = np.zeros_like(nA)
-    w = np.zeros_like(nA)
-    for i in range(len(nA)):
-        u[i], w[i] = plane_frame(nA[i])
+    u, w = plane_frames(nA)
     OA = CA[:, 0]
     occ = project_occluders(np.broadcast_to(P, (len(nA), 3)), CA, Cnv, nA, OA, u, w, rpool,
                             exclude_face=rpool.face[a_src], eps=eps)

@@ -12,7 +12,7 @@ import numpy as np
 
 from .errors import SceneError
 from .halfedge import HalfEdgeMesh
-from .polygons import ear_clip, plane_frame
+from .polygons import ear_clip, plane_frame, plane_frames
 from .rays import RayOracle
 
 #: default ε relative to the scene size (bounding-box diagonal); Blender stores float32
@@ -79,10 +79,7 @@ def _convex_pieces(V, faces, normals, offsets, mesh, eps):
         P = V[np.stack([faces[f] for f in rows])]               # (n,k,3)
         n = normals[rows]
         dev = np.abs((P * n[:, None]).sum(-1) - offsets[rows][:, None]).max(1)
-        helper = np.where((np.abs(n[:, 0]) < 0.9)[:, None], [1.0, 0, 0], [0, 1.0, 0])
-        u = np.cross(helper, n)
-        u /= np.linalg.norm(u, axis=1, keepdims=True)
-        w = np.cross(n, u)
+        u, w = plane_frames(n)
         P2 = np.stack([(P * u[:, None]).sum(-1), (P * w[:, None]).sum(-1)], -1)
         d = np.roll(P2, -1, axis=1) - P2
         cr = d[..., 0] * np.roll(d[..., 1], -1, axis=1) - d[..., 1] * np.roll(d[..., 0], -1, axis=1)
