@@ -59,13 +59,3 @@ def polygon_area_2d(verts: np.ndarray, nv: np.ndarray) -> np.ndarray:
     cr = verts[..., 0] * b[..., 1] - verts[..., 1] * b[..., 0]
     cr = np.where(idx[None, :] < nv[:, None], cr, 0.0)
     return 0.5 * cr.sum(axis=1)
-
-
-def pad_polygons(polys: list[np.ndarray], D: int) -> tuple[np.ndarray, np.ndarray]:
-    """Pack a list of (K_i,D) polygons into (N,Vmax,D) and counts (N,)."""
-    nv = np.array([len(p) for p in polys], dtype=np.int64)
-    V = int(nv.max()) if len(polys) else 3
-    out = np.zeros((len(polys), V, D))
-    for i, p in enumerate(polys):
-        out[i, : len(p)] = p
-    return out, nv

@@ -20,11 +20,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .clip import clip_halfspace
+from .clip import clip_halfspace, polygon_area_2d
 from .lambert import edge_terms
 from .polygons import plane_frame, plane_frames
 from .region import coincidence_tolerance, thin_polygons, union_boundary
-from .shaft import OccluderPool, ProjectedOccluders, project_occluders, reverse_rows
+from .shaft import CLIP_SHAFT, OccluderPool, ProjectedOccluders, project_occluders, reverse_rows
 
 #: special values of VEHalfCell.e (scene half-edges are >= 0; light edges follow them)
 DIAGONAL = -1          # seam between convex pieces of one face (never a boundary)
@@ -75,25 +75,24 @@ def _point_in_loops(pt2, loops2):
 
 
 def own_faces(scene, point, tol=None):
-    """Faces whose closed polygon contains ``point`` (within ε): (k,) face indices."""
+    """Faces whose closed polygon contains ``point`` (within ε): (k,) face indices, by the
+    convex pieces (a point is in a convex piece when it is in its plane and on the inner side
+    of every edge, within ε)."""
     eps = scene.epsilon if tol is None else tol
-    d = scene.face_normals @ point - scene.face_offsets
-    cand = np.flatnonzero(np.abs(d) <= eps)
-    out = []
-    for f in cand:
-        u, v = plane_frame(scene.face_normals[f])
-        P3 = scene.vertices[scene.faces[f]]
-        poly = np.stack([P3 @ u, P3 @ v], 1)
-        p = np.array([point @ u, point @ v])
-        if _point_in_loops(p, [poly]):
-            out.append(int(f))
-            continue
-        a, b = poly, np.roll(poly, -1, 0)
-        ab = b - a
-        t = np.clip(((p - a) * ab).sum(1) / np.maximum((ab * ab).sum(1), 1e-300), 0, 1)
-        if np.min(np.linalg.norm(a + t[:, None] * ab - p, axis=1)) <= eps:
-            out.append(int(f))
-    return np.array(out, np.int64)
+    n, V, nv = scene.piece_normals, scene.piece_verts, scene.piece_nv
+    cand = np.flatnonzero(np.abs(n @ point - scene.piece_offsets) <= eps)
+    if len(cand) == 0:
+        return np.zeros(0, np.int64)
+    A = V[cand]
+    nxt = (np.arange(V.shape[1])[None, :] + 1) % nv[cand][:, None]
+    B = np.take_along_axis(A, nxt[:, :, None], axis=1)
+    e = B - A
+    inward = np.cross(n[cand][:, None, :], e)                 # points into a CCW piece
+    L = np.linalg.norm(e, axis=-1)
+    dist = ((point - A) * inward).sum(-1) / np.where(L > 0, L, 1.0)
+    valid = np.arange(V.shape[1])[None, :] < nv[cand][:, None]
+    inside = np.all(np.where(valid & (L > 0), dist >= -eps, True), axis=1)
+    return np.unique(scene.piece_face[cand[inside]])
 
 
 def targets_and_pool(scene, include_lights=True):
@@ -215,8 +214,7 @@ class VisibilityPolyhedron:
         anti.labels = _resolve_clip_labels(anti, T.T2(), T.nv, T.labels)
         # a pair region thinner than ε is an edge-on touch between two faces' cones, no cell
         keep = ~thin_polygons(anti.poly, anti.nv, coincidence_tolerance(_extent(T.T2(), T.nv), eps)[anti.query])
-        anti = ProjectedOccluders(anti.poly[keep], anti.nv[keep], anti.query[keep], anti.src[keep],
-                                  anti.flipped[keep], anti.labels[keep])
+        anti = anti.take(keep)
         # queries: one per (B piece, A piece) pair, plus one per B for "nothing behind"
         n_pair = len(anti.query)
         C2 = anti.poly
@@ -395,11 +393,9 @@ class _Targets:
 
 def _merge_occluders(parts):
     """Concatenate several ProjectedOccluders (same queries) into one, sorted by query."""
-    from .shaft import ProjectedOccluders
     parts = [p for p in parts if len(p.query)]
     if not parts:
-        return ProjectedOccluders(np.zeros((0, 3, 2)), np.zeros(0, np.int64), np.zeros(0, np.int64),
-                                  np.zeros(0, np.int64), np.zeros(0, bool), np.zeros((0, 3), np.int64))
+        return ProjectedOccluders.empty()
     V = max(p.poly.shape[1] for p in parts)
     poly = np.concatenate([np.pad(p.poly, ((0, 0), (0, V - p.poly.shape[1]), (0, 0))) for p in parts])
     lab = np.concatenate([np.pad(p.labels, ((0, 0), (0, V - p.labels.shape[1])), constant_values=-1) for p in parts])
@@ -435,7 +431,6 @@ def _extent(poly, nv):
 
 def _resolve_clip_labels(occ, T2, tnv, tlabels, rel_tol=1e-7):
     """Edges that a shaft clip put on the target's boundary get the target edge's label."""
-    from .shaft import CLIP_SHAFT
     lab = occ.labels.copy()
     r, k = np.nonzero(lab == CLIP_SHAFT)
     if len(r) == 0:
@@ -463,7 +458,6 @@ def _back_occluders(P, C3, Cnv, a_src, rpool, T, b_of, eps):
     C3: the pair's region on B's plane; a_src: the reflected A piece (row of rpool) of the pair.
     The region is carried onto the reflected A plane, occluders are found there with the
     reflected pool, then carried back onto B's plane through P."""
-    from .shaft import ProjectedOccluders
     nA, oA = rpool.normals[a_src].copy(), rpool.offsets[a_src].copy()
     s = nA @ P - oA
     nA[s < 0] *= -1
@@ -486,7 +480,6 @@ def _back_occluders(P, C3, Cnv, a_src, rpool, T, b_of, eps):
     XB = P + (X - P) * tb[..., None]
     d = XB - OB[:, None]
     poly = np.stack([(d * T.U[b_of[q]][:, None]).sum(-1), (d * T.W[b_of[q]][:, None]).sum(-1)], -1)
-    from .clip import polygon_area_2d
     area = polygon_area_2d(poly, occ.nv)
     lab = occ.labels.copy()
     flip = area < 0

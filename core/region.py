@@ -23,6 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .clip import polygon_area_2d
+
 
 @dataclass
 class BoundaryPieces:
@@ -199,7 +201,6 @@ def thin_polygons(poly, nv, tol):
     """True for padded 2-D polygons narrower than ``tol`` (N,): twice the area over the
     perimeter is their mean width. Such a polygon is a line seen edge-on: it hides nothing
     measurable, and its near-parallel sides would only confuse the coincidence rules."""
-    from .clip import polygon_area_2d
     V = poly.shape[1]
     idx = np.arange(V)
     nxt = (idx[None, :] + 1) % np.maximum(nv, 1)[:, None]
@@ -217,13 +218,11 @@ def union_boundary(T2, tnv, occ, tol, pair_budget=2_000_000):
     in groups of about ``pair_budget`` (edge, occluder, half-plane) triples, which bounds the
     memory whatever the polygons' sizes. Returns the BoundaryPieces and, per piece, whether it
     lies on the target and the row (target q, or occluder row of ``occ``) it lies on."""
-    from .shaft import ProjectedOccluders
     Q = len(T2)
     if len(occ.query):
         keep = ~thin_polygons(occ.poly, occ.nv, tol[occ.query])
         if not keep.all():
-            occ = ProjectedOccluders(occ.poly[keep], occ.nv[keep], occ.query[keep], occ.src[keep],
-                                     occ.flipped[keep], occ.labels[keep])
+            occ = occ.take(keep)
     Vm = max(T2.shape[1], occ.poly.shape[1])
     n_occ = np.bincount(occ.query, minlength=Q)
     edges = tnv + np.bincount(occ.query, weights=occ.nv, minlength=Q).astype(np.int64)

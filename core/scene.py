@@ -145,6 +145,7 @@ class Scene:
     report: list = field(default_factory=list)
     input_face_index: np.ndarray | None = None   # (F,) index of each kept face in the caller's list
     _rays: RayOracle | None = None
+    _rays_with_lights: RayOracle | None = None
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -238,12 +239,11 @@ class Scene:
     def rays(self) -> RayOracle:
         """Ray oracle over the scene's faces (embree, or numpy when embree cannot load)."""
         if self._rays is None:
-            tris, owner = self.triangles()
-            self._rays = RayOracle(tris)
-            self._rays.tri_face = owner
+            self._rays = self.ray_oracle()
         return self._rays
 
     def ray_oracle(self, backend: str | None = None, include_lights: bool = False) -> RayOracle:
+        """A new ray oracle; ``tri_face`` maps its triangles to faces (lights: n_faces + l)."""
         tris, owner = self.triangles(include_lights)
         r = RayOracle(tris, backend=backend)
         r.tri_face = owner
@@ -252,6 +252,11 @@ class Scene:
     def first_face(self, origins, directions, include_lights: bool = False) -> np.ndarray:
         """Face first hit along each ray (-1 for none), by the ray oracle; lights are faces
         n_faces + l when ``include_lights``."""
-        oracle = self.ray_oracle(include_lights=True) if include_lights else self.rays
+        if include_lights:
+            if self._rays_with_lights is None:
+                self._rays_with_lights = self.ray_oracle(include_lights=True)
+            oracle = self._rays_with_lights
+        else:
+            oracle = self.rays
         tri, _ = oracle.first_hit(origins, directions)
         return np.where(tri >= 0, oracle.tri_face[np.maximum(tri, 0)], -1)

@@ -35,13 +35,9 @@ class OccluderPool:
 
     @classmethod
     def from_scene(cls, scene) -> "OccluderPool":
-        """The scene's convex pieces (cached on the scene: chunked bakes reuse it)."""
-        pool = getattr(scene, "_occluder_pool", None)
-        if pool is None:
-            pool = cls(scene.piece_verts, scene.piece_nv, scene.piece_normals, scene.piece_offsets,
-                       scene.piece_face, scene.piece_edge)
-            scene._occluder_pool = pool
-        return pool
+        """The scene's convex pieces, one occluder each (V_P and reference paths)."""
+        return cls(scene.piece_verts, scene.piece_nv, scene.piece_normals, scene.piece_offsets,
+                   scene.piece_face, scene.piece_edge)
 
 
 @dataclass
@@ -52,6 +48,17 @@ class ProjectedOccluders:
     src: np.ndarray     # (N,) pool index
     flipped: np.ndarray  # (N,) True where the vertex order was reversed to make it CCW
     labels: np.ndarray  # (N,V) per edge: pool edge label, CLIP_SHAFT or CLIP_TARGET_PLANE
+
+
+    @classmethod
+    def empty(cls) -> "ProjectedOccluders":
+        return cls(np.zeros((0, 3, 2)), np.zeros(0, np.int64), np.zeros(0, np.int64),
+                   np.zeros(0, np.int64), np.zeros(0, bool), np.zeros((0, 3), np.int64))
+
+    def take(self, rows) -> "ProjectedOccluders":
+        """The given rows (an index array or a boolean mask), in that order."""
+        return ProjectedOccluders(self.poly[rows], self.nv[rows], self.query[rows], self.src[rows],
+                                  self.flipped[rows], self.labels[rows])
 
 
 #: edge labels of clipped occluders: along the shaft's side (lies on the target's boundary)
@@ -203,8 +210,7 @@ def project_occluders(points, targets, tnv, tnormal, origin, u, v, pool: Occlude
         out_poly.append(p2[keep]); out_nv.append(nv[keep]); out_q.append(qi[keep])
         out_src.append(pj[keep]); out_flip.append(flip[keep]); out_lab.append(lab[keep])
     if not out_poly:
-        return ProjectedOccluders(np.zeros((0, 3, 2)), np.zeros(0, np.int64), np.zeros(0, np.int64),
-                                  np.zeros(0, np.int64), np.zeros(0, bool), np.zeros((0, 3), np.int64))
+        return ProjectedOccluders.empty()
     Vm = max(p.shape[1] for p in out_poly)
     poly = np.concatenate([np.pad(p, ((0, 0), (0, Vm - p.shape[1]), (0, 0))) for p in out_poly])
     labs = np.concatenate([np.pad(l, ((0, 0), (0, Vm - l.shape[1])), constant_values=-1) for l in out_lab])

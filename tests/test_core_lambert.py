@@ -92,7 +92,8 @@ def test_light_partly_below_the_horizon_matches_quadrature(normal):
     n = np.array(normal, float) / np.linalg.norm(normal)
     P = np.array([0.1, 0.0, 0.2])
     E = core.direct_light(s, [P], [n])[0]
-    assert E == pytest.approx(quadrature(L, P, n), rel=2e-5)   # midpoint rule error ~1e-6
+    # the midpoint rule's own error here is at most 3e-7 (and 4x smaller at 3000², as k^-2)
+    assert E == pytest.approx(quadrature(L, P, n), rel=1e-6)
 
 
 def test_several_lights_add_up():

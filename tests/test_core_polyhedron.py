@@ -25,8 +25,10 @@ def arc_distance(d, a, b):
 def query_points():
     cases = []
     s = cornell_scene()
-    for p in ([0.1, 0.1, 0.0], [0.275, 0.275, 0.0], [0.0, 0.3, 0.2], [0.2, 0.3, 0.3], [0.45, 0.1, 0.0]):
-        cases.append(("cornell", s, np.array(p), None))
+    for name, p in (("cornell-floor", [0.1, 0.1, 0.0]), ("cornell-floor", [0.275, 0.275, 0.0]),
+                    ("cornell-wall", [0.0, 0.3, 0.2]), ("cornell-free", [0.2, 0.3, 0.3]),
+                    ("cornell-floor", [0.45, 0.1, 0.0])):
+        cases.append((name, s, np.array(p), None))
     for seed in range(3):
         s = random_tilted(seed)
         P, N, _ = surface_samples(s, 2, seed)
@@ -109,7 +111,7 @@ def test_surface_point_takes_its_face_as_up_blocker():
     assert below[0] == vp.upface
 
 
-FREE = [i for i, c in enumerate(CASES) if c[3] is None and "free" in c[0] or c[0] == "cornell" and i == 3]
+FREE = [i for i, c in enumerate(CASES) if c[0].endswith("free")]
 
 
 @pytest.mark.parametrize("case", FREE, ids=[CASES[i][0] for i in FREE])
