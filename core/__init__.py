@@ -8,7 +8,9 @@ from .lights import AreaLight, light_from_blender
 from .scene import Scene
 from .direct import direct_light
 from .polyhedron import VCell, VEHalfCell, VisibilityPolyhedron, visibility_polyhedron
+from .skeleton import VisibilitySkeleton, ZeroCell, build_skeleton
 
 __all__ = ["AreaLight", "Cancelled", "Scene", "SceneError", "UnsupportedLight", "VCell",
            "VEHalfCell", "VisibilityError", "VisibilityPolyhedron", "direct_light",
-           "light_from_blender", "visibility_polyhedron"]
+           "light_from_blender", "visibility_polyhedron", "VisibilitySkeleton", "ZeroCell",
+           "build_skeleton"]

@@ -86,3 +86,55 @@ def meet_parameter(line, p, q):
     den = a - b * b
     ok = np.abs(den) > 1e-300
     return np.where(ok, (b * ee - dd) / np.where(ok, den, 1.0), 0.0)
+
+
+def lines_through_four_batch(lines, rel_tol=1e-10):
+    """Vectorized :func:`lines_through_four` over quadruples (N,4,6).
+
+    Returns (X (N,2,6) unit-direction Plücker lines, ok (N,2) bool, degenerate (N,) bool): slot
+    k of row i holds a transversal when ok[i, k]; degenerate rows (null space of dimension > 2)
+    have no transversal listed and are reported, as the single-quadruple version returns None."""
+    L = np.asarray(lines, float).reshape(-1, 4, 6)
+    N = len(L)
+    X = np.zeros((N, 2, 6))
+    ok = np.zeros((N, 2), bool)
+    if N == 0:
+        return X, ok, np.zeros(0, bool)
+    A = np.concatenate([L[..., 3:], L[..., :3]], axis=2)
+    A = A / np.abs(A).reshape(N, -1).max(1)[:, None, None]
+    # the null space of a 4x6 system: pad to 6x6 so that batched SVD returns all of Vt
+    A6 = np.concatenate([A, np.zeros((N, 2, 6))], axis=1)
+    _, s, Vt = np.linalg.svd(A6)
+    rank = (s[:, :4] > rel_tol * s[:, :1]).sum(1)
+    degenerate = rank < 4
+    F, G = Vt[:, 4], Vt[:, 5]
+    q = lambda P, Q: (P[:, :3] * Q[:, 3:]).sum(1)
+    c2, c1, c0 = q(F, F), q(F, G) + q(G, F), q(G, G)
+    lin = np.abs(c2) <= rel_tol * np.maximum(np.maximum(np.abs(c1), np.abs(c0)), 1e-300)
+    disc = c1 * c1 - 4 * c2 * c0
+    real = disc >= -rel_tol * (c1 * c1 + np.abs(4 * c2 * c0))
+    disc = np.maximum(disc, 0.0)
+    r = -0.5 * (c1 + np.copysign(np.sqrt(disc), c1))
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        t1 = r / c2
+        t2 = np.where(r != 0, c0 / r, np.nan)
+        tl = -c0 / c1
+    # quadratic case: two roots (one when the discriminant vanishes)
+    quad = ~lin & real
+    with np.errstate(invalid="ignore", over="ignore"):
+        X[:, 0] = t1[:, None] * F + G
+        X[:, 1] = t2[:, None] * F + G
+    X[~np.isfinite(X)] = 0.0
+    ok[:, 0] = quad & np.isfinite(t1)
+    ok[:, 1] = quad & np.isfinite(t2) & (disc > 0)
+    # linear case: G itself, and the root of the linear equation
+    X[lin, 0] = G[lin]
+    ok[lin, 0] = True
+    lin2 = lin & (np.abs(c1) > rel_tol * np.maximum(np.abs(c0), 1e-300))
+    X[lin2, 1] = (tl[lin2, None] * F[lin2] + G[lin2])
+    ok[lin2, 1] = True
+    n = np.linalg.norm(X[..., :3], axis=2)
+    ok &= n > rel_tol * np.linalg.norm(X, axis=2)
+    ok &= ~degenerate[:, None]
+    X = X / np.where(ok, n, 1.0)[..., None]
+    return X, ok, degenerate

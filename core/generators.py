@@ -1,0 +1,492 @@
+"""Generators of the visibility skeleton: the scene's feature edges and feature vertices, and
+when a line is tangent to them (paper §4; Durand et al. 1997; ε-robust after Duguet and
+Drettakis 2002).
+
+A 0-cell is a line through four generators (E4: four edges; VEE: a vertex and two edges; VV:
+two vertices) that *grazes* each of them: near each tangency point the line does not enter the
+solid and does not cross the surface. Blender scenes are neither closed nor in general
+position, so the generators are not the raw mesh edges:
+
+- vertices closer than ε are one *point*; edges with the same two points are one edge (the
+  Cornell box's floor and walls are separate sheets whose borders coincide);
+- collinear edges that meet at a point where nothing else happens (a subdivided wall's border)
+  are one *feature edge*; the in-between vertices are not generators;
+- faces that merely touch a feature (a box standing on the floor) are part of its star.
+
+Around a feature edge the faces are half-planes ("rays" in the plane across the edge), each with
+its normal. A line through the edge grazes it when every ray lies strictly on one side of the
+line and the empty side is not solid (the back of the two faces that bound it). This one rule
+makes convex silhouette edges generators, boundary edges of open meshes generators from both
+sides, and flat and concave edges never generators (a room's corners seen from inside end
+segments instead). Around a point the faces are angular sectors; a line through it grazes it
+when the sectors, projected along the line, leave a gap, the line lies in no sector's plane and,
+for a closed star, neither direction enters the solid (nearest-feature pseudonormal test).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+TWO_PI = 2.0 * np.pi
+
+
+def _unit(v):
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.where(n > 0, n, 1.0)
+
+
+def _perp(u):
+    """A unit vector perpendicular to each u (…,3)."""
+    a = np.where(np.abs(u[..., :1]) < 0.9, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))
+    return _unit(np.cross(u, a))
+
+
+def points_in_pieces(scene, x, pieces, tol):
+    """(M,) bool: x (M,3) inside convex piece ``pieces`` (M,), within ``tol`` of its sides,
+    and in its plane within ``tol``. ``real_margin`` sides (mesh edges) vs diagonals are not
+    distinguished here (see :func:`inside_face_strictly`)."""
+    pv = scene.piece_verts[pieces]
+    nv = scene.piece_nv[pieces]
+    n = scene.piece_normals[pieces]
+    ok = np.abs((n * x).sum(1) - scene.piece_offsets[pieces]) <= tol
+    V = pv.shape[1]
+    for k in range(V):
+        a = pv[:, k]
+        b = pv[np.arange(len(pv)), (k + 1) % np.maximum(nv, 1)]
+        active = k < nv
+        side = (np.cross(b - a, x - a) * n).sum(1) / np.maximum(np.linalg.norm(b - a, axis=1), 1e-300)
+        ok &= ~active | (side >= -tol)
+    return ok
+
+
+def inside_face_strictly(scene, x, pieces, tol):
+    """(M,) bool: x inside convex piece, farther than ``tol`` from every *mesh* edge of the piece
+    (diagonals between pieces of one face do not count as edges), within ``tol`` of its plane."""
+    pv = scene.piece_verts[pieces]
+    nv = scene.piece_nv[pieces]
+    pe = scene.piece_edge[pieces]
+    n = scene.piece_normals[pieces]
+    ok = np.abs((n * x).sum(1) - scene.piece_offsets[pieces]) <= tol
+    for k in range(pv.shape[1]):
+        a = pv[:, k]
+        b = pv[np.arange(len(pv)), (k + 1) % np.maximum(nv, 1)]
+        active = k < nv
+        side = (np.cross(b - a, x - a) * n).sum(1) / np.maximum(np.linalg.norm(b - a, axis=1), 1e-300)
+        need = np.where(pe[:, k] >= 0, tol, -tol)
+        ok &= ~active | (side > need)
+    return ok
+
+
+def _in_plane_pairs(scene, x, tol, chunk=2_000_000):
+    """Pairs (i, piece) with point x[i] in the closed convex piece (within tol)."""
+    P = len(scene.piece_face)
+    step = max(1, chunk // max(P, 1))
+    I, J = [], []
+    for s in range(0, len(x), step):
+        d = x[s:s + step] @ scene.piece_normals.T - scene.piece_offsets[None]
+        i, j = np.nonzero(np.abs(d) <= tol)
+        I.append(i + s)
+        J.append(j)
+    I = np.concatenate(I) if I else np.zeros(0, np.int64)
+    J = np.concatenate(J) if J else np.zeros(0, np.int64)
+    keep = points_in_pieces(scene, x[I], J, tol) if len(I) else np.zeros(0, bool)
+    return I[keep], J[keep]
+
+
+@dataclass
+class Generators:
+    """Feature edges and points of a scene, with what tangency needs.
+
+    Edges (E): ``edge_p`` (E,2) point ids, ``edge_a``/``edge_b`` (E,3) ends, ``edge_u`` unit
+    direction, ``edge_len``; ``edge_halfedges`` list of mesh half-edge arrays; ``edge_faces``
+    list of face arrays (incident and touching); ``edge_x``/``edge_y`` the cross-section frame,
+    ``edge_gap0``/``edge_gap`` the largest empty angular sector, ``edge_generator`` whether a
+    line can graze the edge at all. Points (Q): ``point_pos`` (Q,3), ``point_vertices`` list of
+    mesh vertex ids, sectors ``sec_a``/``sec_b``/``sec_n`` (Q,K,3) with ``sec_valid`` (Q,K),
+    ``point_closed``, ``point_generator``; ``vertex_point`` (N,) point of each mesh vertex (-1
+    for a vertex that lies inside a feature edge or is unused)."""
+
+    edge_p: np.ndarray
+    edge_a: np.ndarray
+    edge_b: np.ndarray
+    edge_u: np.ndarray
+    edge_len: np.ndarray
+    edge_halfedges: list
+    edge_faces: list
+    edge_x: np.ndarray
+    edge_y: np.ndarray
+    edge_gap0: np.ndarray
+    edge_gap: np.ndarray
+    edge_generator: np.ndarray
+    point_pos: np.ndarray
+    point_vertices: list
+    point_faces: list
+    sec_a: np.ndarray
+    sec_b: np.ndarray
+    sec_n: np.ndarray
+    sec_valid: np.ndarray
+    ray_dir: np.ndarray          # (Q,R,3) unique star rays of each point
+    ray_pn: np.ndarray           # (Q,R,3) their pseudonormals
+    ray_valid: np.ndarray
+    point_pn: np.ndarray         # (Q,3) angle-weighted vertex pseudonormal
+    point_closed: np.ndarray
+    point_generator: np.ndarray
+    vertex_point: np.ndarray
+    edge_convex: np.ndarray      # (E,) convex closed component of the edge, -1 for none
+    point_convex: np.ndarray     # (Q,)
+    tau: float
+
+    @property
+    def n_edges(self) -> int:
+        return len(self.edge_a)
+
+    @property
+    def n_points(self) -> int:
+        return len(self.point_pos)
+
+    # ------------------------------------------------------------------ tangency
+    def edge_tangent(self, e, d):
+        """(M,) bool: the lines of direction d (M,3) through feature edges e (M,) graze them."""
+        d = _unit(d)
+        th = np.arctan2((d * self.edge_y[e]).sum(1), (d * self.edge_x[e]).sum(1))
+        phi = np.mod(th - self.edge_gap0[e], np.pi)
+        along = np.abs((d * self.edge_u[e]).sum(1)) < 1.0 - self.tau
+        return (self.edge_generator[e] & along & (phi > self.tau)
+                & (phi < self.edge_gap[e] - np.pi - self.tau))
+
+    def point_tangent(self, q, d):
+        """(M,) bool: the lines of direction d (M,3) through points q (M,) graze them."""
+        d = _unit(d)
+        tau = self.tau
+        a, b, n, valid = self.sec_a[q], self.sec_b[q], self.sec_n[q], self.sec_valid[q]
+        nd = (n * d[:, None]).sum(2)
+        ok = self.point_generator[q] & ~np.any(valid & (np.abs(nd) <= tau), axis=1)
+        # projected sectors must leave a gap (otherwise the line pierces the surface here)
+        x = _perp(d)
+        y = np.cross(d, x)
+        ang = lambda v: np.arctan2((v * y[:, None]).sum(2), (v * x[:, None]).sum(2))
+        ta, tb = ang(a), ang(b)
+        alpha = np.mod(tb - ta, TWO_PI)
+        start = np.where(nd > 0, ta, tb)
+        span = np.where(nd > 0, alpha, TWO_PI - alpha)
+        span = np.where(valid, span, -1.0)
+        ends = start + span + tau                                   # probe just past each end
+        rel = np.mod(ends[:, :, None] - start[:, None, :], TWO_PI)  # (M,K,K)
+        covered = np.any(rel < span[:, None, :], axis=2)
+        gap = np.any(valid & ~covered, axis=1)
+        ok &= gap
+        closed = self.point_closed[q]
+        if closed.any():
+            ok &= ~(closed & (self._enters_solid(q, d) | self._enters_solid(q, -d)))
+        return ok
+
+    def _enters_solid(self, q, d):
+        """(M,) bool: p + d is behind the star of closed point q (nearest-feature test)."""
+        a, b, n, valid = self.sec_a[q], self.sec_b[q], self.sec_n[q], self.sec_valid[q]
+        nd = (n * d[:, None]).sum(2)
+        dp = d[:, None] - nd[..., None] * n
+        # dp within the sector (ccw from a to b around n)?
+        inside = ((np.cross(a, dp) * n).sum(2) >= 0) & ((np.cross(dp, b) * n).sum(2) >= 0)
+        convex = (np.cross(a, b) * n).sum(2) >= 0
+        inside = np.where(convex, inside, ((np.cross(a, dp) * n).sum(2) >= 0) | ((np.cross(dp, b) * n).sum(2) >= 0))
+        dist_s = np.where(valid & inside, np.abs(nd), np.inf)
+        r, rpn, rv = self.ray_dir[q], self.ray_pn[q], self.ray_valid[q]
+        dr = (r * d[:, None]).sum(2)
+        dist_r = np.where(rv & (dr > 0), np.sqrt(np.maximum(1 - dr * dr, 0)), np.inf)
+        ks = np.argmin(dist_s, axis=1)
+        kr = np.argmin(dist_r, axis=1)
+        rows = np.arange(len(q))
+        ds, drr = dist_s[rows, ks], dist_r[rows, kr]
+        sign_s = nd[rows, ks]
+        sign_r = (rpn[rows, kr] * d).sum(1)
+        sign_v = (self.point_pn[q] * d).sum(1)
+        best = np.where(ds <= drr, np.where(ds <= 1.0, sign_s, sign_v), np.where(drr <= 1.0, sign_r, sign_v))
+        return best < 0
+
+
+def build_generators(scene, epsilon=None) -> Generators:
+    """Feature edges and points of ``scene`` (a :class:`core.Scene`), ε-merged."""
+    eps = float(epsilon if epsilon is not None else scene.epsilon)
+    tau = max(eps / scene.size, 1e-12)
+    V, mesh = scene.vertices, scene.mesh
+    used = np.unique(mesh.start)
+    key = np.round(V[used] / (2.0 * eps)).astype(np.int64)
+    _, pid_used, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    inv = inv.ravel()
+    vpoint = np.full(len(V), -1, np.int64)
+    vpoint[used] = inv
+    P = V[used][pid_used]                               # point positions (first vertex)
+    Q0 = len(P)
+
+    # ---------------------------------------------------------------- raw undirected edges
+    h0, h1 = vpoint[mesh.start], vpoint[mesh.end]
+    H = np.flatnonzero(h0 != h1)
+    lo, hi = np.minimum(h0[H], h1[H]), np.maximum(h0[H], h1[H])
+    ek = lo * Q0 + hi
+    uniq, raw_of = np.unique(ek, return_inverse=True)
+    R = len(uniq)
+    rlo, rhi = uniq // Q0, uniq % Q0
+    rU = _unit(P[rhi] - P[rlo])
+    hu = _unit(P[h1[H]] - P[h0[H]])
+    hn = scene.face_normals[mesh.left[H]]
+    hw = _unit(np.cross(hn, hu))                        # into the face
+    # contact faces: a face whose closure holds the edge but that is not incident to it
+    mid = 0.5 * (P[rlo] + P[rhi])
+    ci, cp = _in_plane_pairs(scene, mid, eps)
+    cf = scene.piece_face[cp]
+    inc = {(int(r), int(f)) for r, f in zip(raw_of, mesh.left[H])}
+    ends_in = (np.abs((scene.piece_normals[cp] * P[rlo[ci]]).sum(1) - scene.piece_offsets[cp]) <= eps) & \
+              (np.abs((scene.piece_normals[cp] * P[rhi[ci]]).sum(1) - scene.piece_offsets[cp]) <= eps)
+    keep = ends_in & np.array([(int(r), int(f)) not in inc for r, f in zip(ci, cf)], bool)
+    ci, cp, cf = ci[keep], cp[keep], cf[keep]
+    c_rays = []                                         # (raw, w, n, face)
+    if len(ci):
+        wc = _unit(np.cross(scene.piece_normals[cp], rU[ci]))
+        step = 10.0 * eps
+        for sgn in (1.0, -1.0):
+            ins = points_in_pieces(scene, mid[ci] + sgn * step * wc, cp, eps)
+            for r, w, f in zip(ci[ins], sgn * wc[ins], cf[ins]):
+                c_rays.append((int(r), w, scene.face_normals[f], int(f)))
+    # rays of each raw edge: (w, n) per incident face, then per contact face (deduplicated)
+    raw_rays = [[] for _ in range(R)]
+    raw_faces = [set() for _ in range(R)]
+    raw_half = [[] for _ in range(R)]
+    for i, r in enumerate(raw_of):
+        raw_rays[r].append((hw[i], hn[i]))
+        raw_faces[r].add(int(mesh.left[H[i]]))
+        raw_half[r].append(int(H[i]))
+    incident = [set(fs) for fs in raw_faces]
+    for r, w, n, f in c_rays:
+        if f not in incident[r]:
+            # one contact face may hold the edge on both sides; a convex piece per side
+            dup = any(np.allclose(w, w2, atol=1e-9) and np.allclose(n, n2, atol=1e-9) for w2, n2 in raw_rays[r])
+            if not dup:
+                raw_rays[r].append((w, n))
+        raw_faces[r].add(f)
+
+    def signature(r):
+        return tuple(sorted((tuple(np.round(w, 6)), tuple(np.round(n, 6))) for w, n in raw_rays[r]))
+
+    def flat(r):
+        rr = raw_rays[r]
+        return (len(rr) == 2 and np.dot(rr[0][0], rr[1][0]) < -1 + 1e-9
+                and np.dot(rr[0][1], rr[1][1]) > 1 - 1e-9)
+
+    raw_flat = np.array([flat(r) for r in range(R)], bool)
+    # ---------------------------------------------------------------- merge collinear chains
+    inc_raw = [[] for _ in range(Q0)]
+    for r in range(R):
+        inc_raw[rlo[r]].append(r)
+        inc_raw[rhi[r]].append(r)
+    chain_interior = np.zeros(Q0, bool)
+    parent = np.arange(R)
+
+    def find(x):
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for q in range(Q0):
+        nonflat = [r for r in inc_raw[q] if not raw_flat[r]]
+        if len(nonflat) != 2:
+            continue
+        r1, r2 = nonflat
+        d1 = P[rhi[r1] if rlo[r1] == q else rlo[r1]] - P[q]
+        d2 = P[rhi[r2] if rlo[r2] == q else rlo[r2]] - P[q]
+        if _unit(d1) @ _unit(d2) > -1 + 1e-10 or signature(r1) != signature(r2):
+            continue
+        sig_n = [n for _, n in raw_rays[r1]]
+        sig_w = [w for w, _ in raw_rays[r1]]
+        ok = True
+        for r in inc_raw[q]:
+            if r in nonflat:
+                continue
+            dr = _unit(P[rhi[r] if rlo[r] == q else rlo[r]] - P[q])
+            n_r = raw_rays[r][0][1]
+            if not any(abs(n_r @ n) > 1 - 1e-9 and dr @ w > 0 for n, w in zip(sig_n, sig_w)):
+                ok = False
+                break
+        if ok:
+            chain_interior[q] = True
+            a, b = find(r1), find(r2)
+            parent[a] = b
+    roots = np.array([find(r) for r in range(R)])
+    feat_of_raw = np.unique(roots, return_inverse=True)[1].ravel()
+    E = int(feat_of_raw.max()) + 1 if R else 0
+    # ends of each feature: its raw-edge points that are not chain interiors
+    edge_p = np.full((E, 2), -1, np.int64)
+    members = [[] for _ in range(E)]
+    for r in range(R):
+        members[feat_of_raw[r]].append(r)
+    edge_halfedges, edge_faces = [], []
+    rays_w, rays_n = [], []
+    for f, rs in enumerate(members):
+        pts = [q for r in rs for q in (rlo[r], rhi[r]) if not chain_interior[q]]
+        pts = sorted(set(pts))
+        if len(pts) != 2:       # a closed collinear loop cannot happen; keep the raw ends
+            pts = [rlo[rs[0]], rhi[rs[0]]]
+        edge_p[f] = pts
+        edge_halfedges.append(np.array(sorted(h for r in rs for h in raw_half[r]), np.int64))
+        edge_faces.append(np.array(sorted(set().union(*[raw_faces[r] for r in rs])), np.int64))
+        rays_w.append(np.array([w for w, _ in raw_rays[rs[0]]]))
+        rays_n.append(np.array([n for _, n in raw_rays[rs[0]]]))
+    ea, eb = P[edge_p[:, 0]], P[edge_p[:, 1]]
+    eu = _unit(eb - ea)
+    elen = np.linalg.norm(eb - ea, axis=1)
+    ex = np.zeros((E, 3))
+    ey = np.zeros((E, 3))
+    g0 = np.zeros(E)
+    gap = np.zeros(E)
+    egen = np.zeros(E, bool)
+    for f in range(E):
+        w, n, u = rays_w[f], rays_n[f], eu[f]
+        w = _unit(w - np.outer(w @ u, u))
+        x = w[0]
+        y = np.cross(u, x)
+        th = np.mod(np.arctan2(w @ y, w @ x), TWO_PI)
+        order = np.argsort(th)
+        ths = th[order]
+        gaps = np.diff(np.concatenate([ths, ths[:1] + TWO_PI]))
+        k = int(np.argmax(gaps))
+        ia, ib = order[k], order[(k + 1) % len(order)]
+        # the empty sector runs ccw from ray ia to ray ib; solid when both faces turn their
+        # backs to it
+        sa = n[ia] @ np.cross(u, w[ia])
+        sb = n[ib] @ np.cross(u, w[ib])
+        solid = (sa < 0) and (sb > 0) if len(order) > 1 else False
+        ex[f], ey[f], g0[f], gap[f] = x, y, ths[k], gaps[k]
+        egen[f] = (gaps[k] > np.pi + tau) and not solid
+
+    # ---------------------------------------------------------------- points and their stars
+    prev = np.empty(len(mesh), np.int64)
+    prev[mesh.next] = np.arange(len(mesh))
+    keepq = np.flatnonzero(~chain_interior)
+    newid = np.full(Q0, -1, np.int64)
+    newid[keepq] = np.arange(len(keepq))
+    Q = len(keepq)
+    sectors = [[] for _ in range(Q)]                   # (a, b, n, face, ray ids)
+    for h in range(len(mesh)):
+        q = newid[h0[h]] if h0[h] >= 0 else -1
+        if q < 0:
+            continue
+        pa, pb = h1[h], h0[prev[h]]
+        if pa == h0[h] or pb == h0[h]:
+            continue
+        p = P[h0[h]]
+        a, b = _unit(P[pa] - p), _unit(P[pb] - p)
+        f = int(mesh.left[h])
+        sectors[q].append((a, b, scene.face_normals[f], f, int(pa), int(pb)))
+    pierced = np.zeros(Q, bool)
+    contact = np.zeros(Q, bool)
+    qi, qp = _in_plane_pairs(scene, P[keepq], eps)
+    for i, pc in zip(qi, qp):
+        f = int(scene.piece_face[pc])
+        if any(s[3] == f for s in sectors[i]):
+            continue
+        x = P[keepq[i]]
+        strict = inside_face_strictly(scene, x[None], np.array([pc]), eps)[0]
+        if strict:
+            pierced[i] = True
+            continue
+        # on an edge of the face (not at one of its corners): a half-plane sector
+        hs = mesh.face_edges(f)
+        for h in hs:
+            s0, s1 = V[mesh.start[h]], V[mesh.end[h]]
+            u = _unit(s1 - s0)
+            off = x - s0
+            t = off @ u
+            if np.linalg.norm(off - t * u) <= eps and eps < t < np.linalg.norm(s1 - s0) - eps:
+                sectors[i].append((u, -u, scene.face_normals[f], f, -1 - 2 * int(h), -2 - 2 * int(h)))
+                contact[i] = True
+    K = max([len(s) for s in sectors] + [1])
+    sa = np.zeros((Q, K, 3))
+    sb = np.zeros((Q, K, 3))
+    sn = np.zeros((Q, K, 3))
+    sv = np.zeros((Q, K), bool)
+    rd = np.zeros((Q, 2 * K, 3))
+    rpn = np.zeros((Q, 2 * K, 3))
+    rv = np.zeros((Q, 2 * K), bool)
+    ppn = np.zeros((Q, 3))
+    closed = np.zeros(Q, bool)
+    qgen = np.zeros(Q, bool)
+    point_faces = []
+    for i, ss in enumerate(sectors):
+        point_faces.append(np.array(sorted({s[3] for s in ss}), np.int64))
+        if not ss:
+            continue
+        for k, (a, b, n, f, ra, rb) in enumerate(ss):
+            sa[i, k], sb[i, k], sn[i, k], sv[i, k] = a, b, n, True
+            ang = np.arctan2(np.cross(a, b) @ n, a @ b) % TWO_PI
+            ppn[i] += ang * n
+        ids = {}
+        count_a, count_b = {}, {}
+        for a, b, n, f, ra, rb in ss:
+            for rid, dvec in ((ra, a), (rb, b)):
+                if rid not in ids:
+                    ids[rid] = len(ids)
+                    rd[i, ids[rid]] = dvec
+                    rv[i, ids[rid]] = True
+                rpn[i, ids[rid]] += n
+            count_a[ra] = count_a.get(ra, 0) + 1
+            count_b[rb] = count_b.get(rb, 0) + 1
+        closed[i] = (not contact[i]) and all(count_a.get(r, 0) == 1 and count_b.get(r, 0) == 1 for r in ids)
+        # a full disk of sectors in one plane means every line through the point crosses it
+        normals = np.array([s[2] for s in ss])
+        angs = np.array([np.arctan2(np.cross(s[0], s[1]) @ s[2], s[0] @ s[1]) % TWO_PI for s in ss])
+        full = False
+        for n in normals:
+            same = np.abs(normals @ n) > 1 - 1e-9
+            if angs[same].sum() >= TWO_PI - 1e-6:
+                full = True
+                break
+        incident_gen = any(egen[f] for f in np.flatnonzero((edge_p == keepq[i]).any(1)))
+        qgen[i] = not pierced[i] and not full and (incident_gen or not closed[i])
+    rpn = _unit(rpn)
+    ppn = _unit(ppn)
+    # connected components of faces (through shared mesh edges); a closed component whose
+    # edges are all convex generators is a convex polyhedron: a line that is not in one of its
+    # face planes grazes it at most once, so two of its generators never share a 0-cell
+    fparent = np.arange(scene.n_faces)
+
+    def ffind(x):
+        while fparent[x] != x:
+            fparent[x] = fparent[fparent[x]]
+            x = fparent[x]
+        return x
+
+    for h in np.flatnonzero(mesh.opp >= 0):
+        a_, b_ = ffind(int(mesh.left[h])), ffind(int(mesh.left[mesh.opp[h]]))
+        if a_ != b_:
+            fparent[a_] = b_
+    fcomp = np.array([ffind(f) for f in range(scene.n_faces)])
+    ecomp = np.array([fcomp[mesh.left[hs[0]]] for hs in edge_halfedges], np.int64)
+    ncomp = int(fcomp.max()) + 1 if len(fcomp) else 0
+    convex_comp = np.ones(ncomp, bool)
+    np.logical_and.at(convex_comp, ecomp, egen & np.array([len(hs) == 2 for hs in edge_halfedges]))
+    open_he = mesh.opp < 0
+    convex_comp[np.unique(fcomp[mesh.left[open_he]])] = False
+    # faces touched by another component (a box on the floor) make it not simply convex
+    for f_, faces_ in enumerate(edge_faces):
+        if len(np.unique(fcomp[faces_])) > 1:
+            convex_comp[fcomp[faces_]] = False
+    edge_convex = np.where(convex_comp[ecomp], ecomp, -1)
+    point_convex = np.full(Q, -1, np.int64)
+    for i, pf in enumerate(point_faces):
+        cs = np.unique(fcomp[pf]) if len(pf) else []
+        if len(cs) == 1 and convex_comp[cs[0]]:
+            point_convex[i] = cs[0]
+    vpoint_out = np.where(vpoint >= 0, newid[np.maximum(vpoint, 0)], -1)
+    pverts = [[] for _ in range(Q)]
+    for v in np.flatnonzero(vpoint_out >= 0):
+        pverts[vpoint_out[v]].append(int(v))
+    return Generators(
+        edge_p=newid[edge_p], edge_a=ea, edge_b=eb, edge_u=eu, edge_len=elen,
+        edge_halfedges=edge_halfedges, edge_faces=edge_faces, edge_x=ex, edge_y=ey,
+        edge_gap0=g0, edge_gap=gap, edge_generator=egen, edge_convex=edge_convex,
+        point_convex=point_convex,
+        point_pos=P[keepq], point_vertices=[np.array(p, np.int64) for p in pverts],
+        point_faces=point_faces, sec_a=sa, sec_b=sb, sec_n=sn, sec_valid=sv,
+        ray_dir=rd, ray_pn=rpn, ray_valid=rv, point_pn=ppn, point_closed=closed,
+        point_generator=qgen, vertex_point=vpoint_out, tau=tau)

@@ -1,0 +1,781 @@
+"""The visibility skeleton's 0-cells (paper §4; Durand, Drettakis and Puech 1997).
+
+A 0-cell is a maximal free segment whose line is fixed by the generators it grazes: four edges
+(E4), a vertex and two edges (VEE) or two vertices (VV). :func:`build_skeleton` finds them in
+three stages, all vectorized over candidates:
+
+1. *candidates*: generator sets whose lines are solved in closed form (Plücker null space and
+   quadric for E4, a plane through the vertex for VEE, the joining line for VV). The plain
+   enumeration of every set is kept as ``method="reference"``; ``method="pruned"`` (default)
+   only forms sets whose generators can be tangent to a common line (each lies in the others'
+   tangent wedges) and whose inner generators lie in the convex hull of the two outer ones,
+   since all tangency points lie on one free segment;
+2. *meeting and tangency*: the line must pass within ε of each generator (inside an edge, not
+   at its ends: that is the end vertex's 0-cell) and graze it (:mod:`core.generators`);
+3. *freedom*: between its outer tangency points the line crosses no face (a crossing counts
+   when it is inside the face by more than ε, confirmed in float64 after embree proposes it)
+   and touches no feature it does not graze; the segment then extends both ways to the first
+   crossing or non-grazed feature, which is its blocker. Every other generator grazed on the
+   way joins the 0-cell: such a 0-cell has more generators than its kind needs and is flagged
+   ``degenerate`` (paper Fig. 6, §5.2).
+
+Lines lying in the plane of a face of one of their generators are the degenerate face-plane
+families (Durand's FEE/FVE/FF) and are left out, as are sets whose lines are not isolated
+(four edges with a one-parameter family of transversals); both are counted in the report.
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import Cancelled, VisibilityError
+from .generators import Generators, _unit, build_generators, inside_face_strictly
+from .plucker import lines_through_four_batch, plucker
+from .rays import RayOracle
+
+KINDS = ("E4", "VEE", "VV")
+_CHUNK = 200_000
+
+
+@dataclass
+class ZeroCell:
+    """One 0-cell: ``kind`` in E4/VEE/VV; ``edges`` feature-edge ids and ``vertices`` point ids
+    it grazes (ordered along the line); ``line`` (point, unit direction); ``segment`` (2,3) ends
+    of its maximal free segment; ``blockers`` the faces at those ends (-1: nothing, the segment
+    leaves the scene); ``degenerate`` when it grazes more generators than its kind needs."""
+
+    id: int
+    kind: str
+    edges: tuple
+    vertices: tuple
+    line: tuple
+    segment: np.ndarray
+    blockers: tuple
+    degenerate: bool
+
+
+# ---------------------------------------------------------------------------- geometry helpers
+def _line_segment_closest(o, u, a, b):
+    """Closest points of lines (o,u) and segments a->b: (t on line, s in [0,1]-unclipped on the
+    segment, distance between the line and the segment's point at s clipped to [0,1])."""
+    e = b - a
+    w = a - o
+    ee = (e * e).sum(-1)
+    ue = (u * e).sum(-1)
+    uw = (u * w).sum(-1)
+    ew = (e * w).sum(-1)
+    den = ee - ue * ue
+    s = np.where(den > 1e-300 * np.maximum(ee, 1e-300), (ue * uw - ew) / np.where(den > 0, den, 1.0), 0.0)
+    sc = np.clip(s, 0.0, 1.0)
+    x = a + sc[..., None] * e
+    t = ((x - o) * u).sum(-1)
+    dist = np.linalg.norm(o + t[..., None] * u - x, axis=-1)
+    return t, s, dist
+
+
+def _segment_segment_distance(p0, p1, q0, q1):
+    """Distance between segments p0->p1 and q0->q1 (…,3); either may be a single point
+    (Ericson, Real-Time Collision Detection §5.1.9, vectorized)."""
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a, e, f = (d1 * d1).sum(-1), (d2 * d2).sum(-1), (d2 * r).sum(-1)
+    c, b = (d1 * r).sum(-1), (d1 * d2).sum(-1)
+    tiny = 1e-30
+    safe = lambda x: np.where(np.abs(x) > tiny, x, 1.0)
+    den = a * e - b * b
+    s = np.where(np.abs(den) > tiny, np.clip((b * f - c * e) / safe(den), 0, 1), 0.0)
+    t = (b * s + f) / safe(e)
+    s = np.where(t < 0, np.clip(-c / safe(a), 0, 1), np.where(t > 1, np.clip((b - c) / safe(a), 0, 1), s))
+    t = np.clip(t, 0, 1)
+    # a point against a segment, or two points
+    pe = e <= tiny
+    s = np.where(pe, np.clip(-c / safe(a), 0, 1), s)
+    t = np.where(pe, 0.0, t)
+    pa = a <= tiny
+    s = np.where(pa, 0.0, s)
+    t = np.where(pa, np.where(pe, 0.0, np.clip(f / safe(e), 0, 1)), t)
+    return np.linalg.norm(p0 + s[..., None] * d1 - q0 - t[..., None] * d2, axis=-1)
+
+
+class _Faces:
+    """Triangles of the scene's convex pieces for embree, with float64 confirmation."""
+
+    def __init__(self, scene):
+        tris, piece = [], []
+        pv, nv = scene.piece_verts, scene.piece_nv
+        for k in range(1, pv.shape[1] - 1):
+            ok = np.flatnonzero(nv > k + 1)
+            tris.append(np.stack([pv[ok, 0], pv[ok, k], pv[ok, k + 1]], 1))
+            piece.append(ok)
+        self.scene = scene
+        self.tri = np.concatenate(tris)
+        self.tri_piece = np.concatenate(piece)
+        self.oracle = RayOracle(self.tri)
+
+    def first_crossing(self, o, u, t0, t1, eps, step, max_iter=48):
+        """First confirmed face crossing of lines (o,u) with parameter in (t0, t1), walking in
+        the sign of t1 - t0 (t1 may be ±inf): (t, piece) with piece -1 where there is none."""
+        sc = self.scene
+        M = len(o)
+        sgn = np.sign(np.where(np.isfinite(t1), t1 - t0, np.where(t1 > 0, 1.0, -1.0)))
+        sgn = np.where(sgn == 0, 1.0, sgn)
+        d = u * sgn[:, None]
+        cur = t0.astype(float).copy()
+        res_t = np.full(M, np.inf) * sgn
+        res_p = np.full(M, -1, np.int64)
+        active = np.ones(M, bool)
+        unresolved = np.zeros(M, bool)
+        for it in range(max_iter):
+            idx = np.flatnonzero(active)
+            if not len(idx):
+                break
+            orig = o[idx] + cur[idx, None] * u[idx]
+            tri, th = self.oracle.first_hit(orig, d[idx])
+            hit = tri >= 0
+            tt = cur[idx] + sgn[idx] * np.where(hit, th, 0.0)
+            beyond = ~hit | ((tt - t1[idx]) * sgn[idx] >= 0)
+            active[idx[beyond]] = False
+            cand = idx[~beyond]
+            tt = tt[~beyond]
+            if not len(cand):
+                break
+            pc = self.tri_piece[tri[~beyond]]
+            n = sc.piece_normals[pc]
+            nu = (n * u[cand]).sum(1)
+            graze = np.abs(nu) <= 1e-12
+            tstar = (sc.piece_offsets[pc] - (n * o[cand]).sum(1)) / np.where(graze, 1.0, nu)
+            x = o[cand] + tstar[:, None] * u[cand]
+            conf = ~graze & inside_face_strictly(sc, x, pc, eps) & ((tstar - cur[cand]) * sgn[cand] > 0)
+            res_t[cand[conf]] = tstar[conf]
+            res_p[cand[conf]] = pc[conf]
+            active[cand[conf]] = False
+            nxt = cand[~conf]
+            cur[nxt] = tt[~conf] + sgn[nxt] * step
+            if it == max_iter - 1:
+                unresolved[nxt] = True
+        return res_t, res_p, unresolved
+
+
+# ---------------------------------------------------------------------------- candidates
+def _edge_wedge_ok(G: Generators, e, x):
+    """(M,) bool: point x lies where a line through feature edge e towards it can graze e."""
+    v = x - G.edge_a[e]
+    th = np.arctan2((v * G.edge_y[e]).sum(1), (v * G.edge_x[e]).sum(1))
+    psi = np.mod(th - G.edge_gap0[e], np.pi)
+    return psi <= G.edge_gap[e] - np.pi + G.tau
+
+
+def _edge_sees_segment(G: Generators, e, x0, x1):
+    """(M,) bool, conservative: some point of segment x0->x1 lies in e's tangent wedge."""
+    ex, ey = G.edge_x[e], G.edge_y[e]
+    v0, v1 = x0 - G.edge_a[e], x1 - G.edge_a[e]
+    c0 = np.stack([(v0 * ex).sum(1), (v0 * ey).sum(1)], 1)
+    c1 = np.stack([(v1 * ex).sum(1), (v1 * ey).sum(1)], 1)
+    th0 = np.arctan2(c0[:, 1], c0[:, 0])
+    dth = np.arctan2(c0[:, 0] * c1[:, 1] - c0[:, 1] * c1[:, 0], (c0 * c1).sum(1))
+    s = np.mod(np.where(dth >= 0, th0, th0 + dth) - G.edge_gap0[e], np.pi)
+    lim = G.edge_gap[e] - np.pi + G.tau
+    near = (np.linalg.norm(c0, axis=1) < 1e-12) | (np.linalg.norm(c1, axis=1) < 1e-12)
+    return near | (s <= lim) | (s + np.abs(dth) >= np.pi)
+
+
+def _edge_direction_ok(G: Generators, e, p0, p1, q0, q1):
+    """(M,) bool, conservative: some direction from segment p0->p1 to segment q0->q1 can graze
+    feature edge e. Those directions form the cone over the parallelogram q − p; its corners,
+    seen across e, span an arc of line angles that must meet e's grazing arc."""
+    ex, ey = G.edge_x[e], G.edge_y[e]
+    corners = [q0 - p0, q0 - p1, q1 - p0, q1 - p1]
+    c = [np.stack([(v * ex).sum(1), (v * ey).sum(1)], 1) for v in corners]
+    th0 = np.arctan2(c[0][:, 1], c[0][:, 0])
+    rel = np.stack([np.arctan2(c[0][:, 0] * ck[:, 1] - c[0][:, 1] * ck[:, 0], (c[0] * ck).sum(1)) for ck in c], 1)
+    lo, hi = rel.min(1), rel.max(1)
+    tiny = np.stack([np.linalg.norm(ck, axis=1) for ck in c], 1).min(1) < 1e-12 * G.edge_len[e]
+    s = np.mod(th0 + lo - G.edge_gap0[e], np.pi)
+    lim = G.edge_gap[e] - np.pi + G.tau
+    return tiny | (hi - lo >= np.pi - 1e-9) | (s <= lim) | (s + (hi - lo) >= np.pi)
+
+
+def _aabb_overlap(G, ga, gb, gm):
+    """(M,) bool: generator gm's box overlaps the box of generators ga and gb (ε-grown)."""
+    a0, a1 = G.gen_seg(ga)
+    b0, b1 = G.gen_seg(gb)
+    m0, m1 = G.gen_seg(gm)
+    lo = np.minimum(np.minimum(a0, a1), np.minimum(b0, b1)) - 2 * G.eps
+    hi = np.maximum(np.maximum(a0, a1), np.maximum(b0, b1)) + 2 * G.eps
+    return np.all((np.maximum(m0, m1) >= lo) & (np.minimum(m0, m1) <= hi), axis=1)
+
+
+def _pairs(n, m=None):
+    if m is None:
+        i, j = np.triu_indices(n, 1)
+    else:
+        i, j = np.meshgrid(np.arange(n), np.arange(m), indexing="ij")
+        i, j = i.ravel(), j.ravel()
+    return i, j
+
+
+def _edge_compat(G, E):
+    """(E,E) bool over generator edges E: each can be tangent to a line that reaches the other."""
+    n = len(E)
+    C = np.zeros((n, n), bool)
+    if n < 2:
+        return C
+    i, j = _pairs(n, n)
+    k = i != j
+    i, j = i[k], j[k]
+    ok = _edge_sees_segment(G, E[i], G.edge_a[E[j]], G.edge_b[E[j]])
+    C[i, j] = ok
+    cc = G.edge_convex[E]
+    same = (cc[:, None] == cc[None, :]) & (cc[:, None] >= 0)
+    return C & C.T & ~same
+
+
+def _hull_capsule(G, ga, gb, gm):
+    """Conservative: generator gm (joint ids) can meet the convex hull of generators ga and gb
+    (a generator is a segment; a point is a zero-length one). The hull is a tetrahedron, a
+    triangle or a segment; the segment gm is clipped against the tetrahedron's face planes
+    (Cyrus–Beck), against the triangle's plane and sides, or kept when the hull is flat."""
+    a0, a1 = G.gen_seg(ga)
+    b0, b1 = G.gen_seg(gb)
+    m0, m1 = G.gen_seg(gm)
+    eps = 2.0 * G.eps
+    keep = np.ones(len(m0), bool)
+    tet = np.stack([a0, a1, b0, b1], 1)                       # (M,4,3)
+    lo = np.zeros(len(m0))
+    hi = np.ones(len(m0))
+    vol = np.einsum("ij,ij->i", np.cross(a1 - a0, b0 - a0), b1 - a0)
+    ref = np.linalg.norm(a1 - a0, axis=1) * np.linalg.norm(b1 - b0, axis=1) * \
+        np.linalg.norm(0.5 * (a0 + a1 - b0 - b1), axis=1)
+    solid = np.abs(vol) > 1e-9 * np.maximum(ref, 1e-300)
+    for i in range(4):
+        o = [k for k in range(4) if k != i]
+        n = np.cross(tet[:, o[1]] - tet[:, o[0]], tet[:, o[2]] - tet[:, o[0]])
+        n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+        # orient outward: the opposite vertex is inside
+        sgn = np.sign(np.einsum("ij,ij->i", n, tet[:, i] - tet[:, o[0]]))
+        n = -n * np.where(sgn == 0, 1.0, sgn)[:, None]
+        f0 = np.einsum("ij,ij->i", n, m0 - tet[:, o[0]]) - eps
+        f1 = np.einsum("ij,ij->i", n, m1 - tet[:, o[0]]) - eps
+        out = (f0 > 0) & (f1 > 0)
+        keep &= ~(solid & out)
+        cross = (f0 > 0) != (f1 > 0)
+        s = np.where(cross, f0 / np.where(cross, f0 - f1, 1.0), 0.0)
+        lo = np.where(solid & cross & (f0 > 0), np.maximum(lo, s), lo)
+        hi = np.where(solid & cross & (f1 > 0), np.minimum(hi, s), hi)
+    keep &= ~solid | (lo <= hi + 1e-12)
+    # a point generator as one side of the hull: the hull is the triangle (point, segment)
+    tri = ~solid & (np.linalg.norm(a1 - a0, axis=1) <= 1e-300)
+    if tri.any():
+        i = np.flatnonzero(tri)
+        keep[i] &= _segment_meets_triangle(a0[i], b0[i], b1[i], m0[i], m1[i], eps)
+    return keep
+
+
+def _segment_meets_triangle(p, q0, q1, m0, m1, eps):
+    """Conservative ε-test that segment m0->m1 meets triangle (p, q0, q1) (…,3)."""
+    n = np.cross(q0 - p, q1 - p)
+    nn = np.linalg.norm(n, axis=1)
+    ok = nn > 1e-300
+    n = n / np.where(ok, nn, 1.0)[:, None]
+    f0 = np.einsum("ij,ij->i", n, m0 - p)
+    f1 = np.einsum("ij,ij->i", n, m1 - p)
+    apart = ((f0 > eps) & (f1 > eps)) | ((f0 < -eps) & (f1 < -eps))
+    coplanar = (np.abs(f0) <= eps) & (np.abs(f1) <= eps)
+    den = f0 - f1
+    s = np.clip(np.where(np.abs(den) > 1e-300, f0 / np.where(np.abs(den) > 1e-300, den, 1.0), 0.5), 0, 1)
+    x = m0 + s[:, None] * (m1 - m0)
+    inside = np.ones(len(p), bool)
+    for a, b in ((p, q0), (q0, q1), (q1, p)):
+        side = np.einsum("ij,ij->i", np.cross(b - a, x - a), n)
+        inside &= side >= -eps * np.maximum(np.linalg.norm(b - a, axis=1), 1e-300)
+    return ~ok | coplanar | (~apart & inside)
+
+
+def _group_pairs(group, member, n_groups):
+    """All pairs (i < j) of members within each group: (group, m_i, m_j), vectorized. ``group``
+    must be sorted."""
+    starts = np.searchsorted(group, np.arange(n_groups + 1))
+    size = np.diff(starts)
+    pos = np.arange(len(group)) - starts[group]
+    later = size[group] - pos - 1                      # partners after each member
+    first = np.repeat(np.arange(len(group)), later)
+    offs = np.arange(len(first)) - np.repeat(np.cumsum(later) - later, later)
+    second = first + 1 + offs
+    return group[first], member[first], member[second]
+
+
+def _candidates_reference(G, E, Qg):
+    """Every generator set: E4 quadruples, VEE (point, edge pair), VV pairs (point ids)."""
+    from itertools import combinations
+    e4 = np.array(list(combinations(range(len(E)), 4)), np.int64).reshape(-1, 4)
+    e4 = E[e4] if len(e4) else e4
+    ep = np.array(list(combinations(range(len(E)), 2)), np.int64).reshape(-1, 2)
+    vee = np.array([(q, E[a], E[b]) for q in Qg for a, b in ep], np.int64).reshape(-1, 3)
+    vv = np.array(list(combinations(Qg.tolist(), 2)), np.int64).reshape(-1, 2)
+    return e4, vee, vv, None
+
+
+def _candidates_pruned(G, E, Qg, progress=None):
+    """Generator sets that pass the tangent-wedge and hull tests, with the two generators
+    assumed outermost along the line (checked after solving, so that each set is kept once)."""
+    nE = len(E)
+    C = _edge_compat(G, E)
+    e4_rows, e4_out = [], []
+    vee_rows, vee_out = [], []
+    off = G.n_edges
+    # E4: for each compatible pair (a, d), inner edges in their hull, compatible with both
+    ia, id_ = np.nonzero(np.triu(C, 1))
+    for k0 in range(0, len(ia), 4096):
+        a, d = ia[k0:k0 + 4096], id_[k0:k0 + 4096]
+        inner = C[a] & C[d]                                   # (B, nE)
+        pa, pm = np.nonzero(inner)
+        keep = _aabb_overlap(G, E[a[pa]], E[d[pa]], E[pm])
+        pa, pm = pa[keep], pm[keep]
+        ea_, ed_, em_ = E[a[pa]], E[d[pa]], E[pm]
+        keep = _edge_direction_ok(G, em_, G.edge_a[ea_], G.edge_b[ea_], G.edge_a[ed_], G.edge_b[ed_])
+        pa, pm = pa[keep], pm[keep]
+        keep = _hull_capsule(G, E[a[pa]], E[d[pa]], E[pm])
+        pa, pm = pa[keep], pm[keep]
+        # pairs of inner edges (b < c) of the same (a, d), compatible with each other
+        order = np.argsort(pa, kind="stable")
+        pa, pm = pa[order], pm[order]
+        r, b, c = _group_pairs(pa, pm, len(a))
+        ok = C[b, c]
+        if ok.any():
+            e4_rows.append(E[np.stack([a[r[ok]], b[ok], c[ok], d[r[ok]]], 1)])
+        if progress:
+            progress(0.5 * (k0 + len(a)) / max(len(ia), 1))
+    # VEE with the point outermost: (q, e) compatible, inner edge in their hull (a triangle)
+    if len(Qg) and nE:
+        for q in Qg:
+            x = np.repeat(G.point_pos[q][None], nE, 0)
+            see = _edge_wedge_ok(G, E, x)
+            if G.point_convex[q] >= 0:
+                see &= G.edge_convex[E] != G.point_convex[q]
+            es = np.flatnonzero(see)
+            if len(es) < 2:
+                continue
+            i, j = _pairs(len(es), len(es))
+            k = (i != j) & C[es[i], es[j]]
+            i, j = es[i[k]], es[j[k]]
+            pq_ = np.repeat(G.point_pos[q][None], len(i), 0)
+            keep = _edge_direction_ok(G, E[i], pq_, pq_, G.edge_a[E[j]], G.edge_b[E[j]])
+            i, j = i[keep], j[keep]
+            keep = _hull_capsule(G, np.full(len(i), off + q), E[j], E[i])
+            i, j = i[keep], j[keep]
+            if len(i):
+                vee_rows.append(np.stack([np.full(len(i), q), E[i], E[j]], 1))
+                vee_out.append(np.full(len(i), 2))          # outer: point and the edge in slot 2
+        # VEE with the point inside: compatible edge pair (a, d), point in their hull
+        if len(ia):
+            for k0 in range(0, len(ia), 4096):
+                a, d = ia[k0:k0 + 4096], id_[k0:k0 + 4096]
+                pa, pq = _pairs(len(a), len(Qg))
+                keep = _aabb_overlap(G, E[a[pa]], E[d[pa]], off + Qg[pq])
+                pa, pq = pa[keep], pq[keep]
+                x = G.point_pos[Qg[pq]]
+                pc_ = G.point_convex[Qg[pq]]
+                ok = ((pc_ < 0) | ((G.edge_convex[E[a[pa]]] != pc_) & (G.edge_convex[E[d[pa]]] != pc_)))
+                ok &= (_edge_wedge_ok(G, E[a[pa]], x) & _edge_wedge_ok(G, E[d[pa]], x)
+                      & _hull_capsule(G, E[a[pa]], E[d[pa]], off + Qg[pq]))
+                if ok.any():
+                    vee_rows.append(np.stack([Qg[pq[ok]], E[a[pa[ok]]], E[d[pa[ok]]]], 1))
+                    vee_out.append(np.full(ok.sum(), 12))     # outer: the two edges
+    e4 = np.concatenate(e4_rows) if e4_rows else np.zeros((0, 4), np.int64)
+    vee = np.concatenate(vee_rows) if vee_rows else np.zeros((0, 3), np.int64)
+    vout = np.concatenate(vee_out) if vee_out else np.zeros(0, np.int64)
+    vv = np.array(np.triu_indices(len(Qg), 1)).T
+    vv = Qg[vv] if len(vv) else np.zeros((0, 2), np.int64)
+    if len(vv):
+        c0, c1 = G.point_convex[vv[:, 0]], G.point_convex[vv[:, 1]]
+        vv = vv[(c0 < 0) | (c0 != c1)]
+    return e4, vee, vv, vout
+
+
+# ---------------------------------------------------------------------------- solving
+def _solve_e4(G, e4):
+    L = plucker(G.edge_a[e4], G.edge_b[e4])                   # (N,4,6)
+    X, ok, deg = lines_through_four_batch(L)
+    rows, slot = np.nonzero(ok)
+    Xs = X[rows, slot]
+    d, m = Xs[:, :3], Xs[:, 3:]
+    o = np.cross(d, m)
+    return rows, o, d, int(deg.sum())
+
+
+def _solve_vee(G, vee):
+    q = G.point_pos[vee[:, 0]]
+    a1, b1 = G.edge_a[vee[:, 1]], G.edge_b[vee[:, 1]]
+    a2, b2 = G.edge_a[vee[:, 2]], G.edge_b[vee[:, 2]]
+    m = np.cross(a1 - q, b1 - q)
+    den = (m * (b2 - a2)).sum(1)
+    mn = np.linalg.norm(m, axis=1) * np.linalg.norm(b2 - a2, axis=1)
+    ok = (np.abs(den) > 1e-12 * np.maximum(mn, 1e-300)) & (np.linalg.norm(m, axis=1) > 0)
+    s = np.where(ok, (m * (q - a2)).sum(1) / np.where(ok, den, 1.0), 0.0)
+    x = a2 + s[:, None] * (b2 - a2)
+    d = x - q
+    ok &= np.linalg.norm(d, axis=1) > 0
+    rows = np.flatnonzero(ok)
+    return rows, q[rows], _unit(d[rows])
+
+
+# ---------------------------------------------------------------------------- the skeleton
+@dataclass
+class VisibilitySkeleton:
+    """The visibility skeleton of a scene (so far its 0-cells, §4), as arrays.
+
+    ``kind`` (N,) index into KINDS; ``generators`` list of (N,) int arrays in the joint id space
+    (feature edge e, or ``n_feature_edges + point``), ordered along the line; ``line_point``,
+    ``line_dir`` (N,3); ``segment`` (N,2,3); ``blockers`` (N,2) faces, -1 for none;
+    ``degenerate`` (N,) bool. ``feature_edge_halfedges`` and ``point_vertices`` map generators
+    back to the mesh (``VisibilitySkeleton.cells_of_edge`` / ``cells_of_vertex``)."""
+
+    kind: np.ndarray
+    generators: list
+    line_point: np.ndarray
+    line_dir: np.ndarray
+    segment: np.ndarray
+    blockers: np.ndarray
+    degenerate: np.ndarray
+    n_feature_edges: int
+    feature_edge_halfedges: list
+    point_vertices: list
+    epsilon: float
+    report: dict = field(default_factory=dict)
+
+    # ---------------------------------------------------------------- counts and lookups
+    @property
+    def n_zero_cells(self) -> int:
+        return len(self.kind)
+
+    def counts(self) -> dict:
+        """Number of cells by kind (0-cells E4, VEE, VV) and how many are degenerate."""
+        out = {k: int((self.kind == i).sum()) for i, k in enumerate(KINDS)}
+        out["degenerate"] = int(self.degenerate.sum())
+        return out
+
+    def zero_cell(self, i: int) -> ZeroCell:
+        g = self.generators[i]
+        E = self.n_feature_edges
+        return ZeroCell(int(i), KINDS[int(self.kind[i])], tuple(int(x) for x in g if x < E),
+                        tuple(int(x) - E for x in g if x >= E),
+                        (self.line_point[i].copy(), self.line_dir[i].copy()),
+                        self.segment[i].copy(), tuple(int(b) for b in self.blockers[i]),
+                        bool(self.degenerate[i]))
+
+    @property
+    def zero_cells(self) -> list:
+        return [self.zero_cell(i) for i in range(self.n_zero_cells)]
+
+    def _gen_index(self):
+        if getattr(self, "_gi", None) is None:
+            rows = np.repeat(np.arange(len(self.generators)), [len(g) for g in self.generators])
+            gens = np.concatenate(self.generators) if self.generators else np.zeros(0, np.int64)
+            self._gi = (gens, rows)
+        return self._gi
+
+    def cells_with_generator(self, g: int) -> np.ndarray:
+        gens, rows = self._gen_index()
+        return np.unique(rows[gens == g])
+
+    def cells_of_vertex(self, v: int) -> np.ndarray:
+        """0-cells grazing mesh vertex v (or the point it was merged into)."""
+        for q, vs in enumerate(self.point_vertices):
+            if v in vs:
+                return self.cells_with_generator(self.n_feature_edges + q)
+        return np.zeros(0, np.int64)
+
+    def cells_of_edge(self, h: int) -> np.ndarray:
+        """0-cells grazing the feature edge that holds mesh half-edge h."""
+        for e, hs in enumerate(self.feature_edge_halfedges):
+            if h in hs:
+                return self.cells_with_generator(e)
+        return np.zeros(0, np.int64)
+
+    def cells_of_faces(self, f1: int, f2: int) -> np.ndarray:
+        """0-cells whose maximal free segment runs between faces f1 and f2 (either order)."""
+        b = self.blockers
+        return np.flatnonzero(((b[:, 0] == f1) & (b[:, 1] == f2)) | ((b[:, 0] == f2) & (b[:, 1] == f1)))
+
+    # ---------------------------------------------------------------- persistence
+    def save(self, path) -> Path:
+        """Write the skeleton to ``path`` (.npz, no pickles) so that it is computed once."""
+        path = Path(path)
+        lens = np.array([len(g) for g in self.generators], np.int64)
+        flat = np.concatenate(self.generators) if len(lens) else np.zeros(0, np.int64)
+        hl = np.array([len(h) for h in self.feature_edge_halfedges], np.int64)
+        hf = np.concatenate(self.feature_edge_halfedges) if len(hl) else np.zeros(0, np.int64)
+        pl = np.array([len(p) for p in self.point_vertices], np.int64)
+        pf = np.concatenate(self.point_vertices) if len(pl) else np.zeros(0, np.int64)
+        with open(path, "wb") as fh:
+            np.savez_compressed(
+                fh, format=np.array([1]), kind=self.kind, gen_len=lens, gen_flat=flat,
+                line_point=self.line_point, line_dir=self.line_dir, segment=self.segment,
+                blockers=self.blockers, degenerate=self.degenerate,
+                n_feature_edges=np.array([self.n_feature_edges]), he_len=hl, he_flat=hf,
+                pv_len=pl, pv_flat=pf, epsilon=np.array([self.epsilon]),
+                report=np.array([json.dumps(self.report)]))
+        return path
+
+    @classmethod
+    def load(cls, path) -> "VisibilitySkeleton":
+        try:
+            z = np.load(Path(path), allow_pickle=False)
+        except (OSError, ValueError) as exc:
+            raise VisibilityError(f"'{path}' is not a saved visibility skeleton ({exc})") from None
+        if "format" not in z or int(z["format"][0]) != 1:
+            raise VisibilityError(f"'{path}' is not a saved visibility skeleton (format 1)")
+        split = lambda n, f: np.split(f, np.cumsum(n)[:-1]) if len(n) else []
+        return cls(kind=z["kind"], generators=split(z["gen_len"], z["gen_flat"]),
+                   line_point=z["line_point"], line_dir=z["line_dir"], segment=z["segment"],
+                   blockers=z["blockers"], degenerate=z["degenerate"],
+                   n_feature_edges=int(z["n_feature_edges"][0]),
+                   feature_edge_halfedges=split(z["he_len"], z["he_flat"]),
+                   point_vertices=split(z["pv_len"], z["pv_flat"]), epsilon=float(z["epsilon"][0]),
+                   report=json.loads(str(z["report"][0])))
+
+
+def _attach_joint_ids(G: Generators, eps: float) -> None:
+    E = G.n_edges
+
+    seg_a = np.concatenate([G.edge_a, G.point_pos])
+    seg_b = np.concatenate([G.edge_b, G.point_pos])
+
+    def gen_seg(g):
+        g = np.asarray(g)
+        return seg_a[g], seg_b[g]
+
+    G.gen_seg = gen_seg
+    G.eps = eps
+
+
+def _touches(G, o, u, eps, chunk=_CHUNK):
+    """Every feature within ε of each line (edges inside their span, points anywhere):
+    flat arrays (line, joint id, t along the line, grazed)."""
+    E, Q = G.n_edges, G.n_points
+    L, J, T = [], [], []
+    step = max(1, chunk // max(E + Q, 1))
+    for s in range(0, len(o), step):
+        oo, uu = o[s:s + step, None], u[s:s + step, None]
+        t, sp, dist = _line_segment_closest(oo, uu, G.edge_a[None], G.edge_b[None])
+        lenm = G.edge_len[None]
+        inside = (sp * lenm > eps) & ((1 - sp) * lenm > eps) & (dist <= eps)
+        i, j = np.nonzero(inside)
+        L.append(i + s), J.append(j), T.append(t[i, j])
+        w = G.point_pos[None] - oo
+        tp = (w * uu).sum(-1)
+        dp = np.linalg.norm(w - tp[..., None] * uu, axis=-1)
+        i, j = np.nonzero(dp <= eps)
+        L.append(i + s), J.append(j + E), T.append(tp[i, j])
+    L, J, T = np.concatenate(L), np.concatenate(J), np.concatenate(T)
+    graze = np.zeros(len(L), bool)
+    ise = J < E
+    if ise.any():
+        graze[ise] = G.edge_tangent(J[ise], u[L[ise]])
+    if (~ise).any():
+        graze[~ise] = G.point_tangent(J[~ise] - E, u[L[~ise]])
+    order = np.lexsort((T, L))
+    return L[order], J[order], T[order], graze[order]
+
+
+def _pick_blocker(G, gid, walk_dir, scene):
+    """A face of non-grazed feature ``gid`` that the segment runs into (front face first)."""
+    E = G.n_edges
+    faces = G.edge_faces[gid] if gid < E else G.point_faces[gid - E]
+    if not len(faces):
+        return -1
+    nd = scene.face_normals[faces] @ walk_dir
+    k = int(np.argmin(nd))
+    return int(faces[k])
+
+
+def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=None) -> VisibilitySkeleton:
+    """The 0-cells (E4, VEE, VV) of ``scene``'s visibility skeleton.
+
+    epsilon: ε (scene units) of the thickened generators; default ``scene.epsilon``.
+    method: "pruned" (default, culls candidates) or "reference" (every generator set; for tests
+    on small scenes). progress(fraction) is called along the way; cancel() -> True stops with
+    :class:`core.Cancelled`."""
+    if method not in ("pruned", "reference"):
+        raise ValueError("method must be 'pruned' or 'reference'")
+    t_start = time.perf_counter()
+    eps = float(epsilon if epsilon is not None else scene.epsilon)
+    if not eps > 0:
+        raise VisibilityError("epsilon must be positive")
+    report = {}
+
+    def tick(f):
+        if progress:
+            progress(min(max(f, 0.0), 1.0))
+        if cancel and cancel():
+            raise Cancelled("skeleton construction cancelled")
+
+    G = build_generators(scene, eps)
+    _attach_joint_ids(G, eps)
+    Eg = np.flatnonzero(G.edge_generator)
+    Qg = np.flatnonzero(G.point_generator)
+    report["feature_edges"] = int(G.n_edges)
+    report["generator_edges"] = int(len(Eg))
+    report["points"] = int(G.n_points)
+    report["generator_vertices"] = int(len(Qg))
+    tick(0.02)
+    if method == "reference":
+        e4, vee, vv, vout = _candidates_reference(G, Eg, Qg)
+    else:
+        e4, vee, vv, vout = _candidates_pruned(G, Eg, Qg, progress=lambda f: tick(0.02 + 0.3 * f))
+    report["candidates"] = {"E4": int(len(e4)), "VEE": int(len(vee)), "VV": int(len(vv))}
+    tick(0.35)
+    E = G.n_edges
+    # ---------------- solve, meet, graze
+    seeds, O, U, OUT = [], [], [], []
+    rows, o, d, ndeg = _solve_e4(G, e4)
+    report["non_isolated_quadruples"] = ndeg
+    seeds.append(e4[rows]), O.append(o), U.append(_unit(d)), OUT.append(np.full(len(rows), -1))
+    rows, o, d = _solve_vee(G, vee)
+    sv = vee[rows].copy()
+    sv[:, 0] += E
+    seeds.append(np.concatenate([sv, np.full((len(rows), 1), -1)], 1))
+    O.append(o), U.append(d)
+    OUT.append(vout[rows] if vout is not None else np.full(len(rows), -1))
+    pq = G.point_pos[vv[:, 0]], G.point_pos[vv[:, 1]]
+    dv = pq[1] - pq[0]
+    okv = np.linalg.norm(dv, axis=1) > eps
+    seeds.append(np.concatenate([vv[okv] + E, np.full((okv.sum(), 2), -1)], 1))
+    O.append(pq[0][okv]), U.append(_unit(dv[okv])), OUT.append(np.full(okv.sum(), -1))
+    S = np.concatenate(seeds).astype(np.int64)
+    o = np.concatenate(O)
+    u = np.concatenate(U)
+    outer = np.concatenate(OUT)
+    # canonical point: closest to the origin
+    o = o - (o * u).sum(1)[:, None] * u
+    valid = S >= 0
+    tparam = np.zeros(S.shape)
+    ok = np.ones(len(S), bool)
+    inplane = np.zeros(len(S), bool)
+    for k in range(4):
+        g = S[:, k]
+        m = valid[:, k]
+        ise = m & (g < E)
+        isp = m & (g >= E)
+        if ise.any():
+            i = np.flatnonzero(ise)
+            t, sp, dist = _line_segment_closest(o[i], u[i], G.edge_a[g[i]], G.edge_b[g[i]])
+            L = G.edge_len[g[i]]
+            ok[i] &= (dist <= eps) & (sp * L > eps) & ((1 - sp) * L > eps)
+            ok[i] &= G.edge_tangent(g[i], u[i])
+            tparam[i, k] = t
+        if isp.any():
+            i = np.flatnonzero(isp)
+            w = G.point_pos[g[i] - E] - o[i]
+            t = (w * u[i]).sum(1)
+            ok[i] &= np.linalg.norm(w - t[:, None] * u[i], axis=1) <= eps
+            ok[i] &= G.point_tangent(g[i] - E, u[i])
+            tparam[i, k] = t
+    report["rejected_meet_or_graze"] = int((~ok).sum())
+    # the outermost pair assumed by the pruned candidates must be the actual one
+    big = np.where(valid, tparam, -np.inf)
+    small = np.where(valid, tparam, np.inf)
+    kmax, kmin = np.argmax(big, 1), np.argmin(small, 1)
+    r = np.arange(len(S))
+    is_e4 = valid[:, 3]
+    pair = np.sort(np.stack([kmin, kmax], 1), 1)
+    if method == "pruned":
+        ok &= ~is_e4 | ((pair[:, 0] == 0) & (pair[:, 1] == 3))
+        vee_m = valid[:, 2] & ~valid[:, 3]
+        ok &= ~(vee_m & (outer == 2)) | ((pair[:, 0] == 0) & (pair[:, 1] == 2))
+        ok &= ~(vee_m & (outer == 12)) | ((pair[:, 0] == 1) & (pair[:, 1] == 2))
+    keep = np.flatnonzero(ok)
+    S, o, u, tparam, valid = S[keep], o[keep], u[keep], tparam[keep], valid[keep]
+    t_lo = np.where(valid, tparam, np.inf).min(1)
+    t_hi = np.where(valid, tparam, -np.inf).max(1)
+    tick(0.5)
+    # ---------------- freedom between the outer tangency points (embree proposes, float64 decides)
+    faces = _Faces(scene)
+    step = 10.0 * eps
+    tc, pc, unres = faces.first_crossing(o, u, t_lo, t_hi, eps, step)
+    free = ~np.isfinite(tc) & ~unres
+    report["rejected_crossing"] = int((~free).sum())
+    keep = np.flatnonzero(free)
+    S, o, u, t_lo, t_hi = S[keep], o[keep], u[keep], t_lo[keep], t_hi[keep]
+    tick(0.7)
+    # ---------------- features on each line; non-grazed ones between the ends block it
+    L, J, T, Gz = _touches(G, o, u, eps)
+    inside = (T > t_lo[L] + step) & (T < t_hi[L] - step)
+    blocked = np.zeros(len(S), bool)
+    np.logical_or.at(blocked, L[inside & ~Gz], True)
+    report["rejected_feature"] = int(blocked.sum())
+    keep = np.flatnonzero(~blocked)
+    remap = np.full(len(S), -1)
+    remap[keep] = np.arange(len(keep))
+    S, o, u, t_lo, t_hi = S[keep], o[keep], u[keep], t_lo[keep], t_hi[keep]
+    m = remap[L] >= 0
+    L, J, T, Gz = remap[L[m]], J[m], T[m], Gz[m]
+    tick(0.8)
+    # ---------------- extend both ways to the blockers, collecting every grazed generator
+    N = len(S)
+    ends = np.zeros((N, 2))
+    blockers = np.full((N, 2), -1, np.int64)
+    far = 4.0 * scene.size + np.abs(o).max(initial=0.0) * 2
+    for side, sgn in ((0, -1.0), (1, 1.0)):
+        t0 = t_lo if side == 0 else t_hi
+        tcross, pcross, unres = faces.first_crossing(o, u, t0, sgn * np.full(N, np.inf), eps, step)
+        tcross = np.where(np.isfinite(tcross), tcross, sgn * far)
+        bface = np.where(pcross >= 0, scene.piece_face[np.maximum(pcross, 0)], -1)
+        # the nearest non-grazed feature beyond t0 (before the crossing) ends the segment first
+        beyond = ((T - t0[L]) * sgn > step) & ((tcross[L] - T) * sgn > 0) & ~Gz
+        tend = tcross.copy()
+        fend = np.full(N, -1, np.int64)
+        if beyond.any():
+            li, ti, ji = L[beyond], T[beyond], J[beyond]
+            key = ti * sgn
+            order = np.lexsort((key, li))
+            li, ti, ji = li[order], ti[order], ji[order]
+            first = np.concatenate([[True], li[1:] != li[:-1]])
+            tend[li[first]] = ti[first]
+            fend[li[first]] = ji[first]
+        ends[:, side] = tend
+        blk = bface.copy()
+        for i in np.flatnonzero(fend >= 0):
+            blk[i] = _pick_blocker(G, int(fend[i]), sgn * u[i], scene)
+        blockers[:, side] = blk
+    tick(0.9)
+    # ---------------- the 0-cells: every grazed generator on the final segment
+    on = Gz & (T > ends[L, 0] + 0.5 * step) & (T < ends[L, 1] - 0.5 * step)
+    Lg, Jg, Tg = L[on], J[on], T[on]
+    gens = np.split(Jg, np.searchsorted(Lg, np.arange(1, N))) if N else []
+    keys = {}
+    cells = []
+    for i, g in enumerate(gens):
+        gk = tuple(sorted(set(int(x) for x in g)))
+        if not gk:
+            continue
+        lst = keys.setdefault(gk, [])
+        if any(abs(abs(u[i] @ u[j]) - 1.0) < 1e-9 and np.linalg.norm(o[i] - o[j]) <= 2 * eps for j in lst):
+            continue
+        lst.append(i)
+        cells.append(i)
+    cells = np.array(cells, np.int64)
+    gl = []
+    kinds = np.zeros(len(cells), np.int64)
+    degen = np.zeros(len(cells), bool)
+    for n_, i in enumerate(cells):
+        g = gens[i]
+        _, first = np.unique(g, return_index=True)
+        g = g[np.sort(first)]
+        gl.append(g.astype(np.int64))
+        npnt = int((g >= E).sum())
+        kinds[n_] = 0 if npnt == 0 else (1 if npnt == 1 else 2)
+        degen[n_] = (len(g) - npnt) + 2 * npnt > 4
+    seg = np.stack([o[cells] + ends[cells, 0, None] * u[cells], o[cells] + ends[cells, 1, None] * u[cells]], 1) \
+        if len(cells) else np.zeros((0, 2, 3))
+    report["seconds"] = round(time.perf_counter() - t_start, 3)
+    tick(1.0)
+    return VisibilitySkeleton(
+        kind=kinds, generators=gl, line_point=o[cells] if len(cells) else np.zeros((0, 3)),
+        line_dir=u[cells] if len(cells) else np.zeros((0, 3)), segment=seg,
+        blockers=blockers[cells] if len(cells) else np.zeros((0, 2), np.int64), degenerate=degen,
+        n_feature_edges=E, feature_edge_halfedges=G.edge_halfedges, point_vertices=G.point_vertices,
+        epsilon=eps, report=report)
