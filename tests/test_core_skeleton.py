@@ -1,0 +1,316 @@
+"""The skeleton's 0-cells (E4, VEE, VV): each line meets and grazes its generators, its free
+segment and blockers are what embree sees, the pruned construction finds exactly what the plain
+enumeration of every generator set finds, and degenerate lines are one cell."""
+import numpy as np
+import pytest
+
+import core
+from core.generators import build_generators
+from core.skeleton import KINDS, VisibilitySkeleton, _line_segment_closest, build_skeleton
+from oracles import box, cornell_box, merge
+
+
+# ---------------------------------------------------------------------------- scenes
+def triangles(n, seed):
+    """n random triangles (open sheets: every edge is a boundary edge) in general position."""
+    rng = np.random.default_rng(seed)
+    V, F = [], []
+    for _ in range(n):
+        c = rng.uniform(-1, 1, 3)
+        V.extend(c + rng.normal(scale=0.35, size=(3, 3)))
+        F.append([len(V) - 3, len(V) - 2, len(V) - 1])
+    return core.Scene.from_polygons(np.array(V), F)
+
+
+def tilted_boxes(n, seed, spread=None):
+    """n closed boxes, randomly rotated in 3-D, at constant density."""
+    rng = np.random.default_rng(seed)
+    spread = spread or 1.2 * n ** (1 / 3)
+    parts = []
+    for _ in range(n):
+        V, F = box(rng.uniform(0, spread, 3), rng.uniform(0.3, 1.0, 3), 0.0)
+        A = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        c = V.mean(0)
+        parts.append(((V - c) @ A.T + c, F))
+    return core.Scene.from_polygons(*merge(*parts))
+
+
+def mixed(seed):
+    """Boxes, open quads and triangles together: closed and open generators, 30 polygons."""
+    rng = np.random.default_rng(seed)
+    parts = []
+    for _ in range(3):
+        V, F = box(rng.uniform(0, 2, 3), rng.uniform(0.3, 0.8, 3), rng.uniform(0, np.pi))
+        parts.append((V, F))
+    for _ in range(6):
+        c = rng.uniform(0, 2, 3)
+        a, b = rng.normal(size=3), rng.normal(size=3)
+        a, b = 0.4 * a / np.linalg.norm(a), 0.4 * b / np.linalg.norm(b)
+        parts.append((np.array([c, c + a, c + a + b, c + b]), [[0, 1, 2, 3]]))
+    for _ in range(6):
+        parts.append((rng.uniform(0, 2, 3) + rng.normal(scale=0.3, size=(3, 3)), [[0, 1, 2]]))
+    return core.Scene.from_polygons(*merge(*parts))
+
+
+def boxes_in_room(seed):
+    """Tilted boxes inside a closed room (a box whose faces point inward): every free segment
+    ends on a face at both ends."""
+    rng = np.random.default_rng(seed)
+    parts = []
+    for _ in range(4):
+        V, F = box(rng.uniform(0.8, 2.2, 3), rng.uniform(0.3, 0.7, 3), 0.0)
+        A = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        c = V.mean(0)
+        parts.append(((V - c) @ A.T + c, F))
+    V, F = box((1.5, 1.5, 1.5), (3.0, 3.0, 3.0))
+    parts.append((V, [f[::-1] for f in F]))
+    return core.Scene.from_polygons(*merge(*parts))
+
+
+def cornell(n=4):
+    V, F, _ = cornell_box(n)
+    return core.Scene.from_polygons(V, F)
+
+
+SCENES = {
+    "triangles-10": lambda: triangles(10, 10),
+    "triangles-12": lambda: triangles(12, 3),
+    "boxes-5": lambda: tilted_boxes(5, 5),
+    "mixed-30": lambda: mixed(7),
+    "boxes-in-room": lambda: boxes_in_room(2),
+    "cornell": lambda: cornell(4),
+}
+
+
+@pytest.fixture(scope="module")
+def built():
+    out = {}
+    for name, make in SCENES.items():
+        scene = make()
+        out[name] = (scene, build_skeleton(scene), build_generators(scene))
+    return out
+
+
+def generator_params(G, sk, i):
+    """(t along the line, distance to the line) of every generator of 0-cell i."""
+    o, u = sk.line_point[i], sk.line_dir[i]
+    E = G.n_edges
+    out = []
+    for g in sk.generators[i]:
+        if g < E:
+            t, s, d = _line_segment_closest(o, u, G.edge_a[g], G.edge_b[g])
+            out.append((float(t), float(d), float(s)))
+        else:
+            w = G.point_pos[g - E] - o
+            t = float(w @ u)
+            out.append((t, float(np.linalg.norm(w - t * u)), 0.5))
+    return out
+
+
+# ---------------------------------------------------------------------------- meeting and grazing
+@pytest.mark.parametrize("name", list(SCENES))
+def test_every_line_meets_its_generators(built, name):
+    scene, sk, G = built[name]
+    assert sk.n_zero_cells > 0
+    for i in range(sk.n_zero_cells):
+        p = generator_params(G, sk, i)
+        dist = np.array([d for _, d, _ in p])
+        # a 0-cell is solved from generators it needs; extra ones of a degenerate cell are
+        # within the ε of the thickened generators
+        limit = scene.epsilon if sk.degenerate[i] else 1e-9 * scene.size
+        assert dist.max() <= limit, (name, i, dist.max())
+        s = np.array([s for _, _, s in p])
+        assert np.all((s > 0) & (s < 1)), "an edge is met inside, not at its end vertex"
+        gens = sk.generators[i]
+        npts = int((gens >= G.n_edges).sum())
+        assert KINDS[sk.kind[i]] == ("E4", "VEE", "VV")[min(npts, 2)]
+        assert (len(gens) + npts > 4) == sk.degenerate[i]
+        assert len(gens) + npts >= 4
+
+
+def inside_boxes(scene, x, n_boxes):
+    """Strictly inside one of the convex boxes (six faces each, in order): behind all six
+    planes by more than ε."""
+    d = x @ scene.face_normals.T - scene.face_offsets[None]          # (M, 6n)
+    return (d.reshape(len(x), n_boxes, 6) < -scene.epsilon).all(2).any(1)
+
+
+def test_closed_room_blocks_every_segment_at_both_ends(built):
+    _, sk, _ = built["boxes-in-room"]
+    assert sk.n_zero_cells > 50 and (sk.blockers >= 0).all()
+
+
+def test_lines_do_not_enter_the_boxes_they_graze(built):
+    """Independent grazing check on closed convex boxes: points on the line just before and
+    after each tangency point are outside every box (plane tests)."""
+    scene, sk, G = built["boxes-5"]
+    pts = []
+    for i in range(sk.n_zero_cells):
+        o, u = sk.line_point[i], sk.line_dir[i]
+        for t, _, _ in generator_params(G, sk, i):
+            for h in (-1e-3, 1e-3):
+                pts.append(o + (t + h * scene.size) * u)
+    pts = np.array(pts)
+    assert len(pts) > 100
+    assert not inside_boxes(scene, pts, 5).any()
+
+
+# ---------------------------------------------------------------------------- embree confirmation
+@pytest.mark.parametrize("name", list(SCENES))
+def test_free_segments_and_blockers_match_embree(built, name):
+    scene, sk, G = built[name]
+    h = 1e-4 * scene.size
+    origins, dirs, tmax, expect_face, expect_t = [], [], [], [], []
+    for i in range(sk.n_zero_cells):
+        o, u = sk.line_point[i], sk.line_dir[i]
+        ts = sorted(t for t, _, _ in generator_params(G, sk, i))
+        t0 = float((sk.segment[i, 0] - o) @ u)
+        t1 = float((sk.segment[i, 1] - o) @ u)
+        assert t0 < ts[0] and ts[-1] < t1
+        # between consecutive tangency points: free
+        for a, b in zip(ts[:-1], ts[1:]):
+            if b - a > 2 * h:
+                origins.append(o + (a + h) * u), dirs.append(u), tmax.append(b - a - 2 * h)
+                expect_face.append(-2), expect_t.append(np.inf)
+        # beyond the outer ones: the blocker, at the segment's end
+        origins.append(o + (ts[-1] + h) * u), dirs.append(u), tmax.append(np.inf)
+        expect_face.append(sk.blockers[i, 1]), expect_t.append(t1 - ts[-1] - h)
+        origins.append(o + (ts[0] - h) * u), dirs.append(-u), tmax.append(np.inf)
+        expect_face.append(sk.blockers[i, 0]), expect_t.append(ts[0] - h - t0)
+    oracle = scene.ray_oracle()
+    tri, t = oracle.first_hit(np.array(origins), np.array(dirs))
+    face = np.where(tri >= 0, oracle.tri_face[np.maximum(tri, 0)], -1)
+    tmax, ef, et = np.array(tmax), np.array(expect_face), np.array(expect_t)
+    free = ef == -2
+    assert np.all(~((tri >= 0) & (t < tmax))[free]), "a free span is blocked"
+    ends = ~free
+    assert np.array_equal(face[ends], ef[ends]), name
+    fin = ends & (ef >= 0)
+    assert np.all(np.abs(t[fin] - et[fin]) <= 1e-5 * scene.size + 1e-6 * et[fin])
+
+
+# ---------------------------------------------------------------------------- pruned = reference
+def cell_set(sk):
+    return {(tuple(sorted(int(x) for x in g)), tuple(np.round(np.abs(sk.line_dir[i]), 6)))
+            for i, g in enumerate(sk.generators)}
+
+
+@pytest.mark.parametrize("name", list(SCENES))
+def test_pruned_construction_finds_what_the_reference_enumeration_finds(built, name):
+    scene, sk, _ = built[name]
+    ref = build_skeleton(scene, method="reference")
+    assert ref.counts() == sk.counts()
+    assert cell_set(ref) == cell_set(sk)
+    assert ref.report["candidates"]["E4"] >= sk.report["candidates"]["E4"]
+
+
+# ---------------------------------------------------------------------------- degenerate lines
+def test_a_line_through_five_edges_is_one_degenerate_cell():
+    """Five triangles each with an edge crossing one line L (Fig. 6's situation, with edges):
+    every four of them fix L, and the skeleton holds L once, with all five generators."""
+    rng = np.random.default_rng(4)
+    o, u = np.zeros(3), np.array([1.0, 0.2, 0.1]) / np.linalg.norm([1.0, 0.2, 0.1])
+    V, F = [], []
+    for k, t in enumerate(np.linspace(-1, 1, 5)):
+        p = o + t * u
+        a = np.cross(u, rng.normal(size=3))
+        a /= np.linalg.norm(a)
+        side = np.cross(u, a)
+        side = side + 0.3 * u
+        # edge (p - 0.2a, p + 0.2a) crosses L at p; the triangle lies off L
+        V.extend([p - 0.2 * a, p + 0.2 * a, p + 0.3 * side])
+        F.append([3 * k, 3 * k + 1, 3 * k + 2])
+    scene = core.Scene.from_polygons(np.array(V), F)
+    sk = build_skeleton(scene)
+    G = build_generators(scene)
+    crossing = [i for i in range(sk.n_zero_cells) if abs(abs(sk.line_dir[i] @ u) - 1) < 1e-9
+                and np.linalg.norm(np.cross(sk.line_point[i] - o, u)) < 1e-9]
+    assert len(crossing) == 1
+    i = crossing[0]
+    assert sk.kind[i] == 0 and sk.degenerate[i] and len(sk.generators[i]) == 5
+    assert sk.blockers[i].tolist() == [-1, -1]
+    ref = build_skeleton(scene, method="reference")
+    assert cell_set(ref) == cell_set(sk)
+
+
+# ---------------------------------------------------------------------------- what Blender scenes hold
+def test_cornell_generators_follow_the_scene_not_its_subdivision():
+    """Subdividing the walls changes no generator: collinear border edges merge, boxes
+    standing on the floor do not graze it, the room's inside corners are not generators."""
+    a, b = build_generators(cornell(4)), build_generators(cornell(12))
+    assert a.edge_generator.sum() == b.edge_generator.sum() == 20
+    assert a.point_generator.sum() == b.point_generator.sum() == 12
+    ka, kb = build_skeleton(cornell(4)).counts(), build_skeleton(cornell(12)).counts()
+    assert ka == kb and ka["VV"] > 0
+
+
+def test_convex_box_edges_graze_exactly_where_their_faces_disagree():
+    V, F = box((0, 0, 0), (1, 1, 1))
+    scene = core.Scene.from_polygons(V, F)
+    G = build_generators(scene)
+    assert G.edge_generator.all() and G.point_generator.all()
+    d = np.random.default_rng(0).normal(size=(5000, 3))
+    for e in range(G.n_edges):
+        n = scene.face_normals[G.edge_faces[e]]
+        expect = (d @ n[0]) * (d @ n[1]) < 0
+        assert np.array_equal(G.edge_tangent(np.full(len(d), e), d), expect)
+    for q in range(G.n_points):
+        n = scene.face_normals[G.point_faces[q]]
+        nd = d @ n.T
+        expect = (nd.max(1) > 0) & (nd.min(1) < 0)
+        assert np.array_equal(G.point_tangent(np.full(len(d), q), d), expect)
+
+
+def test_open_sheet_borders_graze_from_both_sides():
+    scene = core.Scene.from_polygons(np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.0]]), [[0, 1, 2, 3]])
+    G = build_generators(scene)
+    assert G.edge_generator.all() and G.point_generator.all()
+    d = np.array([[0, 0.3, 1.0], [0, 0.3, -1.0], [0, -0.3, 1.0]])
+    assert G.edge_tangent(np.zeros(3, int), d).all()
+    assert not G.edge_tangent(np.zeros(1, int), np.array([[0, 1.0, 0]])).any()   # in its plane
+
+
+# ---------------------------------------------------------------------------- use and reuse
+def test_lookups_agree_with_the_cells(built):
+    scene, sk, G = built["mixed-30"]
+    E = sk.n_feature_edges
+    for v in range(0, len(scene.vertices), 5):
+        cells = sk.cells_of_vertex(v)
+        q = G.vertex_point[v]
+        want = [i for i, g in enumerate(sk.generators) if q >= 0 and (E + q) in g]
+        assert sorted(cells.tolist()) == want
+    for h in range(0, len(scene.mesh), 7):
+        cells = sk.cells_of_edge(h)
+        es = [e for e, hs in enumerate(sk.feature_edge_halfedges) if h in hs]
+        want = [i for i, g in enumerate(sk.generators) if es and es[0] in g]
+        assert sorted(cells.tolist()) == want
+    i = int(np.flatnonzero((sk.blockers >= 0).all(1))[0])
+    f1, f2 = sk.blockers[i]
+    assert i in sk.cells_of_faces(f2, f1)
+
+
+def test_save_and_load_give_the_same_skeleton(built, tmp_path):
+    _, sk, _ = built["cornell"]
+    path = sk.save(tmp_path / "cornell.npz")
+    back = VisibilitySkeleton.load(path)
+    assert back.counts() == sk.counts()
+    for a in ("kind", "line_point", "line_dir", "segment", "blockers", "degenerate"):
+        assert np.array_equal(getattr(back, a), getattr(sk, a))
+    assert all(np.array_equal(a, b) for a, b in zip(back.generators, sk.generators))
+    assert back.report == sk.report
+    (tmp_path / "junk.npz").write_bytes(b"not a skeleton")
+    with pytest.raises(core.VisibilityError, match="not a saved visibility skeleton"):
+        VisibilitySkeleton.load(tmp_path / "junk.npz")
+
+
+def test_bad_arguments_progress_and_cancel():
+    scene = triangles(6, 1)
+    with pytest.raises(core.VisibilityError, match="epsilon"):
+        build_skeleton(scene, epsilon=0.0)
+    with pytest.raises(ValueError, match="method"):
+        build_skeleton(scene, method="fast")
+    seen = []
+    build_skeleton(scene, progress=seen.append)
+    assert seen[-1] == 1.0 and seen == sorted(seen)
+    with pytest.raises(core.Cancelled):
+        build_skeleton(scene, cancel=lambda: True)
