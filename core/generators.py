@@ -62,7 +62,8 @@ def points_in_pieces(scene, x, pieces, tol):
 
 def inside_face_strictly(scene, x, pieces, tol):
     """(M,) bool: x inside convex piece, farther than ``tol`` from every *mesh* edge of the piece
-    (diagonals between pieces of one face do not count as edges), within ``tol`` of its plane."""
+    (diagonals between pieces of one face do not count as edges) and from its corners (always
+    vertices of the face), within ``tol`` of its plane."""
     pv = scene.piece_verts[pieces]
     nv = scene.piece_nv[pieces]
     pe = scene.piece_edge[pieces]
@@ -75,6 +76,8 @@ def inside_face_strictly(scene, x, pieces, tol):
         side = (np.cross(b - a, x - a) * n).sum(1) / np.maximum(np.linalg.norm(b - a, axis=1), 1e-300)
         need = np.where(pe[:, k] >= 0, tol, -tol)
         ok &= ~active | (side > need)
+        # every piece corner is a vertex of the face: near it is not inside
+        ok &= ~active | (np.linalg.norm(x - a, axis=1) > tol)
     return ok
 
 

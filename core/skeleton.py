@@ -742,8 +742,11 @@ def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=N
             blk[i] = _pick_blocker(G, int(fend[i]), sgn * u[i], scene)
         blockers[:, side] = blk
     tick(0.9)
+    # a seed that ends up at an end of the segment (a face met right at it) is no tangency
+    inner = (ends[:, 0] < t_lo - 0.5 * step) & (ends[:, 1] > t_hi + 0.5 * step)
+    report["rejected_end_contact"] = int((~inner).sum())
     # ---------------- the 0-cells: every grazed generator on the final segment
-    on = Gz & (T > ends[L, 0] + 0.5 * step) & (T < ends[L, 1] - 0.5 * step)
+    on = Gz & (T > ends[L, 0] + 0.5 * step) & (T < ends[L, 1] - 0.5 * step) & inner[L]
     Lg, Jg, Tg = L[on], J[on], T[on]
     gens = np.split(Jg, np.searchsorted(Lg, np.arange(1, N))) if N else []
     keys = {}

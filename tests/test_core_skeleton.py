@@ -67,6 +67,35 @@ def boxes_in_room(seed):
     return core.Scene.from_polygons(*merge(*parts))
 
 
+def l_block():
+    """A closed L-shaped prism (hexagonal caps with a reflex corner): one concave edge and two
+    saddle vertices. Returns (V, F) and an exact inside test."""
+    P = np.array([[0, 0], [2, 0], [2, 1], [1, 1], [1, 2], [0, 2]], float)
+    n = len(P)
+    V = np.concatenate([np.c_[P, np.zeros(n)], np.c_[P, np.ones(n)]])
+    F = [list(range(n))[::-1], list(range(n, 2 * n))]
+    F += [[i, (i + 1) % n, n + (i + 1) % n, n + i] for i in range(n)]
+
+    def inside(x):
+        inz = (x[:, 2] > 0) & (x[:, 2] < 1)
+        a = (x[:, 0] > 0) & (x[:, 0] < 2) & (x[:, 1] > 0) & (x[:, 1] < 1)
+        b = (x[:, 0] > 0) & (x[:, 0] < 1) & (x[:, 1] > 0) & (x[:, 1] < 2)
+        return inz & (a | b)
+    return V, F, inside
+
+
+def l_block_and_friends(seed):
+    rng = np.random.default_rng(seed)
+    V, F, _ = l_block()
+    parts = [(V, F)]
+    for _ in range(2):
+        Vb, Fb = box(rng.uniform(-0.5, 2.5, 3) + [0, 0, 1.2], rng.uniform(0.3, 0.7, 3), rng.uniform(0, np.pi))
+        parts.append((Vb, Fb))
+    for _ in range(3):
+        parts.append((rng.uniform(-0.5, 2.5, 3) + rng.normal(scale=0.4, size=(3, 3)), [[0, 1, 2]]))
+    return core.Scene.from_polygons(*merge(*parts))
+
+
 def cornell(n=4):
     V, F, _ = cornell_box(n)
     return core.Scene.from_polygons(V, F)
@@ -78,6 +107,7 @@ SCENES = {
     "boxes-5": lambda: tilted_boxes(5, 5),
     "mixed-30": lambda: mixed(7),
     "boxes-in-room": lambda: boxes_in_room(2),
+    "l-block": lambda: l_block_and_friends(3),
     "cornell": lambda: cornell(4),
 }
 
@@ -259,6 +289,29 @@ def test_convex_box_edges_graze_exactly_where_their_faces_disagree():
         nd = d @ n.T
         expect = (nd.max(1) > 0) & (nd.min(1) < 0)
         assert np.array_equal(G.point_tangent(np.full(len(d), q), d), expect)
+
+
+def test_saddle_and_concave_generators_of_a_non_convex_solid():
+    """On the L-shaped prism, a line through a vertex or an edge grazes it exactly when the
+    points just before and after it on the line are both outside the solid (exact test), for
+    convex, saddle and concave features alike; the concave edge is no generator."""
+    V, F, inside = l_block()
+    scene = core.Scene.from_polygons(V, F)
+    G = build_generators(scene)
+    assert G.edge_generator.sum() == G.n_edges - 1 and G.point_generator.all()
+    d = np.random.default_rng(0).normal(size=(20000, 3))
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    h = 1e-4
+    for q in range(G.n_points):
+        p = G.point_pos[q]
+        outside = ~inside(p + h * d) & ~inside(p - h * d)
+        assert np.array_equal(G.point_tangent(np.full(len(d), q), d), outside), q
+    saddles = [q for q in range(G.n_points) if np.allclose(G.point_pos[q][:2], [1, 1])]
+    assert len(saddles) == 2
+    for e in range(G.n_edges):
+        m = 0.5 * (G.edge_a[e] + G.edge_b[e])
+        outside = ~inside(m + h * d) & ~inside(m - h * d)
+        assert np.array_equal(G.edge_tangent(np.full(len(d), e), d), outside), e
 
 
 def test_open_sheet_borders_graze_from_both_sides():
