@@ -2,12 +2,16 @@
 
 The panel is drawn as a list of sections (``SECTIONS``), each a function of (layout, context);
 later features (skeleton counts, V-cell and discontinuity overlays) add a section.
+
+The skeleton is a sub-panel "Skeleton" (``SKELETON_SECTIONS``) under the main one: it can be
+folded away, and the main panel keeps exactly its bake and overlay buttons.
 """
 import bpy
 
 from . import reporting
 from .op_bake import VISIBILITY_OT_bake_direct_light
 from .op_overlays import VISIBILITY_OT_clear_overlays, VISIBILITY_OT_show_visibility
+from .op_skeleton import VISIBILITY_OT_compute_skeleton, VISIBILITY_OT_show_vcells
 from .settings import BAKE_OPTION_NAMES
 
 
@@ -42,7 +46,23 @@ def draw_last_report(layout, context):
         layout.label(text=message, icon='INFO')
 
 
+def draw_skeleton(layout, context):
+    counts = context.scene.visibility.skeleton
+    box = layout.box()
+    box.label(text="Visibility Skeleton", icon='MESH_DATA')
+    box.operator(VISIBILITY_OT_compute_skeleton.bl_idname, icon='PLAY')
+    if counts.valid:
+        col = box.column(align=True)
+        col.label(text=f"0-cells: {counts.e4} E4, {counts.vee} VEE, {counts.vv} VV")
+        col.label(text=f"Degenerate: {counts.degenerate}")
+        col.label(text=f"{counts.polygons} polygons, {counts.seconds:.3g} s")
+    else:
+        box.label(text="Not computed yet")
+    box.operator(VISIBILITY_OT_show_vcells.bl_idname, icon='VERTEXSEL')
+
+
 SECTIONS = [draw_bake, draw_overlays, draw_last_report]
+SKELETON_SECTIONS = [draw_skeleton]
 
 
 class VIEW3D_PT_visibility(bpy.types.Panel):
@@ -53,4 +73,16 @@ class VIEW3D_PT_visibility(bpy.types.Panel):
 
     def draw(self, context):
         for section in SECTIONS:
+            section(self.layout, context)
+
+
+class VIEW3D_PT_visibility_skeleton(bpy.types.Panel):
+    bl_space_type = 'VIEW_3D'
+    bl_region_type = 'UI'
+    bl_category = "Visibility"
+    bl_label = "Skeleton"
+    bl_parent_id = "VIEW3D_PT_visibility"
+
+    def draw(self, context):
+        for section in SKELETON_SECTIONS:
             section(self.layout, context)

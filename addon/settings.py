@@ -1,6 +1,11 @@
-"""Panel settings stored on the Scene (``scene.visibility``), mirrored by the bake operator."""
+"""Panel settings stored on the Scene (``scene.visibility``), mirrored by the bake operator.
+
+``scene.visibility.skeleton`` holds the counts of the last ``visibility.compute_skeleton`` run
+(written by that operator only; the panel shows them).
+"""
 import bpy
-from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
+from bpy.props import (BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty,
+                       StringProperty)
 
 DOMAIN_ITEMS = (
     ('CORNER', "Face Corner", "One value per face corner: exact per face"),
@@ -33,9 +38,28 @@ def bake_properties(cls):
     return cls
 
 
+class SkeletonCounts(bpy.types.PropertyGroup):
+    """What the last skeleton computation of this scene found (``valid`` once there is one)."""
+
+    valid: BoolProperty(name="Computed", default=False,
+                        description="A skeleton was computed for this scene")
+    e4: IntProperty(name="E4", min=0, description="0-cells grazing four edges")
+    vee: IntProperty(name="VEE", min=0, description="0-cells through a vertex grazing two edges")
+    vv: IntProperty(name="VV", min=0, description="0-cells through two vertices")
+    degenerate: IntProperty(name="Degenerate", min=0,
+                            description="0-cells grazing more generators than their kind needs")
+    polygons: IntProperty(name="Polygons", min=0, description="Faces of the scene it was built from")
+    seconds: FloatProperty(name="Seconds", min=0.0, precision=3,
+                           description="Time the construction took")
+    epsilon: FloatProperty(name="Epsilon", min=0.0, precision=9,
+                           description="The tolerance ε it was built with, in scene units")
+
+
 @bake_properties
 class VisibilitySettings(bpy.types.PropertyGroup):
     """Options shown in the sidebar; the bake button passes them to the operator."""
+
+    skeleton: PointerProperty(type=SkeletonCounts)
 
 
 BAKE_OPTION_NAMES = ("attribute_name", "domain", "include_albedo", "selected_only",
