@@ -8,8 +8,9 @@ while a modal timer shows its progress; Esc or right-click cancels it, and nothi
 The result is kept in ``LAST_SKELETON[scene name]`` (with its ``core.Scene`` in ``LAST_SCENE``)
 and its counts in ``scene.visibility.skeleton``; ``filepath`` also saves it (.npz).
 
-``visibility.show_vcells`` draws V_P of one mesh vertex (the active vertex in Edit Mode, else
-the vertex nearest to the 3D cursor) like ``visibility.show_visibility`` does for the cursor.
+``visibility.show_vcells`` draws the V-cells of one mesh vertex (the active vertex in Edit Mode,
+else the vertex nearest to the 3D cursor): ``core.vertex_polyhedron``, over every direction that
+leaves the vertex without entering a solid.
 """
 from __future__ import annotations
 
@@ -401,8 +402,8 @@ def nearest_vertex(context, depsgraph, point: np.ndarray):
 
 class VISIBILITY_OT_show_vcells(bpy.types.Operator):
     """Draw the V-cells of a mesh vertex (the active vertex in Edit Mode, else the vertex
-    nearest to the 3D cursor): the visibility polyhedron at exactly that vertex, whose V-cell
-    boundaries lie on the faces it sees. The point is not moved off the surface"""
+    nearest to the 3D cursor): every direction leaving the vertex without entering a solid,
+    with the V-cell boundaries on the faces seen. The point is not moved off the surface"""
 
     bl_idname = "visibility.show_vcells"
     bl_label = "Show V-Cells of Vertex"
@@ -437,15 +438,8 @@ class VISIBILITY_OT_show_vcells(bpy.types.Operator):
                             "evaluated position; use Object Mode and the 3D cursor")
                     point = co[index]
                 data = scene_io.read_scene(context, (), disk_segments=segments, epsilon=epsilon)
-                vp = core.visibility_polyhedron(data.scene, point)
+                vp = core.vertex_polyhedron(data.scene, point)
                 loops = [np.asarray(p, dtype=np.float64) for p in vp.boundary_polylines()]
-                own = np.asarray(vp.own_faces, dtype=np.int64)
-                if vp.normal is not None and len(own) > 1 and not np.allclose(
-                        np.abs(data.scene.face_normals[own] @ vp.normal), 1.0, atol=1e-9):
-                    n = vp.normal
-                    notes.append(('INFO', f"The vertex is on {len(own)} faces of different planes:"
-                                          " its V-cells are those of the hemisphere of face normal "
-                                          f"({n[0]:.3g}, {n[1]:.3g}, {n[2]:.3g})"))
                 self._draw(context, ob.name, index, point, vp, loops)
         except Exception as exc:  # noqa: BLE001 - every failure becomes a report
             reporting.report(self, 'ERROR', reporting.failure_text(exc))
@@ -466,8 +460,6 @@ class VISIBILITY_OT_show_vcells(bpy.types.Operator):
         ob["vertex_index"] = int(index)
         ob["vcells"] = len(vp.vcells)
         ob["point"] = [float(x) for x in point]
-        if vp.normal is not None:
-            ob["normal"] = [float(x) for x in vp.normal]
         ob.show_in_front = True
         ob.hide_render = True  # an overlay, not part of the render or of a Cycles bake
         collection.objects.link(ob)

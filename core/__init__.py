@@ -9,8 +9,9 @@ from .scene import Scene
 from .direct import direct_light
 from .polyhedron import VCell, VEHalfCell, VisibilityPolyhedron, visibility_polyhedron
 from .skeleton import VisibilitySkeleton, ZeroCell, build_skeleton
+from .vertex_cells import OWN, VertexPolyhedron, vertex_polyhedron
 
 __all__ = ["AreaLight", "Cancelled", "Scene", "SceneError", "UnsupportedLight", "VCell",
            "VEHalfCell", "VisibilityError", "VisibilityPolyhedron", "direct_light",
            "light_from_blender", "visibility_polyhedron", "VisibilitySkeleton", "ZeroCell",
-           "build_skeleton"]
+           "build_skeleton", "OWN", "VertexPolyhedron", "vertex_polyhedron"]

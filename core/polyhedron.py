@@ -146,46 +146,87 @@ class VisibilityPolyhedron:
 
     # ------------------------------------------------------------------ construction
     def _build(self, include_lights):
+        clips = [] if self.normal is None else [(self.normal, HORIZON)]
+        down, up, lab, a3, b3 = self._visible_pieces(include_lights, clips, free_back=self.normal is None,
+                                                     up_value=self.upface)
+        self._finish(down, up, lab, a3, b3)
+
+    def _visible_pieces(self, include_lights, clips, free_back, up_value, drop_faces=(), frames=None):
+        """The VE half-cells' pieces (down face, up face, label, start, end in 3-D) of the
+        directions inside the cone {d : n_i·d >= 0} given by ``clips`` [(n_i, label_i)].
+
+        free_back: both blockers of each segment (a point in free space); otherwise every piece
+        gets ``up_value``. drop_faces: faces neither seen nor occluding (those through P).
+        ``frames`` {face: (O, U, W, n)} are reused (made and stored when None)."""
         scene, P = self.scene, self.point
         verts, nv, face, normals, offsets, labels, pool = targets_and_pool(scene, include_lights)
+        if len(drop_faces):
+            k = ~np.isin(pool.face, np.asarray(drop_faces))
+            pool = OccluderPool(pool.verts[k], pool.nv[k], pool.normals[k], pool.offsets[k],
+                                pool.face[k], pool.edge[k])
         self.n_faces = scene.n_faces
         self._pool = pool
         eps = scene.epsilon
         # every face seen from P, oriented so that P is on its positive side (CCW seen from P)
         h = normals @ P - offsets
-        keep = np.abs(h) > eps
+        keep = (np.abs(h) > eps) & ~np.isin(face, np.asarray(drop_faces, np.int64))
         verts, nv, face, normals, labels = verts[keep].copy(), nv[keep], face[keep], normals[keep].copy(), labels[keep].copy()
         back = np.flatnonzero(h[keep] < 0)
         reverse_rows(verts, nv, back, labels)
         normals[back] *= -1
-        if self.normal is not None:
-            n = np.broadcast_to(self.normal, (len(nv), 3))
-            verts, nv, labels = clip_halfspace(verts, nv, n, -(n * P).sum(1), labels, HORIZON)
+        for cn, clabel in clips:
+            n = np.broadcast_to(cn, (len(nv), 3))
+            verts, nv, labels = clip_halfspace(verts, nv, n, -(n * P).sum(1), labels, clabel)
         alive = nv >= 3
         T = _Targets(verts[alive], nv[alive], face[alive], normals[alive], labels[alive])
-        # one 2-D frame per blocker face so that the pieces of a face share coordinates
-        frames = {}
-        for f in np.unique(T.face):
-            r0 = np.flatnonzero(T.face == f)[0]
-            u, v = plane_frame(T.normals[r0])
-            frames[int(f)] = (T.verts[r0, : T.nv[r0]].mean(0), u, v, T.normals[r0])
-        self.frames = frames
+        if frames is None:
+            # one 2-D frame per blocker face so that the pieces of a face share coordinates
+            frames = {}
+            for f in np.unique(T.face):
+                r0 = np.flatnonzero(T.face == f)[0]
+                u, v = plane_frame(T.normals[r0])
+                frames[int(f)] = (T.verts[r0, : T.nv[r0]].mean(0), u, v, T.normals[r0])
+            self.frames = frames
+        if not len(T.nv):
+            z = np.zeros(0, np.int64)
+            return z, z, z, np.zeros((0, 3)), np.zeros((0, 3))
         T.frame(frames)
+        # a target clipped to a sliver thinner than ε (a face seen edge-on at the horizon) has
+        # no directions of its own
+        thin = thin_polygons(T.T2(), T.nv, coincidence_tolerance(_extent(T.T2(), T.nv), eps))
+        if thin.any():
+            k = ~thin
+            T = _Targets(T.verts[k], T.nv[k], T.face[k], T.normals[k], T.labels[k])
+            T.frame(frames)
+        if not len(T.nv):
+            z = np.zeros(0, np.int64)
+            return z, z, z, np.zeros((0, 3)), np.zeros((0, 3))
         front = project_occluders(T.points(P), T.verts, T.nv, T.normals, T.O, T.U, T.W, pool,
                                   exclude_face=T.face, eps=eps)
-        if self.normal is not None:
+        if not free_back:
             # a point on a surface: its own face is the up blocker of every direction
             pieces = _pieces(T, T.T2(), T.nv, T.labels, [front], np.arange(len(T.nv)), eps)
-            up = np.full(len(pieces[0]), self.upface, np.int64)
+            up = np.full(len(pieces[0]), up_value, np.int64)
         else:
             pieces, up = self._free_point_pieces(T, front, pool)
         q, lab, a2, b2 = pieces
-        down = T.face[q]
         a3 = T.O[q] + a2[:, :1] * T.U[q] + a2[:, 1:] * T.W[q]
         b3 = T.O[q] + b2[:, :1] * T.U[q] + b2[:, 1:] * T.W[q]
+        return T.face[q], np.asarray(up, np.int64), lab, a3, b3
+
+    def _finish(self, down, up, lab, a3, b3):
+        """Half-cells from the pieces, then the V-cells (FormLoops per blocker pair)."""
+        P = self.point
         fwd = self._forward(lab, a3, b3)
         self.halfcells = [VEHalfCell(int(up[i]), P, int(lab[i]), int(down[i]), a3[i], b3[i], bool(fwd[i]), i)
-                          for i in range(len(q))]
+                          for i in range(len(down))]
+        a2 = np.zeros((len(down), 2))
+        b2 = np.zeros((len(down), 2))
+        for f in np.unique(down):
+            m = down == f
+            O, U, W, _ = self.frames[int(f)]
+            a2[m] = np.stack([(a3[m] - O) @ U, (a3[m] - O) @ W], 1)
+            b2[m] = np.stack([(b3[m] - O) @ U, (b3[m] - O) @ W], 1)
         self._form_vcells(np.asarray(down), np.asarray(up), a2, b2)
 
     def _free_point_pieces(self, T, front, pool):

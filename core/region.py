@@ -207,7 +207,11 @@ def thin_polygons(poly, nv, tol):
     b = np.take_along_axis(poly, nxt[:, :, None], axis=1)
     L = np.where(idx[None, :] < nv[:, None], np.linalg.norm(b - poly, axis=-1), 0.0).sum(1)
     width = 2 * np.abs(polygon_area_2d(poly, nv)) / np.maximum(L, 1e-300)
-    return (width <= tol) | (nv < 3)
+    # a polygon shrunk to a point has area and perimeter of rounding noise: their ratio means
+    # nothing, so anything that fits in the tolerance is thin too
+    valid = (idx[None, :] < nv[:, None])[..., None]
+    span = (np.where(valid, poly, -np.inf).max(1) - np.where(valid, poly, np.inf).min(1)).max(1)
+    return (width <= tol) | (span <= tol) | (nv < 3)
 
 
 def union_boundary(T2, tnv, occ, tol, pair_budget=2_000_000):

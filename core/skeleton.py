@@ -495,6 +495,35 @@ class VisibilitySkeleton:
                 return self.cells_with_generator(e)
         return np.zeros(0, np.int64)
 
+    def vcells_of_vertex(self, scene, v: int):
+        """The V-cells of mesh vertex v of ``scene`` (the scene this skeleton was built from),
+        as :func:`core.vertex_polyhedron`, linked to the 0-cells: ``vp.corner_zero_cell`` (H,)
+        gives, for each VE half-cell, the 0-cell its start corner lies on (seen from v), -1 for
+        a corner that is none of them (a corner of a face, a crossing with a blocker's edge,
+        v's horizon). ``vp.zero_cells`` lists the 0-cells through v, each found as a corner."""
+        from .vertex_cells import vertex_polyhedron
+
+        p = np.asarray(scene.vertices[v], float)
+        vp = vertex_polyhedron(scene, p)
+        cells = self.cells_of_vertex(v)
+        H = len(vp.halfcells)
+        vp.corner_zero_cell = np.full(H, -1, np.int64)
+        vp.zero_cells = cells
+        if not H or not len(cells):
+            return vp
+        c = np.array([h.start - p for h in vp.halfcells])
+        c /= np.linalg.norm(c, axis=1)[:, None]
+        for i in cells:
+            u = self.line_dir[i]
+            ends = (self.segment[i] - p) @ u
+            # v is inside the segment; its other generators lie on one side or on both
+            for side in (1.0, -1.0):
+                if side * ends[1 if side > 0 else 0] <= 0:
+                    continue
+                hit = c @ (side * u) > 1 - 1e-12
+                vp.corner_zero_cell[hit & (vp.corner_zero_cell < 0)] = i
+        return vp
+
     def cells_of_faces(self, f1: int, f2: int) -> np.ndarray:
         """0-cells whose maximal free segment runs between faces f1 and f2 (either order)."""
         b = self.blockers

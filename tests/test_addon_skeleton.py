@@ -383,7 +383,7 @@ def test_show_vcells_at_the_vertex_nearest_to_the_cursor(fresh):
     np.testing.assert_allclose(ob["point"], co[i], atol=1e-6)
     # the same V_P as core's at that vertex, on scene_io's scene
     scene = pkg().addon.scene_io.read_scene(bpy.context, ()).scene
-    vp = core().visibility_polyhedron(scene, np.array(ob["point"]))
+    vp = core().vertex_polyhedron(scene, np.array(ob["point"]))
     assert ob["vcells"] == len(vp.vcells) > 0
     assert len(ob.data.edges) > 0 and len(ob.data.polygons) == 0
     drawn = np.empty(len(ob.data.vertices) * 3, np.float32)

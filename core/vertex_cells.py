@@ -1,0 +1,265 @@
+"""V-cells of a scene vertex (paper §5.1, Fig. 5): every direction leaving the vertex that
+does not enter a solid, not one face's hemisphere.
+
+At a vertex v the faces through it (its own faces, and faces it merely touches) cut the sphere
+of directions along their planes. Those planes form a central arrangement whose cells are
+convex cones; inside one cone the local geometry does not change, so each cone is either
+*solid* (it enters a closed mesh: behind the faces, by the nearest-feature pseudonormal test)
+or *free*. For a free cone C, V_P restricted to C is V_P of a point with its own faces removed
+and every target clipped to C; the segments through v have v itself as up blocker (``OWN``,
+the paper's "v serves as the up member") when −C is solid, and the face behind otherwise
+(a line grazing v). Cone boundaries between two free cones of the same kind are seams: their
+pieces cancel, and FormLoops joins the chains across them; the other cone boundaries are v's
+horizon (``HORIZON``).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .polygons import plane_frame
+from .polyhedron import HORIZON, VisibilityPolyhedron, own_faces, targets_and_pool
+
+#: up blocker of the segments that start at the vertex (its own solid behind it)
+OWN = -4
+#: seam labels: -SEAM - i for the plane of star plane i
+SEAM = 100
+
+
+def _components(scene):
+    """(face component (F,), component closed (C,) bool), cached on the scene: faces joined
+    through shared mesh edges; closed when no half-edge of it is open or non-manifold."""
+    cached = getattr(scene, "_vertex_cell_components", None)
+    if cached is not None:
+        return cached
+    mesh = scene.mesh
+    parent = np.arange(scene.n_faces)
+
+    def find(x):
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for h in np.flatnonzero(mesh.opp >= 0):
+        a, b = find(int(mesh.left[h])), find(int(mesh.left[mesh.opp[h]]))
+        if a != b:
+            parent[a] = b
+    comp = np.array([find(f) for f in range(scene.n_faces)], np.int64)
+    _, comp = np.unique(comp, return_inverse=True)
+    comp = comp.ravel()
+    closed = np.ones(int(comp.max()) + 1 if len(comp) else 0, bool)
+    closed[np.unique(comp[mesh.left[mesh.opp < 0]])] = False
+    scene._vertex_cell_components = (comp, closed)
+    return comp, closed
+
+
+def local_sectors(scene, point, faces, tol):
+    """The angular sector of each face at ``point``: (a, b, n, full) with a, b unit directions
+    of its boundary (the face turns counter-clockwise about n from a to b), full where the
+    point is inside the face (the sector is the whole plane)."""
+    out = []
+    for f in faces:
+        idx = scene.faces[f]
+        V = scene.vertices[idx]
+        n = scene.face_normals[f]
+        d = np.linalg.norm(V - point, axis=1)
+        k = int(np.argmin(d))
+        if d[k] <= tol:
+            a = V[(k + 1) % len(V)] - point
+            b = V[(k - 1) % len(V)] - point
+            out.append((a / np.linalg.norm(a), b / np.linalg.norm(b), n, False))
+            continue
+        on_edge = None
+        for i in range(len(V)):
+            e = V[(i + 1) % len(V)] - V[i]
+            L = np.linalg.norm(e)
+            t = (point - V[i]) @ e / L
+            if 0 < t < L and np.linalg.norm(point - V[i] - t * e / L) <= tol:
+                on_edge = e / L
+                break
+        if on_edge is not None:
+            out.append((on_edge, -on_edge, n, False))
+        else:
+            out.append((np.array([1.0, 0, 0]), np.array([1.0, 0, 0]), n, True))
+    return out
+
+
+def enters_solid(sectors, d):
+    """(M,) bool: the directions d (M,3) leave the point into the solid bounded by the closed
+    star ``sectors`` (nearest-feature test with face, edge and vertex pseudonormals)."""
+    d = np.asarray(d, float).reshape(-1, 3)
+    M = len(d)
+    best = np.full(M, np.inf)
+    sign = np.zeros(M)
+    rays, rpn = [], []
+    vpn = np.zeros(3)
+    for a, b, n, full in sectors:
+        nd = d @ n
+        if full:
+            inside = np.ones(M, bool)
+            vpn += 2 * np.pi * n
+        else:
+            dp = d - nd[:, None] * n
+            ca = np.cross(a, dp) @ n >= 0
+            cb = np.cross(dp, b) @ n >= 0
+            convex = np.cross(a, b) @ n >= 0
+            inside = (ca & cb) if convex else (ca | cb)
+            vpn += (np.arctan2(np.cross(a, b) @ n, a @ b) % (2 * np.pi)) * n
+            for r in (a, b):
+                for j, q in enumerate(rays):
+                    if q @ r > 1 - 1e-9:
+                        rpn[j] = rpn[j] + n
+                        break
+                else:
+                    rays.append(r)
+                    rpn.append(n.copy())
+        dist = np.where(inside, np.abs(nd), np.inf)
+        better = dist < best
+        best = np.where(better, dist, best)
+        sign = np.where(better, nd, sign)
+    for r, pn in zip(rays, rpn):
+        dr = d @ r
+        dist = np.where(dr > 0, np.sqrt(np.maximum(1 - dr * dr, 0.0)), np.inf)
+        better = dist < best
+        best = np.where(better, dist, best)
+        sign = np.where(better, d @ pn, sign)
+    apex = best > 1.0
+    sign = np.where(apex, d @ vpn, sign)
+    return sign < 0
+
+
+class VertexPolyhedron(VisibilityPolyhedron):
+    """V_P of a point on the surface over all the directions that leave it freely.
+
+    Attributes as :class:`VisibilityPolyhedron` (``normal`` is None), plus ``planes`` (k,3) the
+    star's planes, ``cones`` [(signs (k,), free, free_back)] the cells of their arrangement,
+    and ``sectors`` per closed component of the star (for :meth:`is_free`)."""
+
+    def __init__(self, scene, point, include_lights=True):
+        self.scene = scene
+        self.point = P = np.asarray(point, np.float64).reshape(3)
+        self.normal = None
+        eps = scene.epsilon
+        own = own_faces(scene, P)
+        self.own_faces = own
+        self.upface = OWN if len(own) else -1
+        comp, closed = _components(scene)
+        self.solid_stars = []
+        for c in np.unique(comp[own]) if len(own) else []:
+            if closed[c]:
+                self.solid_stars.append(local_sectors(scene, P, own[comp[own] == c], eps))
+        # the star's planes, each once
+        planes = []
+        for n in scene.face_normals[own]:
+            if not any(abs(n @ m) > 1 - 1e-9 for m in planes):
+                planes.append(n)
+        self.planes = np.array(planes).reshape(-1, 3)
+        self.cones = self._cones()
+        self._build_cones(include_lights)
+
+    # ------------------------------------------------------------------ the arrangement
+    def is_free(self, d) -> np.ndarray:
+        """(M,) bool: directions d leave the vertex without entering a solid."""
+        d = np.asarray(d, float).reshape(-1, 3)
+        free = np.ones(len(d), bool)
+        for st in self.solid_stars:
+            free &= ~enters_solid(st, d)
+        return free
+
+    def _cones(self):
+        """[(signs, representative direction)] of every cell of the planes' arrangement."""
+        N = self.planes
+        k = len(N)
+        if k == 0:
+            return [(np.zeros(0), np.array([0, 0, 1.0]))]
+        reps = []
+        if k == 1:
+            reps = [N[0], -N[0]]
+        else:
+            for i in range(k):
+                for j in range(i + 1, k):
+                    x = np.cross(N[i], N[j])
+                    if np.linalg.norm(x) < 1e-9:
+                        continue
+                    x /= np.linalg.norm(x)
+                    ni = N[i] - (N[i] @ x) * x
+                    nj = N[j] - (N[j] @ x) * x
+                    for s in (1.0, -1.0):
+                        for si in (1.0, -1.0):
+                            for sj in (1.0, -1.0):
+                                r = s * x + 1e-4 * (si * ni / np.linalg.norm(ni) + sj * nj / np.linalg.norm(nj))
+                                reps.append(r / np.linalg.norm(r))
+            if not reps:            # all planes through one line and parallel: k == 1 really
+                reps = [N[0], -N[0]]
+        reps = np.array(reps)
+        sg = np.sign(reps @ N.T)
+        ok = np.all(sg != 0, axis=1)
+        reps, sg = reps[ok], sg[ok]
+        keys, inv = np.unique(sg, axis=0, return_inverse=True)
+        inv = inv.ravel()
+        out = []
+        for c in range(len(keys)):
+            r = reps[inv == c].sum(0)
+            out.append((keys[c], r / np.linalg.norm(r)))
+        return out
+
+    # ------------------------------------------------------------------ V-cells per cone
+    def _global_frames(self, include_lights):
+        verts, nv, face, normals, offsets, _, _ = targets_and_pool(self.scene, include_lights)
+        h = normals @ self.point - offsets
+        frames = {}
+        for f in np.unique(face):
+            r0 = np.flatnonzero(face == f)[0]
+            n = normals[r0] * (1.0 if h[r0] >= 0 else -1.0)
+            u, v = plane_frame(n)
+            frames[int(f)] = (verts[r0, : nv[r0]].mean(0), u, v, n)
+        return frames
+
+    def _build_cones(self, include_lights):
+        frames = self._global_frames(include_lights)
+        self.frames = frames
+        info = []
+        for signs, r in self.cones:
+            info.append((signs, bool(self.is_free(r)[0]), bool(self.is_free(-r)[0])))
+        self.cone_info = info
+        index = {tuple(s): i for i, (s, _, _) in enumerate(info)}
+        parts = []
+        for signs, free, free_back in info:
+            if not free:
+                continue
+            clips = [(s * n, -SEAM - i) for i, (s, n) in enumerate(zip(signs, self.planes))]
+            down, up, lab, a3, b3 = self._visible_pieces(include_lights, clips, free_back=free_back,
+                                                         up_value=OWN, drop_faces=self.own_faces,
+                                                         frames=frames)
+            # a plane between two free cones of the same kind is a seam, else v's horizon
+            seam = lab <= -SEAM
+            for i in np.unique(-SEAM - lab[seam]):
+                other = signs.copy()
+                other[i] = -other[i]
+                j = index.get(tuple(other))
+                m = lab == -SEAM - i
+                if j is not None and info[j][1] and info[j][2] == free_back:
+                    keep = ~m
+                    down, up, lab, a3, b3 = down[keep], up[keep], lab[keep], a3[keep], b3[keep]
+                else:
+                    lab = np.where(m, HORIZON, lab)
+            parts.append((down, up, lab, a3, b3))
+        if parts:
+            down, up, lab, a3, b3 = (np.concatenate([p[k] for p in parts]) for k in range(5))
+        else:
+            down = up = lab = np.zeros(0, np.int64)
+            a3 = b3 = np.zeros((0, 3))
+        self._finish(down, up, lab, a3, b3)
+
+    def face_at(self, directions) -> np.ndarray:
+        """Face first seen along each direction; ``OWN`` where the direction enters the
+        vertex's own solid, -1 where nothing is hit."""
+        d = np.asarray(directions, float).reshape(-1, 3)
+        cell = self.cell_at(d)
+        down = np.array([c.downface for c in self.oriented_cells] + [-1])
+        return np.where(self.is_free(d), down[cell], OWN)
+
+
+def vertex_polyhedron(scene, point, include_lights=True) -> VertexPolyhedron:
+    """V-cells of a surface point (a scene vertex, or any point) over every free direction."""
+    return VertexPolyhedron(scene, point, include_lights)

@@ -1,0 +1,99 @@
+"""V-cells of scene vertices: over every direction that leaves the vertex freely, the face a
+V-cell claims is the face embree hits first; directions into a closed solid are the vertex's
+own; every chain closes; and every 0-cell of the skeleton through the vertex is a corner of
+its V-cell boundaries (two independent constructions meeting)."""
+import numpy as np
+import pytest
+
+import core
+from core.rays import RayOracle
+from core.skeleton import build_skeleton
+from core.vertex_cells import OWN, vertex_polyhedron
+from oracles import box, cornell_box, grid, merge
+from test_core_skeleton import boxes_in_room, l_block, triangles
+
+
+def directions(n, seed):
+    d = np.random.default_rng(seed).normal(size=(n, 3))
+    return d / np.linalg.norm(d, axis=1)[:, None]
+
+
+def embree_faces(scene, p, d, own):
+    """Face embree hits first from p along d, the faces through p left out."""
+    tris, owner = scene.triangles()
+    keep = ~np.isin(owner, own)
+    oracle = RayOracle(tris[keep])
+    tri, _ = oracle.first_hit(p + 1e-7 * scene.size * d, d)
+    return np.where(tri >= 0, owner[keep][np.maximum(tri, 0)], -1)
+
+
+def box_on_floor():
+    return core.Scene.from_polygons(*merge(box((0, 0, 0.5), (1, 1, 1)), grid(-3, 3, -3, 3, 0, 2),
+                                           box((1.5, 0.4, 1.6), (0.6, 0.5, 0.4), 0.5)))
+
+
+def l_block_scene():
+    V, F, _ = l_block()
+    return core.Scene.from_polygons(*merge((V, F), box((1.6, 1.6, 1.6), (0.4, 0.4, 0.4)),
+                                           grid(-2, 4, -2, 4, -0.01, 1)))
+
+
+CASES = {
+    # name: (scene, vertex, expected fraction of directions entering a solid)
+    "box top corner": (box_on_floor, [0.5, 0.5, 1.0], 1 / 8),
+    "box corner standing on the floor": (box_on_floor, [0.5, 0.5, 0.0], 1 / 8),
+    "box edge midpoint": (box_on_floor, [0.5, 0.0, 1.0], 1 / 4),
+    "open floor corner": (box_on_floor, [-3.0, -3.0, 0.0], 0.0),
+    "L-block saddle, top": (l_block_scene, [1.0, 1.0, 1.0], 3 / 8),
+    "L-block saddle, bottom": (l_block_scene, [1.0, 1.0, 0.0], 3 / 8),
+    "Cornell room corner": (lambda: core.Scene.from_polygons(*cornell_box(4)[:2]), [0.0, 0.55, 0.0], 0.0),
+}
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_vertex_vcells_agree_with_ray_casting(name):
+    make, p, solid = CASES[name]
+    scene, p = make(), np.array(p, float)
+    vp = vertex_polyhedron(scene, p)
+    assert not vp.open_chains
+    d = directions(100_000, 1)
+    free = vp.is_free(d)
+    # the solid fraction of the sphere, against its exact value (binomial error ~1e-3)
+    assert abs((~free).mean() - solid) < 5e-3
+    ours = vp.face_at(d)
+    assert np.all(ours[~free] == OWN)
+    ref = embree_faces(scene, p, d[free], vp.own_faces)
+    assert np.mean(ours[free] == ref) >= 0.9999, name
+
+
+def test_every_vertex_of_random_scenes():
+    """All vertices of three scenes, 20,000 directions each: no open chain, agreement with
+    embree on at least 99.99 % of the free directions."""
+    for scene in (boxes_in_room(2), l_block_scene(), triangles(8, 2)):
+        d = directions(20_000, 3)
+        for v in np.unique(np.concatenate(scene.faces)):
+            p = scene.vertices[v]
+            vp = vertex_polyhedron(scene, p)
+            assert not vp.open_chains
+            free = vp.is_free(d)
+            ref = embree_faces(scene, p, d[free], vp.own_faces)
+            assert np.mean(vp.face_at(d[free]) == ref) >= 0.9999
+
+
+def test_zero_cells_through_a_vertex_are_corners_of_its_vcells():
+    """Each VV and VEE 0-cell through vertex v, seen from v, is a corner of a V-cell boundary of
+    v (the corner of a grazed vertex's silhouette, where two grazed edges' projections cross, or
+    where the up blocker of a grazing line changes): two independent constructions, the
+    skeleton's enumeration and V_P's shafts, meet at every one of them."""
+    for scene in (boxes_in_room(2), triangles(10, 10), l_block_scene()):
+        sk = build_skeleton(scene)
+        linked = 0
+        for v in np.unique(np.concatenate(scene.faces)):
+            cells = sk.cells_of_vertex(v)
+            if not len(cells):
+                continue
+            vp = sk.vcells_of_vertex(scene, v)
+            found = set(vp.corner_zero_cell[vp.corner_zero_cell >= 0].tolist())
+            assert found == set(cells.tolist()), (v, set(cells.tolist()) - found)
+            linked += len(found)
+        assert linked > 20
