@@ -37,7 +37,10 @@ from .generators import Generators, _unit, build_generators, inside_face_strictl
 from .plucker import lines_through_four_batch, plucker
 from .rays import RayOracle
 
-KINDS = ("E4", "VEE", "VV")
+KINDS = ("E4", "VEE", "VV", "FACE", "END", "CROSS")
+#: 0-cells found by the enumeration; FACE, END and CROSS are the boundary 0-cells where a
+#: 1-cell ends without another generator (see core.one_cells)
+GRAZING_KINDS = KINDS[:3]
 _CHUNK = 200_000
 
 
@@ -445,6 +448,13 @@ class VisibilitySkeleton:
     point_vertices: list
     epsilon: float
     report: dict = field(default_factory=dict)
+    _generators: object = field(default=None, repr=False, compare=False)
+    one_kind: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    one_support: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.int64))
+    one_s: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    one_ends: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
+    one_orientation: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
+    one_blockers: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
 
     # ---------------------------------------------------------------- counts and lookups
     @property
@@ -452,10 +462,32 @@ class VisibilitySkeleton:
         return len(self.kind)
 
     def counts(self) -> dict:
-        """Number of cells by kind (0-cells E4, VEE, VV) and how many are degenerate."""
+        """Number of cells by kind: 0-cells E4, VEE, VV (and how many of them are degenerate),
+        the boundary 0-cells FACE, END, CROSS, and the 1-cells VE and EEE."""
         out = {k: int((self.kind == i).sum()) for i, k in enumerate(KINDS)}
         out["degenerate"] = int(self.degenerate.sum())
+        out["VE"] = int((self.one_kind == 0).sum())
+        out["EEE"] = int((self.one_kind == 1).sum())
         return out
+
+    @property
+    def n_one_cells(self) -> int:
+        return len(self.one_kind)
+
+    def one_cells_of(self, i: int) -> np.ndarray:
+        """The 1-cells that end at 0-cell i."""
+        return np.flatnonzero((self.one_ends == i).any(1))
+
+    def one_cell_lines(self, c, s):
+        """Lines (points (M,3), unit directions (M,3)) of 1-cell c at family parameters s (M,):
+        s runs along the cell's edge (VE: its edge; EEE: its first edge), within one_s[c]."""
+        from .one_cells import family_lines
+        if self._generators is None:
+            raise VisibilityError("one_cell_lines needs the skeleton as built (not loaded)")
+        s = np.atleast_1d(np.asarray(s, float))
+        sup = np.repeat(self.one_support[c][None], len(s), 0)
+        o, u, _ = family_lines(self._generators, int(self.one_kind[c]), sup, s)
+        return o, u
 
     def zero_cell(self, i: int) -> ZeroCell:
         g = self.generators[i]
@@ -546,6 +578,9 @@ class VisibilitySkeleton:
                 blockers=self.blockers, degenerate=self.degenerate,
                 n_feature_edges=np.array([self.n_feature_edges]), he_len=hl, he_flat=hf,
                 pv_len=pl, pv_flat=pf, epsilon=np.array([self.epsilon]),
+                one_kind=self.one_kind, one_support=self.one_support, one_s=self.one_s,
+                one_ends=self.one_ends, one_orientation=self.one_orientation,
+                one_blockers=self.one_blockers,
                 report=np.array([json.dumps(self.report)]))
         return path
 
@@ -564,7 +599,9 @@ class VisibilitySkeleton:
                    n_feature_edges=int(z["n_feature_edges"][0]),
                    feature_edge_halfedges=split(z["he_len"], z["he_flat"]),
                    point_vertices=split(z["pv_len"], z["pv_flat"]), epsilon=float(z["epsilon"][0]),
-                   report=json.loads(str(z["report"][0])))
+                   report=json.loads(str(z["report"][0])), one_kind=z["one_kind"],
+                   one_support=z["one_support"], one_s=z["one_s"], one_ends=z["one_ends"],
+                   one_orientation=z["one_orientation"], one_blockers=z["one_blockers"])
 
 
 def _attach_joint_ids(G: Generators, eps: float) -> None:
@@ -621,13 +658,48 @@ def _pick_blocker(G, gid, walk_dir, scene):
     return int(faces[k])
 
 
-def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=None) -> VisibilitySkeleton:
+def maximal_segments(G, faces, scene, o, u, t_lo, t_hi, touches, eps, step):
+    """Extend the free spans [t_lo, t_hi] of lines (o, u) both ways to the first face crossing
+    or feature they do not graze (its blocker; -1 and a far end when the line leaves the
+    scene). touches: :func:`_touches` of the lines. Returns ends (N,2) along u, blockers (N,2)."""
+    L, J, T, Gz = touches
+    N = len(o)
+    ends = np.zeros((N, 2))
+    blockers = np.full((N, 2), -1, np.int64)
+    far = 4.0 * scene.size + np.abs(o).max(initial=0.0) * 2
+    for side, sgn in ((0, -1.0), (1, 1.0)):
+        t0 = t_lo if side == 0 else t_hi
+        tcross, pcross, unres = faces.first_crossing(o, u, t0, sgn * np.full(N, np.inf), eps, step)
+        tcross = np.where(np.isfinite(tcross), tcross, sgn * far)
+        bface = np.where(pcross >= 0, scene.piece_face[np.maximum(pcross, 0)], -1)
+        # the nearest non-grazed feature beyond t0 (before the crossing) ends the segment first
+        beyond = ((T - t0[L]) * sgn > step) & ((tcross[L] - T) * sgn > 0) & ~Gz
+        tend = tcross.copy()
+        fend = np.full(N, -1, np.int64)
+        if beyond.any():
+            li, ti, ji = L[beyond], T[beyond], J[beyond]
+            order = np.lexsort((ti * sgn, li))
+            li, ti, ji = li[order], ti[order], ji[order]
+            first = np.concatenate([[True], li[1:] != li[:-1]])
+            tend[li[first]] = ti[first]
+            fend[li[first]] = ji[first]
+        ends[:, side] = tend
+        blk = bface.copy()
+        for i in np.flatnonzero(fend >= 0):
+            blk[i] = _pick_blocker(G, int(fend[i]), sgn * u[i], scene)
+        blockers[:, side] = blk
+    return ends, blockers
+
+
+def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=None,
+                   one_cells=True) -> VisibilitySkeleton:
     """The 0-cells (E4, VEE, VV) of ``scene``'s visibility skeleton.
 
     epsilon: ε (scene units) of the thickened generators; default ``scene.epsilon``.
     method: "pruned" (default, culls candidates) or "reference" (every generator set; for tests
-    on small scenes). progress(fraction) is called along the way; cancel() -> True stops with
-    :class:`core.Cancelled`."""
+    on small scenes). one_cells: also walk the 1-cells (VE, EEE) between the 0-cells and add the
+    boundary 0-cells they end on (core.one_cells). progress(fraction) is called along the way;
+    cancel() -> True stops with :class:`core.Cancelled`."""
     if method not in ("pruned", "reference"):
         raise ValueError("method must be 'pruned' or 'reference'")
     t_start = time.perf_counter()
@@ -745,31 +817,7 @@ def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=N
     tick(0.8)
     # ---------------- extend both ways to the blockers, collecting every grazed generator
     N = len(S)
-    ends = np.zeros((N, 2))
-    blockers = np.full((N, 2), -1, np.int64)
-    far = 4.0 * scene.size + np.abs(o).max(initial=0.0) * 2
-    for side, sgn in ((0, -1.0), (1, 1.0)):
-        t0 = t_lo if side == 0 else t_hi
-        tcross, pcross, unres = faces.first_crossing(o, u, t0, sgn * np.full(N, np.inf), eps, step)
-        tcross = np.where(np.isfinite(tcross), tcross, sgn * far)
-        bface = np.where(pcross >= 0, scene.piece_face[np.maximum(pcross, 0)], -1)
-        # the nearest non-grazed feature beyond t0 (before the crossing) ends the segment first
-        beyond = ((T - t0[L]) * sgn > step) & ((tcross[L] - T) * sgn > 0) & ~Gz
-        tend = tcross.copy()
-        fend = np.full(N, -1, np.int64)
-        if beyond.any():
-            li, ti, ji = L[beyond], T[beyond], J[beyond]
-            key = ti * sgn
-            order = np.lexsort((key, li))
-            li, ti, ji = li[order], ti[order], ji[order]
-            first = np.concatenate([[True], li[1:] != li[:-1]])
-            tend[li[first]] = ti[first]
-            fend[li[first]] = ji[first]
-        ends[:, side] = tend
-        blk = bface.copy()
-        for i in np.flatnonzero(fend >= 0):
-            blk[i] = _pick_blocker(G, int(fend[i]), sgn * u[i], scene)
-        blockers[:, side] = blk
+    ends, blockers = maximal_segments(G, faces, scene, o, u, t_lo, t_hi, (L, J, T, Gz), eps, step)
     tick(0.9)
     # a seed that ends up at an end of the segment (a face met right at it) is no tangency
     inner = (ends[:, 0] < t_lo - 0.5 * step) & (ends[:, 1] > t_hi + 0.5 * step)
@@ -803,11 +851,73 @@ def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=N
         degen[n_] = (len(g) - npnt) + 2 * npnt > 4
     seg = np.stack([o[cells] + ends[cells, 0, None] * u[cells], o[cells] + ends[cells, 1, None] * u[cells]], 1) \
         if len(cells) else np.zeros((0, 2, 3))
-    report["seconds"] = round(time.perf_counter() - t_start, 3)
-    tick(1.0)
-    return VisibilitySkeleton(
+    sk = VisibilitySkeleton(
         kind=kinds, generators=gl, line_point=o[cells] if len(cells) else np.zeros((0, 3)),
         line_dir=u[cells] if len(cells) else np.zeros((0, 3)), segment=seg,
         blockers=blockers[cells] if len(cells) else np.zeros((0, 2), np.int64), degenerate=degen,
         n_feature_edges=E, feature_edge_halfedges=G.edge_halfedges, point_vertices=G.point_vertices,
         epsilon=eps, report=report)
+    sk._generators = G
+    report["seconds_0_cells"] = round(time.perf_counter() - t_start, 3)
+    if one_cells:
+        tick(0.9)
+        _add_one_cells(sk, G, faces, scene, eps, step, lambda f: tick(0.9 + 0.1 * f))
+    report["seconds"] = round(time.perf_counter() - t_start, 3)
+    tick(1.0)
+    return sk
+
+
+def _support_span(G, sup, o, u):
+    """(t_lo, t_hi): the outer contacts of lines (o,u) with their support generators (M,k)."""
+    E = G.n_edges
+    t = np.full(sup.shape, np.nan)
+    for k in range(sup.shape[1]):
+        g = sup[:, k]
+        ise, isp = (g >= 0) & (g < E), g >= E
+        if ise.any():
+            t[ise, k] = _line_segment_closest(o[ise], u[ise], G.edge_a[g[ise]], G.edge_b[g[ise]])[0]
+        if isp.any():
+            t[isp, k] = ((G.point_pos[g[isp] - E] - o[isp]) * u[isp]).sum(1)
+    return np.nanmin(t, 1), np.nanmax(t, 1)
+
+
+def _add_one_cells(sk, G, faces, scene, eps, step, progress):
+    """Walk the families between the 0-cells (core.one_cells), append the boundary 0-cells
+    where 1-cells end without a grazing 0-cell, and store the 1-cells."""
+    from .one_cells import build_one_cells, family_lines
+
+    one, new = build_one_cells(G, sk, scene, eps, progress=progress)
+    if new:
+        names = [n for n, _, _, _ in new]
+        o = np.array([x for _, x, _, _ in new])
+        u = np.array([x for _, _, x, _ in new])
+        o = o - (o * u).sum(1)[:, None] * u
+        sup = np.full((len(new), 3), -1, np.int64)
+        for i, (_, _, _, g) in enumerate(new):
+            sup[i, :len(g)] = g
+        lo, hi = _support_span(G, sup, o, u)
+        ends, blk = maximal_segments(G, faces, scene, o, u, lo, hi, _touches(G, o, u, eps), eps, step)
+        sk.kind = np.concatenate([sk.kind, [KINDS.index(n) for n in names]]).astype(np.int64)
+        sk.generators = sk.generators + [g[g >= 0] for g in sup]
+        sk.line_point = np.concatenate([sk.line_point, o])
+        sk.line_dir = np.concatenate([sk.line_dir, u])
+        seg = np.stack([o + ends[:, :1] * u, o + ends[:, 1:] * u], 1)
+        sk.segment = np.concatenate([sk.segment, seg])
+        sk.blockers = np.concatenate([sk.blockers, blk])
+        sk.degenerate = np.concatenate([sk.degenerate, np.zeros(len(new), bool)])
+        sk._gi = None
+    C = len(one["kind"])
+    sk.one_kind, sk.one_support, sk.one_s = one["kind"], one["support"], one["s"]
+    sk.one_ends, sk.one_orientation = one["ends"], one["orientation"]
+    sk.one_blockers = np.full((C, 2), -1, np.int64)
+    if C:
+        o, u = np.zeros((C, 3)), np.zeros((C, 3))
+        smid = one["s"].mean(1)
+        for kind in (0, 1):
+            m = one["kind"] == kind
+            if m.any():
+                o[m], u[m], _ = family_lines(G, kind, one["support"][m], smid[m])
+        sup = np.where((one["kind"] == 0)[:, None] & (np.arange(3)[None] == 2), -1, one["support"])
+        lo, hi = _support_span(G, sup, o, u)
+        _, sk.one_blockers = maximal_segments(G, faces, scene, o, u, lo, hi, _touches(G, o, u, eps), eps, step)
+

@@ -142,7 +142,7 @@ def generator_params(G, sk, i):
 def test_every_line_meets_its_generators(built, name):
     scene, sk, G = built[name]
     assert sk.n_zero_cells > 0
-    for i in range(sk.n_zero_cells):
+    for i in np.flatnonzero(sk.kind < 3):
         p = generator_params(G, sk, i)
         dist = np.array([d for _, d, _ in p])
         # a 0-cell is solved from generators it needs; extra ones of a degenerate cell are
@@ -177,6 +177,8 @@ def test_lines_do_not_enter_the_boxes_they_graze(built):
     pts = []
     for i in range(sk.n_zero_cells):
         o, u = sk.line_point[i], sk.line_dir[i]
+        if sk.kind[i] >= 3:
+            continue
         for t, _, _ in generator_params(G, sk, i):
             for h in (-1e-3, 1e-3):
                 pts.append(o + (t + h * scene.size) * u)
@@ -191,7 +193,7 @@ def test_free_segments_and_blockers_match_embree(built, name):
     scene, sk, G = built[name]
     h = 1e-4 * scene.size
     origins, dirs, tmax, expect_face, expect_t = [], [], [], [], []
-    for i in range(sk.n_zero_cells):
+    for i in np.flatnonzero(sk.kind < 3):
         o, u = sk.line_point[i], sk.line_dir[i]
         ts = sorted(t for t, _, _ in generator_params(G, sk, i))
         t0 = float((sk.segment[i, 0] - o) @ u)
@@ -222,14 +224,14 @@ def test_free_segments_and_blockers_match_embree(built, name):
 # ---------------------------------------------------------------------------- pruned = reference
 def cell_set(sk):
     return {(tuple(sorted(int(x) for x in g)), tuple(np.round(np.abs(sk.line_dir[i]), 6)))
-            for i, g in enumerate(sk.generators)}
+            for i, g in enumerate(sk.generators) if sk.kind[i] < 3}
 
 
 @pytest.mark.parametrize("name", list(SCENES))
 def test_pruned_construction_finds_what_the_reference_enumeration_finds(built, name):
     scene, sk, _ = built[name]
-    ref = build_skeleton(scene, method="reference")
-    assert ref.counts() == sk.counts()
+    ref = build_skeleton(scene, method="reference", one_cells=False)
+    assert all(ref.counts()[k] == sk.counts()[k] for k in ("E4", "VEE", "VV", "degenerate"))
     assert cell_set(ref) == cell_set(sk)
     assert ref.report["candidates"]["E4"] >= sk.report["candidates"]["E4"]
 
@@ -259,7 +261,7 @@ def test_a_line_through_five_edges_is_one_degenerate_cell():
     i = crossing[0]
     assert sk.kind[i] == 0 and sk.degenerate[i] and len(sk.generators[i]) == 5
     assert sk.blockers[i].tolist() == [-1, -1]
-    ref = build_skeleton(scene, method="reference")
+    ref = build_skeleton(scene, method="reference", one_cells=False)
     assert cell_set(ref) == cell_set(sk)
 
 
@@ -347,7 +349,9 @@ def test_save_and_load_give_the_same_skeleton(built, tmp_path):
     path = sk.save(tmp_path / "cornell.npz")
     back = VisibilitySkeleton.load(path)
     assert back.counts() == sk.counts()
-    for a in ("kind", "line_point", "line_dir", "segment", "blockers", "degenerate"):
+    assert back.n_one_cells == sk.n_one_cells > 0
+    for a in ("kind", "line_point", "line_dir", "segment", "blockers", "degenerate", "one_kind",
+              "one_support", "one_s", "one_ends", "one_orientation", "one_blockers"):
         assert np.array_equal(getattr(back, a), getattr(sk, a))
     assert all(np.array_equal(a, b) for a, b in zip(back.generators, sk.generators))
     assert back.report == sk.report

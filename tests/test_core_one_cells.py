@@ -1,0 +1,136 @@
+"""The skeleton's 1-cells (VE, EEE): a graph whose every 1-cell ends on two 0-cells that list it
+back, whose lines are free and grazing (checked by embree and exact inside tests), and whose
+EEE orientation is constant along each cell."""
+import numpy as np
+import pytest
+
+from core.generators import build_generators
+from core.one_cells import EEE, VE, contact_params, family_lines
+from core.skeleton import KINDS, _line_segment_closest
+from test_core_skeleton import SCENES, inside_boxes
+
+NAMES = ["triangles-10", "boxes-5", "l-block", "boxes-in-room", "cornell"]
+
+
+@pytest.fixture(scope="module")
+def built():
+    from core.skeleton import build_skeleton
+    out = {}
+    for name in NAMES:
+        scene = SCENES[name]()
+        out[name] = (scene, build_skeleton(scene), build_generators(scene))
+    return out
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_every_one_cell_ends_on_two_zero_cells_that_list_it_back(built, name):
+    scene, sk, G = built[name]
+    assert sk.n_one_cells > 0
+    assert np.all((sk.one_ends >= 0) & (sk.one_ends < sk.n_zero_cells))
+    for c in range(sk.n_one_cells):
+        for i in sk.one_ends[c]:
+            assert c in sk.one_cells_of(i)
+    # and the 0-cell's line is the family's line at that end of the cell
+    for c in range(sk.n_one_cells):
+        o, u = sk.one_cell_lines(c, sk.one_s[c])
+        for k, i in enumerate(sk.one_ends[c]):
+            assert abs(abs(u[k] @ sk.line_dir[i]) - 1) < 1e-9
+            w = o[k] - sk.line_point[i]
+            assert np.linalg.norm(w - (w @ sk.line_dir[i]) * sk.line_dir[i]) < 1e-7 * scene.size
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_every_grazing_zero_cell_has_its_one_cells(built, name):
+    """Each non-degenerate E4 has an EEE 1-cell for each of its four edge triples; every VEE
+    and VV has at least one 1-cell."""
+    _, sk, _ = built[name]
+    for i in np.flatnonzero((sk.kind < 3) & ~sk.degenerate):
+        cells = sk.one_cells_of(i)
+        assert len(cells), (i, KINDS[sk.kind[i]])
+        if sk.kind[i] == 0:
+            g = sorted(int(x) for x in sk.generators[i])
+            triples = {tuple(sorted(sk.one_support[c])) for c in cells if sk.one_kind[c] == EEE}
+            for k in range(4):
+                assert tuple(g[:k] + g[k + 1:]) in triples
+
+
+def cell_samples(sk, G, n_per=3, seed=0):
+    """Lines at random parameters inside every 1-cell, with the contacts of their support."""
+    rng = np.random.default_rng(seed)
+    E = G.n_edges
+    out = []
+    for c in range(sk.n_one_cells):
+        s0, s1 = sk.one_s[c]
+        ss = s0 + (s1 - s0) * rng.uniform(0.05, 0.95, n_per)
+        o, u = sk.one_cell_lines(c, ss)
+        sup = sk.one_support[c][: 2 if sk.one_kind[c] == VE else 3]
+        for k in range(n_per):
+            ts, ds = [], []
+            for g in sup:
+                if g < E:
+                    t, s, d = _line_segment_closest(o[k], u[k], G.edge_a[g], G.edge_b[g])
+                    assert 0 < s < 1
+                else:
+                    w = G.point_pos[g - E] - o[k]
+                    t = w @ u[k]
+                    d = np.linalg.norm(w - t * u[k])
+                ts.append(float(t))
+                ds.append(float(d))
+            out.append((c, o[k], u[k], sorted(ts), max(ds)))
+    return out
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_lines_inside_one_cells_are_free_and_touch_their_support(built, name):
+    scene, sk, G = built[name]
+    h = 1e-4 * scene.size
+    O, D, TM = [], [], []
+    for c, o, u, ts, dmax in cell_samples(sk, G):
+        assert dmax < 1e-9 * scene.size
+        for a, b in zip(ts[:-1], ts[1:]):
+            if b - a > 2 * h:
+                O.append(o + (a + h) * u), D.append(u), TM.append(b - a - 2 * h)
+    oracle = scene.ray_oracle()
+    tri, t = oracle.first_hit(np.array(O), np.array(D))
+    assert not np.any((tri >= 0) & (t < np.array(TM)))
+
+
+def test_lines_inside_one_cells_do_not_enter_the_boxes(built):
+    scene, sk, G = built["boxes-5"]
+    pts = [o + (t + e * scene.size) * u for _, o, u, ts, _ in cell_samples(sk, G) for t in ts
+           for e in (-1e-3, 1e-3)]
+    assert len(pts) > 1000
+    assert not inside_boxes(scene, np.array(pts), 5).any()
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_eee_orientation_is_constant_along_each_cell(built, name):
+    """sgn(de_i/de_1), from forward differences at the middle of the cell, holds between any
+    two lines of the cell (0 where the contact on e_i does not move: the family turns about a
+    point of e_i)."""
+    _, sk, G = built[name]
+    rng = np.random.default_rng(1)
+    cells = np.flatnonzero(sk.one_kind == EEE)
+    assert name == "cornell" or len(cells) > 10
+    for c in cells:
+        s0, s1 = sk.one_s[c]
+        a, b = np.sort(s0 + (s1 - s0) * rng.uniform(0.02, 0.98, 2))
+        sup = np.repeat(sk.one_support[c][None], 2, 0)
+        o, u, _ = family_lines(G, EEE, sup, np.array([a, b]))
+        t = contact_params(G, sup, o, u, EEE)
+        d = t[1] - t[0]
+        assert abs(d[0]) > 1e-10
+        for k in (1, 2):
+            assert (np.sign(d[k] / d[0]) if abs(d[k]) > 1e-10 else 0) == sk.one_orientation[c, k - 1]
+
+
+def test_boundary_zero_cells_say_why_a_one_cell_ends(built):
+    """Cornell: the blocks stand on the floor, so families along their vertical edges run into
+    the floor at bottom vertices that are not generators (END), and lines turn into the
+    blocks' face planes (FACE); nothing interpenetrates (no CROSS)."""
+    _, sk, _ = built["cornell"]
+    c = sk.counts()
+    assert c["END"] > 0 and c["FACE"] > 0 and c["CROSS"] == 0
+    # interpenetrating random boxes do give CROSS cells: a contact sliding through a face
+    _, sk, _ = built["boxes-5"]
+    assert sk.counts()["CROSS"] > 0
