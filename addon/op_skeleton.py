@@ -1,7 +1,7 @@
 """The visibility skeleton and the V-cells of a mesh vertex.
 
-``visibility.compute_skeleton`` builds the 0-cells (E4, VEE, VV) of the visibility skeleton of
-the visible geometry with ``core.build_skeleton``. Lights take no part in it (they are not
+``visibility.compute_skeleton`` builds the visibility skeleton of the visible geometry with
+``core.build_skeleton``: its 0-cells (E4, VEE, VV, and the boundary ones) and 1-cells (VE, EEE). Lights take no part in it (they are not
 geometry here), so the scene is read without them. Headless (``execute``) it runs at once. From
 the UI (``invoke``) the construction runs in a background thread (it touches no Blender data)
 while a modal timer shows its progress; Esc or right-click cancels it, and nothing changes.
@@ -220,20 +220,23 @@ class SkeletonJob:
             out = settings.skeleton
             out.e4, out.vee, out.vv = counts["E4"], counts["VEE"], counts["VV"]
             out.degenerate = counts["degenerate"]
+            out.face, out.end, out.cross = counts["FACE"], counts["END"], counts["CROSS"]
+            out.ve, out.eee = counts["VE"], counts["EEE"]
             out.polygons = self.scene.n_faces
             out.seconds = seconds
             out.epsilon = skeleton.epsilon
             out.valid = True
         text = (f"Skeleton: {counts['E4']} E4, {counts['VEE']} VEE, {counts['VV']} VV 0-cells "
-                f"({counts['degenerate']} degenerate) in {seconds:.3g} s, "
-                f"{self.scene.n_faces} polygons")
+                f"({counts['degenerate']} degenerate), {counts['VE']} VE and {counts['EEE']} EEE "
+                f"1-cells in {seconds:.3g} s, {self.scene.n_faces} polygons")
         if self.path:
             text += f"; saved to '{self.path}'"
         return text
 
 
 class VISIBILITY_OT_compute_skeleton(bpy.types.Operator):
-    """Compute the 0-cells (E4, VEE, VV) of the visibility skeleton of the visible meshes"""
+    """Compute the visibility skeleton of the visible meshes: its 0-cells (E4, VEE, VV) and the
+    1-cells (VE, EEE) between them"""
 
     bl_idname = "visibility.compute_skeleton"
     bl_label = "Compute Skeleton"

@@ -48,6 +48,14 @@ class SkeletonCounts(bpy.types.PropertyGroup):
     vv: IntProperty(name="VV", min=0, description="0-cells through two vertices")
     degenerate: IntProperty(name="Degenerate", min=0,
                             description="0-cells grazing more generators than their kind needs")
+    face: IntProperty(name="FACE", min=0, description="Boundary 0-cells: a 1-cell's line turns "
+                                                      "into a face plane of its generators")
+    end: IntProperty(name="END", min=0, description="Boundary 0-cells: a 1-cell's contact runs "
+                                                    "off its edge at a vertex that is no generator")
+    cross: IntProperty(name="CROSS", min=0, description="Boundary 0-cells: a 1-cell's contact "
+                                                        "passes through a face (objects interpenetrate)")
+    ve: IntProperty(name="VE", min=0, description="1-cells through a vertex grazing an edge")
+    eee: IntProperty(name="EEE", min=0, description="1-cells grazing three edges")
     polygons: IntProperty(name="Polygons", min=0, description="Faces of the scene it was built from")
     seconds: FloatProperty(name="Seconds", min=0.0, precision=3,
                            description="Time the construction took")

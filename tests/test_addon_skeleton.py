@@ -62,7 +62,8 @@ def user_state():
 def counts_on_scene():
     s = bpy.context.scene.visibility.skeleton
     return {"valid": s.valid, "E4": s.e4, "VEE": s.vee, "VV": s.vv,
-            "degenerate": s.degenerate, "polygons": s.polygons}
+            "degenerate": s.degenerate, "FACE": s.face, "END": s.end, "CROSS": s.cross,
+            "VE": s.ve, "EEE": s.eee, "polygons": s.polygons}
 
 
 def core_skeleton(epsilon=None):
@@ -101,7 +102,8 @@ def test_counts_equal_core_build_skeleton_on_scene_io_scene(fresh):
     assert level == 'INFO'
     assert re.fullmatch(
         rf"Skeleton: {want['E4']} E4, {want['VEE']} VEE, {want['VV']} VV 0-cells "
-        rf"\({want['degenerate']} degenerate\) in [0-9.]+ s, 34 polygons", text), text
+        rf"\({want['degenerate']} degenerate\), {want['VE']} VE and {want['EEE']} EEE 1-cells "
+        rf"in [0-9.]+ s, 34 polygons", text), text
     # it changes nothing of the user's
     assert user_state() == before
     assert (len(bpy.data.objects), len(bpy.data.meshes)) == (n_objects, n_meshes)
@@ -543,7 +545,8 @@ def test_panel_shows_the_buttons_and_the_counts(fresh):
     c = counts_on_scene()
     labels = [e[1] for e in draw_skeleton_panel() if e[0] == "label"]
     assert f"0-cells: {c['E4']} E4, {c['VEE']} VEE, {c['VV']} VV" in labels
-    assert f"Degenerate: {c['degenerate']}" in labels
+    assert f"Degenerate: {c['degenerate']}; boundary: {c['FACE'] + c['END'] + c['CROSS']}" in labels
+    assert f"1-cells: {c['VE']} VE, {c['EEE']} EEE" in labels
     assert any(t.startswith(f"{c['polygons']} polygons, ") and t.endswith(" s") for t in labels)
 
 
