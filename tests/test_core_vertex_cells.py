@@ -97,3 +97,32 @@ def test_zero_cells_through_a_vertex_are_corners_of_its_vcells():
             assert found == set(cells.tolist()), (v, set(cells.tolist()) - found)
             linked += len(found)
         assert linked > 20
+
+
+def test_cornell_box_every_vertex_chain_closes():
+    """On the aligned Cornell box (sheets meeting along lines, blocks standing on the floor)
+    every VE half-cell chain of every vertex closes into loops."""
+    scene = core.Scene.from_polygons(*cornell_box(4)[:2])
+    d = directions(5_000, 4)
+    for v in np.unique(np.concatenate(scene.faces)):
+        p = scene.vertices[v]
+        vp = vertex_polyhedron(scene, p)
+        assert not vp.open_chains, v
+        if not vp.vcells:
+            # a floor vertex under a block sees only below the floor: nothing
+            free = vp.is_free(d)
+            assert (embree_faces(scene, p, d[free], vp.own_faces) < 0).all()
+
+
+@pytest.mark.parametrize("name", ["box top corner", "box corner standing on the floor", "L-block saddle, top"])
+def test_agrees_with_visibility_polyhedron_where_both_are_defined(name):
+    """visibility_polyhedron at a vertex sees the hemisphere of one of its faces; over the free
+    directions of that hemisphere both constructions name the same face."""
+    make, p, _ = CASES[name]
+    scene, p = make(), np.array(p, float)
+    new = vertex_polyhedron(scene, p)
+    old = core.visibility_polyhedron(scene, p)
+    d = directions(50_000, 5)
+    both = (d @ old.normal > 1e-6) & new.is_free(d)
+    assert both.mean() > 0.2
+    assert np.mean(new.face_at(d[both]) == old.face_at(d[both])) >= 0.9999
