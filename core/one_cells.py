@@ -21,6 +21,8 @@ differences of the contact parameters at the middle of the cell.
 """
 from __future__ import annotations
 
+from itertools import combinations
+
 import numpy as np
 
 from .generators import _unit
@@ -153,16 +155,6 @@ def _families_of_cells(G, sk):
     return fams
 
 
-def _zero_cells_on(G, sk, kind, sup, implied):
-    """0-cells whose line belongs to family (kind, sup): its edges are among the cell's edges
-    or the edges at its points (implied), and for VE the point is one of its generators."""
-    E = G.n_edges
-    if kind == VE:
-        q, e = sup
-        return [i for i in range(sk.n_zero_cells) if q in sk.generators[i] and e in implied[i]]
-    return [i for i in range(sk.n_zero_cells) if set(sup) <= implied[i]]
-
-
 def _pierce_points(G, scene, eps):
     """Where each generator edge passes through a face (objects that interpenetrate): dict
     edge -> list of points. A contact sliding over such a point changes what blocks the span."""
@@ -203,88 +195,131 @@ def build_one_cells(G, sk, scene, eps, progress=None):
         implied.append(s)
     fams = _families_of_cells(G, sk)
     pierce = _pierce_points(G, scene, eps)
-    # an index from edge to the 0-cells that imply it, to find the cells on a family fast
-    by_edge = {}
-    for i, s in enumerate(implied):
-        for e in s:
-            by_edge.setdefault(e, set()).add(i)
     keys = sorted(fams)
-    # ---------------- breakpoints of every family: its 0-cells and its closed-form limits
-    rows = []      # (family, s, zero cell or -1, reason)
-    fam_sup = np.full((len(keys), 3), -1, np.int64)
-    fam_kind = np.zeros(len(keys), np.int64)
+    F = len(keys)
+    fam_sup = np.full((F, 3), -1, np.int64)
+    fam_kind = np.zeros(F, np.int64)
     for f, (kind, sup) in enumerate(keys):
         fam_kind[f] = kind
         fam_sup[f, :len(sup)] = sup
-        if kind == VE:
-            q, e = sup
-            cand = [i for i in by_edge.get(e, ()) if q in sk.generators[i]]
-            a, b = G.edge_a[e], G.edge_b[e]
-            p = G.point_pos[q - E]
-            for i in cand:
-                _, sp, _ = _line_segment_closest(sk.line_point[i][None], sk.line_dir[i][None], a[None], b[None])
-                rows.append((f, float(sp[0]), i, ""))
-            rows.extend([(f, 0.0, -1, "END"), (f, 1.0, -1, "END")])
-            for x in pierce.get(e, []):
-                rows.append((f, float((x - a) @ (b - a) / ((b - a) @ (b - a))), -1, "CROSS"))
-            # the line through v turning into the plane of one of v's faces
-            for n in G.sec_n[q - E][G.sec_valid[q - E]]:
-                den = n @ (b - a)
-                if abs(den) > 1e-15:
-                    s_ = n @ (p - a) / den
-                    if 0 < s_ < 1:
-                        rows.append((f, float(s_), -1, "FACE"))
-        else:
-            e1, e2, e3 = sup
-            cand = by_edge.get(e1, set()) & by_edge.get(e2, set()) & by_edge.get(e3, set())
-            a, b = G.edge_a[e1], G.edge_b[e1]
-            for i in cand:
-                _, sp, _ = _line_segment_closest(sk.line_point[i][None], sk.line_dir[i][None], a[None], b[None])
-                rows.append((f, float(sp[0]), i, ""))
-            rows.extend([(f, 0.0, -1, "END"), (f, 1.0, -1, "END")])
-            # the contact on e2 or e3 reaching an end of its edge: the line through that end
-            # vertex and e_j, met by e1; and the line in a face plane of e1, e2 or e3
-            for x in pierce.get(e1, []):
-                rows.append((f, float((x - a) @ (b - a) / ((b - a) @ (b - a))), -1, "CROSS"))
-            for ek, ej in ((e2, e3), (e3, e2)):
-                for x in [G.edge_a[ek], G.edge_b[ek]] + pierce.get(ek, []):
-                    m = np.cross(G.edge_a[ej] - x, G.edge_b[ej] - x)
-                    den = m @ (b - a)
-                    if abs(den) > 1e-15:
-                        s_ = m @ (x - a) / den
-                        if 0 < s_ < 1:
-                            rows.append((f, float(s_), -1, "END"))
-            for ek in (e1, e2, e3):
-                for fc in G.edge_faces[ek]:
-                    # the line in fc's plane: through the points where that plane meets the
-                    # other two support lines (the plane holds ek, so the line meets it)
-                    n, off = scene.face_normals[fc], scene.face_offsets[fc]
-                    pts = []
-                    for eo in (x for x in (e1, e2, e3) if x != ek):
-                        d_ = G.edge_b[eo] - G.edge_a[eo]
-                        den = n @ d_
-                        if abs(den) > 1e-15:
-                            pts.append(G.edge_a[eo] + (off - n @ G.edge_a[eo]) / den * d_)
-                    if len(pts) == 2 and np.linalg.norm(pts[1] - pts[0]) > eps:
-                        _, sp, _ = _line_segment_closest(pts[0][None], _unit(pts[1] - pts[0])[None], a[None], b[None])
-                        if 0 < sp[0] < 1:
-                            rows.append((f, float(sp[0]), -1, "FACE"))
+    fam_index = {k: f for f, k in enumerate(keys)}
+    # the edge that carries each family's parameter: VE its edge, EEE its first edge
+    pe = np.where(fam_kind == VE, fam_sup[:, 1], fam_sup[:, 0])
+    pa, pb = G.edge_a[pe], G.edge_b[pe]
+    BF, BS, BZ, BR = [], [], [], []          # breakpoints: family, s, 0-cell (-1), reason
+
+    def add(f, s_, z, reason):
+        f = np.asarray(f, np.int64)
+        s_ = np.asarray(s_, float)
+        keep = np.isfinite(s_)
+        BF.append(f[keep]), BS.append(s_[keep])
+        BZ.append(np.broadcast_to(np.asarray(z, np.int64), f.shape)[keep]), BR.append(np.full(keep.sum(), reason))
+
+    # 0-cells on each family: VE (q, e) holds the cells through q that imply e; EEE holds the
+    # cells that imply its three edges
+    on_f, on_c = [], []
+    for i, imp in enumerate(implied):
+        g = sk.generators[i]
+        pts = [int(x) for x in g if x >= E]
+        for q in pts:
+            for e in imp:
+                f = fam_index.get((VE, (q, e)))
+                if f is not None:
+                    on_f.append(f), on_c.append(i)
+        imp_sorted = sorted(imp)
+        if len(imp_sorted) <= 12:
+            for t3 in combinations(imp_sorted, 3):
+                f = fam_index.get((EEE, t3))
+                if f is not None:
+                    on_f.append(f), on_c.append(i)
+    on_f, on_c = np.array(on_f, np.int64), np.array(on_c, np.int64)
+    if len(on_f):
+        _, sp, _ = _line_segment_closest(sk.line_point[on_c], sk.line_dir[on_c], pa[on_f], pb[on_f])
+        add(on_f, sp, on_c, "")
+    add(np.arange(F), np.zeros(F), -1, "END")
+    add(np.arange(F), np.ones(F), -1, "END")
+    # contacts passing through a face (interpenetrating objects), on the parameter edge
+    for f in range(F):
+        for x in pierce.get(int(pe[f]), []):
+            d = pb[f] - pa[f]
+            add([f], [(x - pa[f]) @ d / (d @ d)], -1, "CROSS")
+    ve = np.flatnonzero(fam_kind == VE)
+    if len(ve):
+        # VE: the line through v turning into the plane of one of v's faces
+        q = fam_sup[ve, 0] - E
+        n = G.sec_n[q]                                            # (m,K,3)
+        val = G.sec_valid[q]
+        p = G.point_pos[q]
+        den = np.einsum("mkj,mj->mk", n, pb[ve] - pa[ve])
+        num = np.einsum("mkj,mj->mk", n, p - pa[ve])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s_ = np.where(val & (np.abs(den) > 1e-15), num / den, np.nan)
+        r, k = np.nonzero((s_ > 0) & (s_ < 1))
+        add(ve[r], s_[r, k], -1, "FACE")
+    ee = np.flatnonzero(fam_kind == EEE)
+    if len(ee):
+        e1, e2, e3 = fam_sup[ee, 0], fam_sup[ee, 1], fam_sup[ee, 2]
+        a, b = pa[ee], pb[ee]
+
+        def meet_e1_through(x, ej, rows):
+            """s on e1 of the line through point x (M,3) meeting the line of edge ej."""
+            m = np.cross(G.edge_a[ej] - x, G.edge_b[ej] - x)
+            den = (m * (b[rows] - a[rows])).sum(1)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                return np.where(np.abs(den) > 1e-15, (m * (x - a[rows])).sum(1) / den, np.nan)
+
+        rows = np.arange(len(ee))
+        # the contact on e2 or e3 reaching an end of its edge (or a face it passes through)
+        for ek, ej in ((e2, e3), (e3, e2)):
+            for x in (G.edge_a[ek], G.edge_b[ek]):
+                s_ = meet_e1_through(x, ej, rows)
+                ok = (s_ > 0) & (s_ < 1)
+                add(ee[ok], s_[ok], -1, "END")
+            for r in rows:
+                for x in pierce.get(int(ek[r]), []):
+                    s_ = meet_e1_through(x[None], ej[r:r + 1], np.array([r]))
+                    if 0 < s_[0] < 1:
+                        add([ee[r]], s_, -1, "CROSS")
+        # the line turning into a face plane of e1, e2 or e3: through the points where that
+        # plane meets the other two support lines
+        for k, (ek, o1, o2) in enumerate(((e1, e2, e3), (e2, e1, e3), (e3, e1, e2))):
+            R, FC = [], []
+            for r in rows:
+                for fc in G.edge_faces[ek[r]]:
+                    R.append(r), FC.append(fc)
+            if not R:
+                continue
+            R, FC = np.array(R), np.array(FC)
+            n, off = scene.face_normals[FC], scene.face_offsets[FC]
+            pts = []
+            for eo in (o1[R], o2[R]):
+                d = G.edge_b[eo] - G.edge_a[eo]
+                den = (n * d).sum(1)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    t = np.where(np.abs(den) > 1e-15, (off - (n * G.edge_a[eo]).sum(1)) / den, np.nan)
+                pts.append(G.edge_a[eo] + t[:, None] * d)
+            ok = np.isfinite(pts[0]).all(1) & np.isfinite(pts[1]).all(1)
+            ok &= np.linalg.norm(pts[1] - pts[0], axis=1) > eps
+            if not ok.any():
+                continue
+            R, p0, p1 = R[ok], pts[0][ok], pts[1][ok]
+            _, sp, _ = _line_segment_closest(p0, _unit(p1 - p0), a[R], b[R])
+            good = (sp > 0) & (sp < 1)
+            add(ee[R[good]], sp[good], -1, "FACE")
     if progress:
         progress(0.3)
-    rows.sort(key=lambda r: (r[0], r[1], -(r[2] >= 0)))
+    bf, bs, bz = np.concatenate(BF), np.concatenate(BS), np.concatenate(BZ)
+    breason = np.concatenate(BR)
+    order = np.lexsort((bz < 0, bs, bf))
+    bf, bs, bz, breason = bf[order], bs[order], bz[order], breason[order]
     # merge breakpoints closer than the tolerance (a 0-cell wins over a closed-form limit)
-    merged = []
     tol_s = 1e-9
-    for r in rows:
-        if merged and merged[-1][0] == r[0] and abs(merged[-1][1] - r[1]) <= tol_s:
-            if merged[-1][2] < 0 and r[2] >= 0:
-                merged[-1] = r
-            continue
-        merged.append(r)
-    bf = np.array([r[0] for r in merged], np.int64)
-    bs = np.array([r[1] for r in merged])
-    bz = np.array([r[2] for r in merged], np.int64)
-    breason = [r[3] for r in merged]
+    new_run = np.concatenate([[True], (bf[1:] != bf[:-1]) | (bs[1:] - bs[:-1] > tol_s)])
+    run = np.cumsum(new_run) - 1
+    pick = np.lexsort((np.arange(len(run)), bz < 0, run))
+    first = np.concatenate([[True], run[pick][1:] != run[pick][:-1]])
+    keep = np.sort(pick[first])
+    bf, bs, bz, breason = bf[keep], bs[keep], bz[keep], list(breason[keep])
     # ---------------- validity of each interval: just after its start, middle, before its end
     same = bf[1:] == bf[:-1]
     i0 = np.flatnonzero(same)

@@ -618,24 +618,41 @@ def _attach_joint_ids(G: Generators, eps: float) -> None:
     G.eps = eps
 
 
-def _touches(G, o, u, eps, chunk=_CHUNK):
+def _touches(G, o, u, eps, chunk=_CHUNK * 10):
     """Every feature within ε of each line (edges inside their span, points anywhere):
-    flat arrays (line, joint id, t along the line, grazed)."""
+    flat arrays (line, joint id, t along the line, grazed). Candidates come from the distance
+    of each feature's middle to the line (matrix products), the exact test runs on those."""
     E, Q = G.n_edges, G.n_points
     L, J, T = [], [], []
+    mid = 0.5 * (G.edge_a + G.edge_b)
+    rad = 0.5 * G.edge_len + 2 * eps
+    X = np.concatenate([mid, G.point_pos])
+    R2 = np.concatenate([rad, np.full(Q, 2 * eps)]) ** 2
+    XX = (X * X).sum(1)
     step = max(1, chunk // max(E + Q, 1))
     for s in range(0, len(o), step):
-        oo, uu = o[s:s + step, None], u[s:s + step, None]
-        t, sp, dist = _line_segment_closest(oo, uu, G.edge_a[None], G.edge_b[None])
-        lenm = G.edge_len[None]
-        inside = (sp * lenm > eps) & ((1 - sp) * lenm > eps) & (dist <= eps)
-        i, j = np.nonzero(inside)
-        L.append(i + s), J.append(j), T.append(t[i, j])
-        w = G.point_pos[None] - oo
-        tp = (w * uu).sum(-1)
-        dp = np.linalg.norm(w - tp[..., None] * uu, axis=-1)
-        i, j = np.nonzero(dp <= eps)
-        L.append(i + s), J.append(j + E), T.append(tp[i, j])
+        oo, uu = o[s:s + step], u[s:s + step]
+        ou = (oo * uu).sum(1)
+        wu = uu @ X.T - ou[:, None]                                   # (m, E+Q)
+        ww = XX[None] - 2 * (oo @ X.T) + (oo * oo).sum(1)[:, None]
+        i, j = np.nonzero(ww - wu * wu <= R2[None])
+        e = j < E
+        ie, je = i[e], j[e]
+        if len(ie):
+            t, sp, dist = _line_segment_closest(oo[ie], uu[ie], G.edge_a[je], G.edge_b[je])
+            lenm = G.edge_len[je]
+            ok = (sp * lenm > eps) & ((1 - sp) * lenm > eps) & (dist <= eps)
+            L.append(ie[ok] + s), J.append(je[ok]), T.append(t[ok])
+        ip, jp = i[~e], j[~e] - E
+        if len(ip):
+            w = G.point_pos[jp] - oo[ip]
+            tp = (w * uu[ip]).sum(1)
+            dp = np.linalg.norm(w - tp[:, None] * uu[ip], axis=1)
+            ok = dp <= eps
+            L.append(ip[ok] + s), J.append(jp[ok] + E), T.append(tp[ok])
+    if not L:
+        z = np.zeros(0, np.int64)
+        return z, z, np.zeros(0), np.zeros(0, bool)
     L, J, T = np.concatenate(L), np.concatenate(J), np.concatenate(T)
     graze = np.zeros(len(L), bool)
     ise = J < E
