@@ -236,23 +236,18 @@ def _edge_compat(G, E):
     return C & C.T & ~same
 
 
-def _hull_capsule(G, ga, gb, gm):
-    """Conservative: generator gm (joint ids) can meet the convex hull of generators ga and gb
-    (a generator is a segment; a point is a zero-length one). The hull is a tetrahedron, a
-    triangle or a segment; the segment gm is clipped against the tetrahedron's face planes
-    (Cyrus–Beck), against the triangle's plane and sides, or kept when the hull is flat."""
+def _tetra_planes(G, ga, gb):
+    """The hull of generators ga and gb (B,) as four outward face planes (n (B,4,3), c (B,4),
+    so that inside is n·x <= c) and whether it is a proper tetrahedron (B,)."""
     a0, a1 = G.gen_seg(ga)
     b0, b1 = G.gen_seg(gb)
-    m0, m1 = G.gen_seg(gm)
-    eps = 2.0 * G.eps
-    keep = np.ones(len(m0), bool)
-    tet = np.stack([a0, a1, b0, b1], 1)                       # (M,4,3)
-    lo = np.zeros(len(m0))
-    hi = np.ones(len(m0))
+    tet = np.stack([a0, a1, b0, b1], 1)                       # (B,4,3)
     vol = np.einsum("ij,ij->i", np.cross(a1 - a0, b0 - a0), b1 - a0)
     ref = np.linalg.norm(a1 - a0, axis=1) * np.linalg.norm(b1 - b0, axis=1) * \
         np.linalg.norm(0.5 * (a0 + a1 - b0 - b1), axis=1)
     solid = np.abs(vol) > 1e-9 * np.maximum(ref, 1e-300)
+    N = np.zeros((len(a0), 4, 3))
+    Cc = np.zeros((len(a0), 4))
     for i in range(4):
         o = [k for k in range(4) if k != i]
         n = np.cross(tet[:, o[1]] - tet[:, o[0]], tet[:, o[2]] - tet[:, o[0]])
@@ -260,15 +255,35 @@ def _hull_capsule(G, ga, gb, gm):
         # orient outward: the opposite vertex is inside
         sgn = np.sign(np.einsum("ij,ij->i", n, tet[:, i] - tet[:, o[0]]))
         n = -n * np.where(sgn == 0, 1.0, sgn)[:, None]
-        f0 = np.einsum("ij,ij->i", n, m0 - tet[:, o[0]]) - eps
-        f1 = np.einsum("ij,ij->i", n, m1 - tet[:, o[0]]) - eps
-        out = (f0 > 0) & (f1 > 0)
-        keep &= ~(solid & out)
-        cross = (f0 > 0) != (f1 > 0)
-        s = np.where(cross, f0 / np.where(cross, f0 - f1, 1.0), 0.0)
-        lo = np.where(solid & cross & (f0 > 0), np.maximum(lo, s), lo)
-        hi = np.where(solid & cross & (f1 > 0), np.minimum(hi, s), hi)
-    keep &= ~solid | (lo <= hi + 1e-12)
+        N[:, i], Cc[:, i] = n, np.einsum("ij,ij->i", n, tet[:, o[0]])
+    return N, Cc, solid
+
+
+def _hull_capsule(G, ga, gb, gm, planes=None, rows=None):
+    """Conservative: generator gm (joint ids) can meet the convex hull of generators ga and gb
+    (a generator is a segment; a point is a zero-length one). The hull is a tetrahedron, a
+    triangle or a segment; the segment gm is clipped against the tetrahedron's face planes
+    (Cyrus–Beck), against the triangle's plane and sides, or kept when the hull is flat.
+    planes, rows: :func:`_tetra_planes` of the pairs computed once, and the pair of each gm."""
+    a0, a1 = G.gen_seg(ga)
+    b0, b1 = G.gen_seg(gb)
+    m0, m1 = G.gen_seg(gm)
+    eps = 2.0 * G.eps
+    if planes is None and np.all(np.linalg.norm(a1 - a0, axis=1) <= 1e-300):
+        keep = np.ones(len(m0), bool)            # every hull is a triangle (point, segment)
+        return keep & _segment_meets_triangle(a0, b0, b1, m0, m1, eps)
+    if planes is None:
+        N, Cc, solid = _tetra_planes(G, ga, gb)
+    else:
+        N, Cc, solid = planes[0][rows], planes[1][rows], planes[2][rows]
+    f0 = np.einsum("ikj,ij->ik", N, m0) - Cc - eps                # (M,4)
+    f1 = np.einsum("ikj,ij->ik", N, m1) - Cc - eps
+    out = ((f0 > 0) & (f1 > 0)).any(1)
+    cross = (f0 > 0) != (f1 > 0)
+    s = np.where(cross, f0 / np.where(cross, f0 - f1, 1.0), 0.0)
+    lo = np.where(cross & (f0 > 0), s, 0.0).max(1)
+    hi = np.where(cross & (f1 > 0), s, 1.0).min(1)
+    keep = ~solid | (~out & (lo <= hi + 1e-12))
     # a point generator as one side of the hull: the hull is the triangle (point, segment)
     tri = ~solid & (np.linalg.norm(a1 - a0, axis=1) <= 1e-300)
     if tri.any():
@@ -333,6 +348,7 @@ def _candidates_pruned(G, E, Qg, progress=None):
     ia, id_ = np.nonzero(np.triu(C, 1))
     for k0 in range(0, len(ia), 4096):
         a, d = ia[k0:k0 + 4096], id_[k0:k0 + 4096]
+        planes = _tetra_planes(G, E[a], E[d])
         inner = C[a] & C[d]                                   # (B, nE)
         pa, pm = np.nonzero(inner)
         keep = _aabb_overlap(G, E[a[pa]], E[d[pa]], E[pm])
@@ -340,7 +356,7 @@ def _candidates_pruned(G, E, Qg, progress=None):
         ea_, ed_, em_ = E[a[pa]], E[d[pa]], E[pm]
         keep = _edge_direction_ok(G, em_, G.edge_a[ea_], G.edge_b[ea_], G.edge_a[ed_], G.edge_b[ed_])
         pa, pm = pa[keep], pm[keep]
-        keep = _hull_capsule(G, E[a[pa]], E[d[pa]], E[pm])
+        keep = _hull_capsule(G, E[a[pa]], E[d[pa]], E[pm], planes=planes, rows=pa)
         pa, pm = pa[keep], pm[keep]
         # pairs of inner edges (b < c) of the same (a, d), compatible with each other
         order = np.argsort(pa, kind="stable")
@@ -376,6 +392,7 @@ def _candidates_pruned(G, E, Qg, progress=None):
         if len(ia):
             for k0 in range(0, len(ia), 4096):
                 a, d = ia[k0:k0 + 4096], id_[k0:k0 + 4096]
+                planes = _tetra_planes(G, E[a], E[d])
                 pa, pq = _pairs(len(a), len(Qg))
                 keep = _aabb_overlap(G, E[a[pa]], E[d[pa]], off + Qg[pq])
                 pa, pq = pa[keep], pq[keep]
@@ -383,7 +400,7 @@ def _candidates_pruned(G, E, Qg, progress=None):
                 pc_ = G.point_convex[Qg[pq]]
                 ok = ((pc_ < 0) | ((G.edge_convex[E[a[pa]]] != pc_) & (G.edge_convex[E[d[pa]]] != pc_)))
                 ok &= (_edge_wedge_ok(G, E[a[pa]], x) & _edge_wedge_ok(G, E[d[pa]], x)
-                      & _hull_capsule(G, E[a[pa]], E[d[pa]], off + Qg[pq]))
+                      & _hull_capsule(G, E[a[pa]], E[d[pa]], off + Qg[pq], planes=planes, rows=pa))
                 if ok.any():
                     vee_rows.append(np.stack([Qg[pq[ok]], E[a[pa[ok]]], E[d[pa[ok]]]], 1))
                     vee_out.append(np.full(ok.sum(), 12))     # outer: the two edges
