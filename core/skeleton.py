@@ -635,7 +635,7 @@ def _attach_joint_ids(G: Generators, eps: float) -> None:
     G.eps = eps
 
 
-def _touches(G, o, u, eps, chunk=_CHUNK * 10):
+def _touches(G, o, u, eps, chunk=_CHUNK * 2):
     """Every feature within ε of each line (edges inside their span, points anywhere):
     flat arrays (line, joint id, t along the line, grazed). Candidates come from the distance
     of each feature's middle to the line (matrix products), the exact test runs on those."""
