@@ -93,6 +93,13 @@ def _in_plane_pairs(scene, x, tol, chunk=2_000_000):
         J.append(j)
     I = np.concatenate(I) if I else np.zeros(0, np.int64)
     J = np.concatenate(J) if J else np.zeros(0, np.int64)
+    # a flat subdivided wall puts every point of it in the plane of every piece: boxes first
+    pv, nv = scene.piece_verts, scene.piece_nv
+    valid = (np.arange(pv.shape[1])[None, :] < nv[:, None])[..., None]
+    lo = np.where(valid, pv, np.inf).min(1) - tol
+    hi = np.where(valid, pv, -np.inf).max(1) + tol
+    inbox = np.all((x[I] >= lo[J]) & (x[I] <= hi[J]), axis=1)
+    I, J = I[inbox], J[inbox]
     keep = points_in_pieces(scene, x[I], J, tol) if len(I) else np.zeros(0, bool)
     return I[keep], J[keep]
 

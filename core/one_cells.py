@@ -330,17 +330,22 @@ def build_one_cells(G, sk, scene, eps, progress=None):
     P = probes.ravel()
     PF = np.repeat(fam, 3)
     valid = np.zeros(len(P), bool)
-    for kind in (VE, EEE):
-        m = fam_kind[PF] == kind
-        if not m.any():
-            continue
-        sup = fam_sup[PF[m]]
-        o, u, ok = family_lines(G, kind, sup, P[m])
-        supp = sup[:, :2] if kind == VE else sup
-        v = np.zeros(m.sum(), bool)
-        if ok.any():
-            v[ok] = valid_lines(G, faces, supp[ok], o[ok], u[ok], eps, step)
-        valid[m] = v
+    chunk = 100_000
+    for c0 in range(0, len(P), chunk):
+        sl = slice(c0, c0 + chunk)
+        for kind in (VE, EEE):
+            m = np.flatnonzero(fam_kind[PF[sl]] == kind) + c0
+            if not len(m):
+                continue
+            sup = fam_sup[PF[m]]
+            o, u, ok = family_lines(G, kind, sup, P[m])
+            supp = sup[:, :2] if kind == VE else sup
+            v = np.zeros(len(m), bool)
+            if ok.any():
+                v[ok] = valid_lines(G, faces, supp[ok], o[ok], u[ok], eps, step)
+            valid[m] = v
+        if progress:
+            progress(0.3 + 0.5 * min(c0 + chunk, len(P)) / max(len(P), 1))
     valid = valid.reshape(-1, 3)
     if progress:
         progress(0.8)

@@ -369,7 +369,9 @@ def _candidates_pruned(G, E, Qg, progress=None):
             progress(0.5 * (k0 + len(a)) / max(len(ia), 1))
     # VEE with the point outermost: (q, e) compatible, inner edge in their hull (a triangle)
     if len(Qg) and nE:
-        for q in Qg:
+        for n_q, q in enumerate(Qg):
+            if progress and n_q % 16 == 0:
+                progress(0.5 + 0.25 * n_q / len(Qg))
             x = np.repeat(G.point_pos[q][None], nE, 0)
             see = _edge_wedge_ok(G, E, x)
             if G.point_convex[q] >= 0:
@@ -391,6 +393,8 @@ def _candidates_pruned(G, E, Qg, progress=None):
         # VEE with the point inside: compatible edge pair (a, d), point in their hull
         if len(ia):
             for k0 in range(0, len(ia), 4096):
+                if progress:
+                    progress(0.75 + 0.25 * k0 / len(ia))
                 a, d = ia[k0:k0 + 4096], id_[k0:k0 + 4096]
                 planes = _tetra_planes(G, E[a], E[d])
                 pa, pq = _pairs(len(a), len(Qg))
@@ -725,6 +729,72 @@ def maximal_segments(G, faces, scene, o, u, t_lo, t_hi, touches, eps, step):
     return ends, blockers
 
 
+def _solve_and_graze(G, name, cand, outer_in, eps, method, report):
+    """Lines of one chunk of candidate sets, kept where they meet and graze every generator
+    (and, for the pruned sets, where the assumed outer pair is the actual one). Returns
+    (S (N,4) joint ids, -1 padded; o; u; t (N,4) along the line; valid (N,4)) or None."""
+    E = G.n_edges
+    if name == "E4":
+        rows, o, d, ndeg = _solve_e4(G, cand)
+        report["non_isolated_quadruples"] += ndeg
+        S = cand[rows]
+        u = _unit(d)
+        outer = np.full(len(rows), -1)
+    elif name == "VEE":
+        rows, o, u = _solve_vee(G, cand)
+        S = cand[rows].copy()
+        S[:, 0] += E
+        S = np.concatenate([S, np.full((len(rows), 1), -1)], 1)
+        outer = outer_in[rows] if outer_in is not None else np.full(len(rows), -1)
+    else:
+        p0, p1 = G.point_pos[cand[:, 0]], G.point_pos[cand[:, 1]]
+        dv = p1 - p0
+        okv = np.linalg.norm(dv, axis=1) > eps
+        S = np.concatenate([cand[okv] + E, np.full((okv.sum(), 2), -1)], 1)
+        o, u = p0[okv], _unit(dv[okv])
+        outer = np.full(okv.sum(), -1)
+    if not len(S):
+        return None
+    S = S.astype(np.int64)
+    # canonical point: closest to the origin
+    o = o - (o * u).sum(1)[:, None] * u
+    valid = S >= 0
+    tparam = np.zeros(S.shape)
+    ok = np.ones(len(S), bool)
+    for k in range(4):
+        g = S[:, k]
+        m = valid[:, k]
+        ise = m & (g < E)
+        isp = m & (g >= E)
+        if ise.any():
+            i = np.flatnonzero(ise)
+            t, sp, dist = _line_segment_closest(o[i], u[i], G.edge_a[g[i]], G.edge_b[g[i]])
+            L = G.edge_len[g[i]]
+            ok[i] &= (dist <= eps) & (sp * L > eps) & ((1 - sp) * L > eps)
+            ok[i] &= G.edge_tangent(g[i], u[i])
+            tparam[i, k] = t
+        if isp.any():
+            i = np.flatnonzero(isp)
+            w = G.point_pos[g[i] - E] - o[i]
+            t = (w * u[i]).sum(1)
+            ok[i] &= np.linalg.norm(w - t[:, None] * u[i], axis=1) <= eps
+            ok[i] &= G.point_tangent(g[i] - E, u[i])
+            tparam[i, k] = t
+    report["rejected_meet_or_graze"] += int((~ok).sum())
+    if method == "pruned":
+        # the outermost pair assumed by the pruned candidates must be the actual one
+        kmax = np.argmax(np.where(valid, tparam, -np.inf), 1)
+        kmin = np.argmin(np.where(valid, tparam, np.inf), 1)
+        pair = np.sort(np.stack([kmin, kmax], 1), 1)
+        if name == "E4":
+            ok &= (pair[:, 0] == 0) & (pair[:, 1] == 3)
+        elif name == "VEE":
+            ok &= (outer != 2) | ((pair[:, 0] == 0) & (pair[:, 1] == 2))
+            ok &= (outer != 12) | ((pair[:, 0] == 1) & (pair[:, 1] == 2))
+    keep = np.flatnonzero(ok)
+    return S[keep], o[keep], u[keep], tparam[keep], valid[keep]
+
+
 def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=None,
                    one_cells=True) -> VisibilitySkeleton:
     """The 0-cells (E4, VEE, VV) of ``scene``'s visibility skeleton.
@@ -764,66 +834,27 @@ def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=N
     report["candidates"] = {"E4": int(len(e4)), "VEE": int(len(vee)), "VV": int(len(vv))}
     tick(0.35)
     E = G.n_edges
-    # ---------------- solve, meet, graze
-    seeds, O, U, OUT = [], [], [], []
-    rows, o, d, ndeg = _solve_e4(G, e4)
-    report["non_isolated_quadruples"] = ndeg
-    seeds.append(e4[rows]), O.append(o), U.append(_unit(d)), OUT.append(np.full(len(rows), -1))
-    rows, o, d = _solve_vee(G, vee)
-    sv = vee[rows].copy()
-    sv[:, 0] += E
-    seeds.append(np.concatenate([sv, np.full((len(rows), 1), -1)], 1))
-    O.append(o), U.append(d)
-    OUT.append(vout[rows] if vout is not None else np.full(len(rows), -1))
-    pq = G.point_pos[vv[:, 0]], G.point_pos[vv[:, 1]]
-    dv = pq[1] - pq[0]
-    okv = np.linalg.norm(dv, axis=1) > eps
-    seeds.append(np.concatenate([vv[okv] + E, np.full((okv.sum(), 2), -1)], 1))
-    O.append(pq[0][okv]), U.append(_unit(dv[okv])), OUT.append(np.full(okv.sum(), -1))
-    S = np.concatenate(seeds).astype(np.int64)
-    o = np.concatenate(O)
-    u = np.concatenate(U)
-    outer = np.concatenate(OUT)
-    # canonical point: closest to the origin
-    o = o - (o * u).sum(1)[:, None] * u
-    valid = S >= 0
-    tparam = np.zeros(S.shape)
-    ok = np.ones(len(S), bool)
-    inplane = np.zeros(len(S), bool)
-    for k in range(4):
-        g = S[:, k]
-        m = valid[:, k]
-        ise = m & (g < E)
-        isp = m & (g >= E)
-        if ise.any():
-            i = np.flatnonzero(ise)
-            t, sp, dist = _line_segment_closest(o[i], u[i], G.edge_a[g[i]], G.edge_b[g[i]])
-            L = G.edge_len[g[i]]
-            ok[i] &= (dist <= eps) & (sp * L > eps) & ((1 - sp) * L > eps)
-            ok[i] &= G.edge_tangent(g[i], u[i])
-            tparam[i, k] = t
-        if isp.any():
-            i = np.flatnonzero(isp)
-            w = G.point_pos[g[i] - E] - o[i]
-            t = (w * u[i]).sum(1)
-            ok[i] &= np.linalg.norm(w - t[:, None] * u[i], axis=1) <= eps
-            ok[i] &= G.point_tangent(g[i] - E, u[i])
-            tparam[i, k] = t
-    report["rejected_meet_or_graze"] = int((~ok).sum())
-    # the outermost pair assumed by the pruned candidates must be the actual one
-    big = np.where(valid, tparam, -np.inf)
-    small = np.where(valid, tparam, np.inf)
-    kmax, kmin = np.argmax(big, 1), np.argmin(small, 1)
-    r = np.arange(len(S))
-    is_e4 = valid[:, 3]
-    pair = np.sort(np.stack([kmin, kmax], 1), 1)
-    if method == "pruned":
-        ok &= ~is_e4 | ((pair[:, 0] == 0) & (pair[:, 1] == 3))
-        vee_m = valid[:, 2] & ~valid[:, 3]
-        ok &= ~(vee_m & (outer == 2)) | ((pair[:, 0] == 0) & (pair[:, 1] == 2))
-        ok &= ~(vee_m & (outer == 12)) | ((pair[:, 0] == 1) & (pair[:, 1] == 2))
-    keep = np.flatnonzero(ok)
-    S, o, u, tparam, valid = S[keep], o[keep], u[keep], tparam[keep], valid[keep]
+    # ---------------- solve, meet, graze: in chunks, so memory stays bounded and cancel is heard
+    report["non_isolated_quadruples"] = 0
+    report["rejected_meet_or_graze"] = 0
+    parts = []
+    jobs = [("E4", e4, None), ("VEE", vee, vout), ("VV", vv, None)]
+    total = max(sum(len(x) for _, x, _ in jobs), 1)
+    done = 0
+    for name, cand, out in jobs:
+        for c0 in range(0, len(cand), _CHUNK):
+            rows_ = cand[c0:c0 + _CHUNK]
+            outs = out[c0:c0 + _CHUNK] if out is not None else None
+            part = _solve_and_graze(G, name, rows_, outs, eps, method, report)
+            if part is not None:
+                parts.append(part)
+            done += len(rows_)
+            tick(0.35 + 0.15 * done / total)
+    if parts:
+        S, o, u, tparam, valid = (np.concatenate([p_[k] for p_ in parts]) for k in range(5))
+    else:
+        S, o, u = np.zeros((0, 4), np.int64), np.zeros((0, 3)), np.zeros((0, 3))
+        tparam, valid = np.zeros((0, 4)), np.zeros((0, 4), bool)
     t_lo = np.where(valid, tparam, np.inf).min(1)
     t_hi = np.where(valid, tparam, -np.inf).max(1)
     tick(0.5)
