@@ -152,9 +152,10 @@ class BakeJob:
 
 
 @bake_properties
-class VISIBILITY_OT_bake_direct_light(bpy.types.Operator):
+class VISIBILITY_OT_bake_direct_light(reporting.ModalProgress, bpy.types.Operator):
     """Bake exact, noise-free direct light from the area lights into a color attribute"""
 
+    status_label = "Visibility bake"
     bl_idname = "visibility.bake_direct_light"
     bl_label = "Bake Exact Direct Light"
     bl_options = {'REGISTER', 'UNDO'}
@@ -207,23 +208,8 @@ class VISIBILITY_OT_bake_direct_light(bpy.types.Operator):
             self._flush_messages(self._job)
         except Exception as exc:  # noqa: BLE001
             return self._fail(exc)
-        wm = context.window_manager
-        wm.progress_begin(0, 1000)
-        self._timer = wm.event_timer_add(0.01, window=context.window)
-        wm.modal_handler_add(self)
-        self._status(context, "starting")
+        self._begin_modal(context, 0.01)
         return {'RUNNING_MODAL'}
-
-    def _status(self, context, text):
-        if context.workspace is not None:
-            context.workspace.status_text_set(
-                None if text is None else f"Visibility bake: {text} — Esc to cancel")
-
-    def _stop(self, context):
-        wm = context.window_manager
-        wm.event_timer_remove(self._timer)
-        wm.progress_end()
-        self._status(context, None)
 
     def modal(self, context, event):
         if event.type == 'ESC' and event.value == 'PRESS':

@@ -234,10 +234,11 @@ class SkeletonJob:
         return text
 
 
-class VISIBILITY_OT_compute_skeleton(bpy.types.Operator):
+class VISIBILITY_OT_compute_skeleton(reporting.ModalProgress, bpy.types.Operator):
     """Compute the visibility skeleton of the visible meshes: its 0-cells (E4, VEE, VV) and the
     1-cells (VE, EEE) between them"""
 
+    status_label = "Visibility skeleton"
     bl_idname = "visibility.compute_skeleton"
     bl_label = "Compute Skeleton"
     bl_options = {'REGISTER'}
@@ -289,23 +290,8 @@ class VISIBILITY_OT_compute_skeleton(bpy.types.Operator):
             return self._fail(exc)
         reporting.report_all(self, self._job.messages)
         self._job.start()
-        wm = context.window_manager
-        wm.progress_begin(0, 1000)
-        self._timer = wm.event_timer_add(POLL_SECONDS, window=context.window)
-        wm.modal_handler_add(self)
-        self._status(context, "starting")
+        self._begin_modal(context, POLL_SECONDS)
         return {'RUNNING_MODAL'}
-
-    def _status(self, context, text):
-        if context.workspace is not None:
-            context.workspace.status_text_set(
-                None if text is None else f"Visibility skeleton: {text} — Esc to cancel")
-
-    def _stop(self, context):
-        wm = context.window_manager
-        wm.event_timer_remove(self._timer)
-        wm.progress_end()
-        self._status(context, None)
 
     def modal(self, context, event):
         job = self._job

@@ -47,3 +47,27 @@ def failure_text(exc: BaseException) -> str:
         return str(exc)
     traceback.print_exc(file=sys.stderr)
     return f"Visibility Skeleton failed ({type(exc).__name__}): {exc}"
+
+
+class ModalProgress:
+    """Progress bar, status line and timer of a modal operator; ``status_label`` names it."""
+
+    status_label = "Visibility"
+
+    def _begin_modal(self, context, interval: float) -> None:
+        wm = context.window_manager
+        wm.progress_begin(0, 1000)
+        self._timer = wm.event_timer_add(interval, window=context.window)
+        wm.modal_handler_add(self)
+        self._status(context, "starting")
+
+    def _status(self, context, text):
+        if context.workspace is not None:
+            context.workspace.status_text_set(
+                None if text is None else f"{self.status_label}: {text} — Esc to cancel")
+
+    def _stop(self, context):
+        wm = context.window_manager
+        wm.event_timer_remove(self._timer)
+        wm.progress_end()
+        self._status(context, None)

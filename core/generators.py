@@ -458,25 +458,10 @@ def build_generators(scene, epsilon=None) -> Generators:
     # connected components of faces (through shared mesh edges); a closed component whose
     # edges are all convex generators is a convex polyhedron: a line that is not in one of its
     # face planes grazes it at most once, so two of its generators never share a 0-cell
-    fparent = np.arange(scene.n_faces)
-
-    def ffind(x):
-        while fparent[x] != x:
-            fparent[x] = fparent[fparent[x]]
-            x = fparent[x]
-        return x
-
-    for h in np.flatnonzero(mesh.opp >= 0):
-        a_, b_ = ffind(int(mesh.left[h])), ffind(int(mesh.left[mesh.opp[h]]))
-        if a_ != b_:
-            fparent[a_] = b_
-    fcomp = np.array([ffind(f) for f in range(scene.n_faces)])
+    fcomp, closed_comp = mesh.components(scene.n_faces)
     ecomp = np.array([fcomp[mesh.left[hs[0]]] for hs in edge_halfedges], np.int64)
-    ncomp = int(fcomp.max()) + 1 if len(fcomp) else 0
-    convex_comp = np.ones(ncomp, bool)
+    convex_comp = closed_comp.copy()
     np.logical_and.at(convex_comp, ecomp, egen & np.array([len(hs) == 2 for hs in edge_halfedges]))
-    open_he = mesh.opp < 0
-    convex_comp[np.unique(fcomp[mesh.left[open_he]])] = False
     # faces touched by another component (a box on the floor) make it not simply convex
     for f_, faces_ in enumerate(edge_faces):
         if len(np.unique(fcomp[faces_])) > 1:

@@ -100,6 +100,27 @@ class HalfEdgeMesh:
         """Half-edges with no opposite that are not non-manifold: the open mesh's border."""
         return (self.opp < 0) & ~self.nonmanifold
 
+    def components(self, n_faces: int) -> tuple[np.ndarray, np.ndarray]:
+        """(component of each face (F,), closed (C,) bool): faces joined through paired
+        half-edges; a component is closed when none of its half-edges is open or non-manifold."""
+        parent = np.arange(n_faces)
+
+        def find(x):
+            while parent[x] != x:
+                parent[x] = parent[parent[x]]
+                x = parent[x]
+            return x
+
+        for h in np.flatnonzero(self.opp >= 0):
+            a, b = find(int(self.left[h])), find(int(self.left[self.opp[h]]))
+            if a != b:
+                parent[a] = b
+        comp = np.unique([find(f) for f in range(n_faces)], return_inverse=True)[1].ravel() \
+            if n_faces else np.zeros(0, np.int64)
+        closed = np.ones(int(comp.max()) + 1 if n_faces else 0, bool)
+        closed[np.unique(comp[self.left[self.opp < 0]])] = False
+        return comp.astype(np.int64), closed
+
     def report(self) -> list[str]:
         """Human-readable notes on open, non-manifold and inconsistently oriented edges."""
         notes = []

@@ -31,24 +31,7 @@ def _components(scene):
     cached = getattr(scene, "_vertex_cell_components", None)
     if cached is not None:
         return cached
-    mesh = scene.mesh
-    parent = np.arange(scene.n_faces)
-
-    def find(x):
-        while parent[x] != x:
-            parent[x] = parent[parent[x]]
-            x = parent[x]
-        return x
-
-    for h in np.flatnonzero(mesh.opp >= 0):
-        a, b = find(int(mesh.left[h])), find(int(mesh.left[mesh.opp[h]]))
-        if a != b:
-            parent[a] = b
-    comp = np.array([find(f) for f in range(scene.n_faces)], np.int64)
-    _, comp = np.unique(comp, return_inverse=True)
-    comp = comp.ravel()
-    closed = np.ones(int(comp.max()) + 1 if len(comp) else 0, bool)
-    closed[np.unique(comp[mesh.left[mesh.opp < 0]])] = False
+    comp, closed = scene.mesh.components(scene.n_faces)
     scene._vertex_cell_components = (comp, closed)
     return comp, closed
 

@@ -39,7 +39,7 @@ def modal_operator(**options):
     instantiated from Python), with a job prepared as invoke() prepares it."""
     op_bake = pkg().addon.op_bake
     cls = op_bake.VISIBILITY_OT_bake_direct_light
-    names = ("modal", "_stop", "_status", "_finish", "_fail", "_flush_messages")
+    names = ("modal", "_stop", "_status", "status_label", "_finish", "_fail", "_flush_messages")
     Fake = type("FakeModal", (), {n: getattr(cls, n) for n in names})
     op = Fake()
     op.report = lambda level, message: None

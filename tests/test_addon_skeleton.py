@@ -188,8 +188,8 @@ def fake_operator():
     """An object that runs the operator class's own code (Blender operators cannot be
     instantiated from Python)."""
     cls = op_skeleton().VISIBILITY_OT_compute_skeleton
-    names = ("execute", "modal", "cancel", "_stop", "_status", "_finish", "_fail", "_epsilon")
-    op = type("FakeSkeletonOperator", (), {n: cls.__dict__[n] for n in names})()
+    names = ("execute", "modal", "cancel", "_stop", "_status", "status_label", "_begin_modal", "_finish", "_fail", "_epsilon")
+    op = type("FakeSkeletonOperator", (), {n: cls.__dict__[n] if n in cls.__dict__ else getattr(cls, n) for n in names})()
     op.report = lambda level, message: None
     op.filepath = ""
     return op
