@@ -179,15 +179,10 @@ class VISIBILITY_OT_bake_direct_light(reporting.ModalProgress, bpy.types.Operato
 
     def execute(self, context):
         reporting.begin()
-        wm = context.window_manager
         try:
             job = BakeJob(context, **self._options())
             self._flush_messages(job)
-            wm.progress_begin(0, 1000)
-            try:
-                job.run(progress=lambda f: wm.progress_update(int(1000 * f)) or True)
-            finally:
-                wm.progress_end()
+            self._run_with_progress(context, job)
             return self._finish(job)
         except Exception as exc:  # noqa: BLE001 - every failure becomes a report
             return self._fail(exc)

@@ -265,15 +265,10 @@ class VISIBILITY_OT_compute_skeleton(reporting.ModalProgress, bpy.types.Operator
 
     def execute(self, context):
         reporting.begin()
-        wm = context.window_manager
         try:
             job = SkeletonJob(context, self._epsilon(context), self.filepath)
             reporting.report_all(self, job.messages)
-            wm.progress_begin(0, 1000)
-            try:
-                job.run(progress=lambda f: wm.progress_update(int(1000 * f)))
-            finally:
-                wm.progress_end()
+            self._run_with_progress(context, job)
             return self._finish(job)
         except Exception as exc:  # noqa: BLE001 - every failure becomes a report
             return self._fail(exc)

@@ -54,6 +54,17 @@ class ModalProgress:
 
     status_label = "Visibility"
 
+    @staticmethod
+    def _run_with_progress(context, job) -> None:
+        """Run ``job.run(progress)`` at once (headless, or ``execute``) under Blender's
+        progress bar; the callback returns True (go on)."""
+        wm = context.window_manager
+        wm.progress_begin(0, 1000)
+        try:
+            job.run(progress=lambda f: wm.progress_update(int(1000 * f)) or True)
+        finally:
+            wm.progress_end()
+
     def _begin_modal(self, context, interval: float) -> None:
         wm = context.window_manager
         wm.progress_begin(0, 1000)

@@ -28,6 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .halfedge import union_labels
+
 TWO_PI = 2.0 * np.pi
 
 
@@ -44,8 +46,8 @@ def _perp(u):
 
 def points_in_pieces(scene, x, pieces, tol):
     """(M,) bool: x (M,3) inside convex piece ``pieces`` (M,), within ``tol`` of its sides,
-    and in its plane within ``tol``. ``real_margin`` sides (mesh edges) vs diagonals are not
-    distinguished here (see :func:`inside_face_strictly`)."""
+    and in its plane within ``tol``. Mesh edges and diagonals between pieces are treated alike
+    here (see :func:`inside_face_strictly`)."""
     pv = scene.piece_verts[pieces]
     nv = scene.piece_nv[pieces]
     n = scene.piece_normals[pieces]
@@ -290,13 +292,7 @@ def build_generators(scene, epsilon=None) -> Generators:
         inc_raw[rlo[r]].append(r)
         inc_raw[rhi[r]].append(r)
     chain_interior = np.zeros(Q0, bool)
-    parent = np.arange(R)
-
-    def find(x):
-        while parent[x] != x:
-            parent[x] = parent[parent[x]]
-            x = parent[x]
-        return x
+    merge = []                                          # pairs of raw edges one chain
 
     for q in range(Q0):
         nonflat = [r for r in inc_raw[q] if not raw_flat[r]]
@@ -320,10 +316,9 @@ def build_generators(scene, epsilon=None) -> Generators:
                 break
         if ok:
             chain_interior[q] = True
-            a, b = find(r1), find(r2)
-            parent[a] = b
-    roots = np.array([find(r) for r in range(R)])
-    feat_of_raw = np.unique(roots, return_inverse=True)[1].ravel()
+            merge.append((r1, r2))
+    mr = np.array(merge, np.int64).reshape(-1, 2)
+    feat_of_raw = union_labels(R, mr[:, 0], mr[:, 1])
     E = int(feat_of_raw.max()) + 1 if R else 0
     # ends of each feature: its raw-edge points that are not chain interiors
     edge_p = np.full((E, 2), -1, np.int64)

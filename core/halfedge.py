@@ -103,23 +103,11 @@ class HalfEdgeMesh:
     def components(self, n_faces: int) -> tuple[np.ndarray, np.ndarray]:
         """(component of each face (F,), closed (C,) bool): faces joined through paired
         half-edges; a component is closed when none of its half-edges is open or non-manifold."""
-        parent = np.arange(n_faces)
-
-        def find(x):
-            while parent[x] != x:
-                parent[x] = parent[parent[x]]
-                x = parent[x]
-            return x
-
-        for h in np.flatnonzero(self.opp >= 0):
-            a, b = find(int(self.left[h])), find(int(self.left[self.opp[h]]))
-            if a != b:
-                parent[a] = b
-        comp = np.unique([find(f) for f in range(n_faces)], return_inverse=True)[1].ravel() \
-            if n_faces else np.zeros(0, np.int64)
+        h = np.flatnonzero(self.opp >= 0)
+        comp = union_labels(n_faces, self.left[h], self.left[self.opp[h]])
         closed = np.ones(int(comp.max()) + 1 if n_faces else 0, bool)
         closed[np.unique(comp[self.left[self.opp < 0]])] = False
-        return comp.astype(np.int64), closed
+        return comp, closed
 
     def report(self) -> list[str]:
         """Human-readable notes on open, non-manifold and inconsistently oriented edges."""
@@ -134,3 +122,24 @@ class HalfEdgeMesh:
         if nf:
             notes.append(f"{nf} edges between faces of opposite orientation: handled")
         return notes
+
+
+def union_labels(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Connected components of n nodes joined by the pairs (a[i], b[i]): labels 0..C-1 (n,),
+    numbered by their smallest node. Min-label hooking with pointer jumping, vectorized."""
+    lab = np.arange(n)
+    a, b = np.asarray(a, np.int64), np.asarray(b, np.int64)
+    while len(a):
+        m = np.minimum(lab[a], lab[b])
+        new = lab.copy()
+        np.minimum.at(new, lab[a], m)
+        np.minimum.at(new, lab[b], m)
+        while True:
+            jumped = new[new]
+            if np.array_equal(jumped, new):
+                break
+            new = jumped
+        if np.array_equal(new, lab):
+            break
+        lab = new
+    return np.unique(lab, return_inverse=True)[1].ravel().astype(np.int64)

@@ -28,8 +28,7 @@ import numpy as np
 from .generators import _unit
 from .skeleton import _Faces, _line_segment_closest, _touches
 
-VE, EEE = 0, 1
-ONE_KINDS = ("VE", "EEE")
+VE, EEE = 0, 1          # one_kind values, as VisibilitySkeleton.counts() names them
 
 
 def _ve_lines(G, q, e, s):

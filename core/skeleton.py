@@ -37,10 +37,9 @@ from .generators import Generators, _unit, build_generators, inside_face_strictl
 from .plucker import lines_through_four_batch, plucker
 from .rays import RayOracle
 
+#: E4, VEE, VV are the 0-cells found by the enumeration; FACE, END and CROSS the boundary
+#: 0-cells where a 1-cell ends without another generator (see core.one_cells)
 KINDS = ("E4", "VEE", "VV", "FACE", "END", "CROSS")
-#: 0-cells found by the enumeration; FACE, END and CROSS are the boundary 0-cells where a
-#: 1-cell ends without another generator (see core.one_cells)
-GRAZING_KINDS = KINDS[:3]
 _CHUNK = 200_000
 
 
@@ -78,29 +77,6 @@ def _line_segment_closest(o, u, a, b):
     t = ((x - o) * u).sum(-1)
     dist = np.linalg.norm(o + t[..., None] * u - x, axis=-1)
     return t, s, dist
-
-
-def _segment_segment_distance(p0, p1, q0, q1):
-    """Distance between segments p0->p1 and q0->q1 (…,3); either may be a single point
-    (Ericson, Real-Time Collision Detection §5.1.9, vectorized)."""
-    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
-    a, e, f = (d1 * d1).sum(-1), (d2 * d2).sum(-1), (d2 * r).sum(-1)
-    c, b = (d1 * r).sum(-1), (d1 * d2).sum(-1)
-    tiny = 1e-30
-    safe = lambda x: np.where(np.abs(x) > tiny, x, 1.0)
-    den = a * e - b * b
-    s = np.where(np.abs(den) > tiny, np.clip((b * f - c * e) / safe(den), 0, 1), 0.0)
-    t = (b * s + f) / safe(e)
-    s = np.where(t < 0, np.clip(-c / safe(a), 0, 1), np.where(t > 1, np.clip((b - c) / safe(a), 0, 1), s))
-    t = np.clip(t, 0, 1)
-    # a point against a segment, or two points
-    pe = e <= tiny
-    s = np.where(pe, np.clip(-c / safe(a), 0, 1), s)
-    t = np.where(pe, 0.0, t)
-    pa = a <= tiny
-    s = np.where(pa, 0.0, s)
-    t = np.where(pa, np.where(pe, 0.0, np.clip(f / safe(e), 0, 1)), t)
-    return np.linalg.norm(p0 + s[..., None] * d1 - q0 - t[..., None] * d2, axis=-1)
 
 
 class _Faces:
@@ -259,7 +235,7 @@ def _tetra_planes(G, ga, gb):
     return N, Cc, solid
 
 
-def _hull_capsule(G, ga, gb, gm, planes=None, rows=None):
+def _meets_hull(G, ga, gb, gm, planes=None, rows=None):
     """Conservative: generator gm (joint ids) can meet the convex hull of generators ga and gb
     (a generator is a segment; a point is a zero-length one). The hull is a tetrahedron, a
     triangle or a segment; the segment gm is clipped against the tetrahedron's face planes
@@ -341,7 +317,7 @@ def _candidates_pruned(G, E, Qg, progress=None):
     assumed outermost along the line (checked after solving, so that each set is kept once)."""
     nE = len(E)
     C = _edge_compat(G, E)
-    e4_rows, e4_out = [], []
+    e4_rows = []
     vee_rows, vee_out = [], []
     off = G.n_edges
     # E4: for each compatible pair (a, d), inner edges in their hull, compatible with both
@@ -356,7 +332,7 @@ def _candidates_pruned(G, E, Qg, progress=None):
         ea_, ed_, em_ = E[a[pa]], E[d[pa]], E[pm]
         keep = _edge_direction_ok(G, em_, G.edge_a[ea_], G.edge_b[ea_], G.edge_a[ed_], G.edge_b[ed_])
         pa, pm = pa[keep], pm[keep]
-        keep = _hull_capsule(G, E[a[pa]], E[d[pa]], E[pm], planes=planes, rows=pa)
+        keep = _meets_hull(G, E[a[pa]], E[d[pa]], E[pm], planes=planes, rows=pa)
         pa, pm = pa[keep], pm[keep]
         # pairs of inner edges (b < c) of the same (a, d), compatible with each other
         order = np.argsort(pa, kind="stable")
@@ -385,7 +361,7 @@ def _candidates_pruned(G, E, Qg, progress=None):
             pq_ = np.repeat(G.point_pos[q][None], len(i), 0)
             keep = _edge_direction_ok(G, E[i], pq_, pq_, G.edge_a[E[j]], G.edge_b[E[j]])
             i, j = i[keep], j[keep]
-            keep = _hull_capsule(G, np.full(len(i), off + q), E[j], E[i])
+            keep = _meets_hull(G, np.full(len(i), off + q), E[j], E[i])
             i, j = i[keep], j[keep]
             if len(i):
                 vee_rows.append(np.stack([np.full(len(i), q), E[i], E[j]], 1))
@@ -404,7 +380,7 @@ def _candidates_pruned(G, E, Qg, progress=None):
                 pc_ = G.point_convex[Qg[pq]]
                 ok = ((pc_ < 0) | ((G.edge_convex[E[a[pa]]] != pc_) & (G.edge_convex[E[d[pa]]] != pc_)))
                 ok &= (_edge_wedge_ok(G, E[a[pa]], x) & _edge_wedge_ok(G, E[d[pa]], x)
-                      & _hull_capsule(G, E[a[pa]], E[d[pa]], off + Qg[pq], planes=planes, rows=pa))
+                      & _meets_hull(G, E[a[pa]], E[d[pa]], off + Qg[pq], planes=planes, rows=pa))
                 if ok.any():
                     vee_rows.append(np.stack([Qg[pq[ok]], E[a[pa[ok]]], E[d[pa[ok]]]], 1))
                     vee_out.append(np.full(ok.sum(), 12))     # outer: the two edges

@@ -9,6 +9,7 @@ Import into a test module with ``from addon_fixtures import *`` (pytest puts tes
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 import pathlib
 import sys
 
@@ -22,7 +23,8 @@ PACKAGE = "visibility_skeleton"
 
 __all__ = ["bpy", "np", "addon", "fresh", "pkg", "core", "add_grid", "add_area_light",
            "add_material", "mesh_snapshot", "all_mesh_snapshots", "world_vertices",
-           "corner_values", "reports", "bake", "scene_for_core"]
+           "corner_values", "reports", "bake", "scene_for_core", "user_state", "RecordingWM",
+           "RecordingWorkspace", "FakeLayout"]
 
 
 def load_package():
@@ -159,3 +161,63 @@ def scene_for_core(objects, lights, segments=32):
         tuple(L.data.color), L.data.spread, normalize=L.data.normalize, segments=segments,
         name=L.name) for L in lights]
     return c.Scene.from_polygons(np.concatenate(vertices), faces, area_lights)
+
+
+def user_state():
+    """Every user object's collection, transform and mesh data."""
+    bpy.context.view_layer.update()
+    users = [ob for ob in bpy.data.objects if "visibility_overlay" not in ob.keys()]
+    return ({ob.name: (ob.users_collection[0].name, tuple(map(tuple, ob.matrix_world)))
+             for ob in users},
+            {ob.name: mesh_snapshot(ob.data) for ob in users if ob.type == 'MESH'})
+
+
+# --- stand-ins for Blender's window manager, workspace and panel layout ---------------------
+
+class RecordingWM:
+    def __init__(self):
+        self.calls = []
+
+    def progress_begin(self, a, b):
+        self.calls.append(("begin", a, b))
+
+    def progress_update(self, v):
+        self.calls.append(("update", v))
+
+    def progress_end(self):
+        self.calls.append(("end",))
+
+    def event_timer_remove(self, timer):
+        self.calls.append(("timer_remove", timer))
+
+
+class RecordingWorkspace:
+    def __init__(self):
+        self.status = []
+
+    def status_text_set(self, text):
+        self.status.append(text)
+
+
+class FakeLayout:
+    """Records what a panel draws (labels, properties, operator buttons and their settings)."""
+
+    def __init__(self, log):
+        self.log = log
+
+    def box(self, **kw):
+        return FakeLayout(self.log)
+
+    column = row = box
+
+    def label(self, text="", **kw):
+        self.log.append(("label", text))
+
+    def prop(self, data, name, **kw):
+        assert hasattr(data, name), name
+        self.log.append(("prop", name))
+
+    def operator(self, idname, **kw):
+        button = SimpleNamespace()
+        self.log.append(("operator", idname, button))
+        return button

@@ -9,31 +9,6 @@ from addon_fixtures import *  # noqa: F401,F403
 from addon_fixtures import addon, fresh  # noqa: F401
 
 
-class RecordingWM:
-    def __init__(self):
-        self.calls = []
-
-    def progress_begin(self, a, b):
-        self.calls.append(("begin", a, b))
-
-    def progress_update(self, v):
-        self.calls.append(("update", v))
-
-    def progress_end(self):
-        self.calls.append(("end",))
-
-    def event_timer_remove(self, timer):
-        self.calls.append(("timer_remove", timer))
-
-
-class RecordingWorkspace:
-    def __init__(self):
-        self.status = []
-
-    def status_text_set(self, text):
-        self.status.append(text)
-
-
 def modal_operator(**options):
     """An object that runs the operator class's own modal code (Blender operators cannot be
     instantiated from Python), with a job prepared as invoke() prepares it."""

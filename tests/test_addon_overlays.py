@@ -18,15 +18,6 @@ def room():
     return floor, box
 
 
-def user_state():
-    """Every user object's collection, transform and mesh data."""
-    bpy.context.view_layer.update()
-    users = [ob for ob in bpy.data.objects if "visibility_overlay" not in ob.keys()]
-    return ({ob.name: (ob.users_collection[0].name, tuple(map(tuple, ob.matrix_world)))
-             for ob in users},
-            {ob.name: mesh_snapshot(ob.data) for ob in users if ob.type == 'MESH'})
-
-
 def overlay_objects():
     collection = bpy.data.collections.get(COLLECTION)
     return list(collection.objects) if collection else []

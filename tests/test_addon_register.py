@@ -35,28 +35,7 @@ def test_unregister_removes_everything_and_register_again(addon, fresh):
     assert bpy.ops.visibility.clear_overlays() == {'FINISHED'}
 
 
-class FakeLayout:
-    """Records what a panel draws (labels, properties, operator buttons and their settings)."""
 
-    def __init__(self, log):
-        self.log = log
-
-    def box(self):
-        return FakeLayout(self.log)
-
-    column = row = box
-
-    def label(self, text="", **kw):
-        self.log.append(("label", text))
-
-    def prop(self, data, name, **kw):
-        assert hasattr(data, name), name
-        self.log.append(("prop", name))
-
-    def operator(self, idname, **kw):
-        button = SimpleNamespace()
-        self.log.append(("operator", idname, button))
-        return button
 
 
 def test_panel_draws_bake_options_and_buttons(fresh):

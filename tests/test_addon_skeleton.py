@@ -50,15 +50,6 @@ def room(n_cubes=3):
     return floor, cubes
 
 
-def user_state():
-    """Every user object's collection, transform and mesh data (as in test_addon_overlays)."""
-    bpy.context.view_layer.update()
-    users = [ob for ob in bpy.data.objects if "visibility_overlay" not in ob.keys()]
-    return ({ob.name: (ob.users_collection[0].name, tuple(map(tuple, ob.matrix_world)))
-             for ob in users},
-            {ob.name: mesh_snapshot(ob.data) for ob in users if ob.type == 'MESH'})
-
-
 def counts_on_scene():
     s = bpy.context.scene.visibility.skeleton
     return {"valid": s.valid, "E4": s.e4, "VEE": s.vee, "VV": s.vv,
@@ -188,7 +179,7 @@ def fake_operator():
     """An object that runs the operator class's own code (Blender operators cannot be
     instantiated from Python)."""
     cls = op_skeleton().VISIBILITY_OT_compute_skeleton
-    names = ("execute", "modal", "cancel", "_stop", "_status", "status_label", "_begin_modal", "_finish", "_fail", "_epsilon")
+    names = ("execute", "modal", "cancel", "_stop", "_status", "status_label", "_begin_modal", "_run_with_progress", "_finish", "_fail", "_epsilon")
     op = type("FakeSkeletonOperator", (), {n: cls.__dict__[n] if n in cls.__dict__ else getattr(cls, n) for n in names})()
     op.report = lambda level, message: None
     op.filepath = ""
@@ -226,29 +217,10 @@ def test_edit_mode_is_read_and_kept(fresh):
 
 # --- the UI path: background thread + modal timer --------------------------------------------
 
-class RecordingWM:
-    def __init__(self):
-        self.calls = []
-
-    def progress_begin(self, a, b):
-        self.calls.append(("begin", a, b))
-
-    def progress_update(self, v):
-        self.calls.append(("update", v))
-
-    def progress_end(self):
-        self.calls.append(("end",))
-
-    def event_timer_remove(self, timer):
-        self.calls.append(("timer_remove", timer))
 
 
-class RecordingWorkspace:
-    def __init__(self):
-        self.status = []
 
-    def status_text_set(self, text):
-        self.status.append(text)
+
 
 
 def modal_operator():
@@ -502,30 +474,6 @@ def test_show_vcells_without_mesh_vertex_is_a_clear_error(fresh):
 
 
 # --- panel ---------------------------------------------------------------------------------
-
-class FakeLayout:
-    def __init__(self, log):
-        self.log = log
-
-    def box(self):
-        return FakeLayout(self.log)
-
-    def column(self, **kw):
-        return FakeLayout(self.log)
-
-    row = column
-
-    def label(self, text="", **kw):
-        self.log.append(("label", text))
-
-    def prop(self, data, name, **kw):
-        assert hasattr(data, name), name
-        self.log.append(("prop", name))
-
-    def operator(self, idname, **kw):
-        self.log.append(("operator", idname))
-        return SimpleNamespace()
-
 
 def draw_skeleton_panel():
     log = []

@@ -95,3 +95,27 @@ def test_non_convex_and_non_planar_faces_become_convex_pieces():
                 for p, f in zip(s.piece_verts, s.piece_face) if f == 0)
     assert area0 == pytest.approx(3.0)
     assert any("non-planar" in r for r in s.report)
+
+
+def test_union_labels_equal_breadth_first_components():
+    from collections import deque
+
+    from core.halfedge import union_labels
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        n, k = int(rng.integers(1, 60)), int(rng.integers(0, 80))
+        a, b = rng.integers(0, n, k), rng.integers(0, n, k)
+        adj = [[] for _ in range(n)]
+        for x, y in zip(a, b):
+            adj[x].append(y), adj[y].append(x)
+        comp, c = -np.ones(n, int), 0
+        for s in range(n):
+            if comp[s] < 0:
+                comp[s], todo = c, deque([s])
+                while todo:
+                    for y in adj[todo.popleft()]:
+                        if comp[y] < 0:
+                            comp[y] = c
+                            todo.append(y)
+                c += 1
+        assert np.array_equal(union_labels(n, a, b), comp)
