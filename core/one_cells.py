@@ -106,102 +106,182 @@ def valid_lines(G, faces, sup, o, u, eps, step):
     return ok
 
 
-def _star_edges(G):
-    """Generator edges ending at each point: dict point -> array of feature edges."""
-    out = {}
-    for e in np.flatnonzero(G.edge_generator):
-        for q in G.edge_p[e]:
-            out.setdefault(int(q), []).append(int(e))
-    return {q: np.array(v, np.int64) for q, v in out.items()}
+def _csr(keys, n):
+    """Row pointers (n+1,) of ``keys`` (sorted, in 0..n-1)."""
+    return np.searchsorted(keys, np.arange(n + 1))
 
 
-def _families_of_cells(G, sk):
-    """The families (kind, support) through each non-degenerate 0-cell, deduplicated."""
+def _expand(ptr, rows):
+    """For each query row r, every index in ptr[r]..ptr[r+1]: (query position, index)."""
+    cnt = ptr[rows + 1] - ptr[rows]
+    q = np.repeat(np.arange(len(rows)), cnt)
+    first = np.repeat(ptr[rows] - (np.cumsum(cnt) - cnt), cnt)
+    return q, first + np.arange(len(q))
+
+
+def _star(G):
+    """Generator edges at each point, as CSR: (ptr (Q+1,), edges)."""
+    e = np.flatnonzero(G.edge_generator)
+    q = G.edge_p[e].ravel()
+    e = np.repeat(e, 2)
+    order = np.lexsort((e, q))
+    return _csr(q[order], G.n_points), e[order]
+
+
+def _flat_generators(sk):
+    """Generators of every 0-cell flattened: (cell, joint id), in cell order."""
+    n = np.array([len(g) for g in sk.generators], np.int64)
+    g = np.concatenate(sk.generators).astype(np.int64) if len(n) else np.zeros(0, np.int64)
+    return np.repeat(np.arange(len(n)), n), g
+
+
+def _codes(G, kind, sup):
+    """One int64 per family (kind (M,), support (M,3) joint ids, EEE sorted, VE padded -1)."""
+    J = G.n_edges + G.n_points
     E = G.n_edges
-    star = _star_edges(G)
-    fams = {}
+    ve = sup[:, 0] * J + sup[:, 1]
+    eee = J * J + (sup[:, 0] * E + sup[:, 1]) * E + sup[:, 2]
+    return np.where(kind == VE, ve, eee)
 
-    def body(g):
-        return G.point_convex[g - E] if g >= E else G.edge_convex[g]
 
-    def same_body(g, h):
-        # two generators of one convex solid graze a common line only in one of its face planes
-        b = body(g)
-        return b >= 0 and b == body(h)
+def _body(G, g):
+    E = G.n_edges
+    return np.where(g >= E, G.point_convex[np.clip(g - E, 0, None)], G.edge_convex[np.clip(g, 0, E - 1)])
 
-    for i, g in enumerate(sk.generators):
-        if sk.degenerate[i]:
+
+def _families_of_cells(G, sk, star):
+    """The families (kind (F,), support (F,3)) through the non-degenerate 0-cells, unique and
+    sorted (kind, then support). Two generators of one convex solid graze a common line only
+    in one of its face planes, so a family of two such generators is never formed."""
+    E = G.n_edges
+    sptr, sedge = star
+    cell, g = _flat_generators(sk)
+    keep = ~sk.degenerate[cell]
+    cell, g = cell[keep], g[keep]
+    n_pts = np.bincount(cell, weights=(g >= E), minlength=sk.n_zero_cells).astype(np.int64)
+    rows = []
+
+    def same_body(x, y):
+        b = _body(G, x)
+        return (b >= 0) & (b == _body(G, y))
+
+    # E4: the four triples
+    c4 = np.flatnonzero((n_pts == 0) & (np.bincount(cell, minlength=sk.n_zero_cells) == 4))
+    if len(c4):
+        ed = np.sort(g[np.isin(cell, c4)].reshape(-1, 4), 1)
+        for k in range(4):
+            t = np.delete(ed, k, axis=1)
+            rows.append(np.column_stack([np.full(len(t), EEE), t]))
+    # VEE (q, e1, e2): VE (q, e) for e1, e2; EEE (e1, e2, e) for the generator edges e at q
+    c1 = np.flatnonzero(n_pts == 1)
+    if len(c1):
+        sel = np.isin(cell, c1)
+        cc, gg = cell[sel], g[sel]
+        order = np.lexsort((gg >= E, cc))                      # per cell: edges, then the point
+        gg = gg[order].reshape(-1, 3)
+        e1, e2, q = gg[:, 0], gg[:, 1], gg[:, 2]
+        for e in (e1, e2):
+            ok = ~same_body(q, e)
+            rows.append(np.column_stack([np.full(ok.sum(), VE), q[ok], e[ok], np.full(ok.sum(), -1)]))
+        r, k = _expand(sptr, q - E)
+        e = sedge[k]
+        ok = (e != e1[r]) & (e != e2[r]) & ~same_body(e, e1[r]) & ~same_body(e, e2[r])
+        t = np.sort(np.column_stack([e1[r[ok]], e2[r[ok]], e[ok]]), 1)
+        rows.append(np.column_stack([np.full(len(t), EEE), t]))
+    # VV (q, r): VE (q, e) for the edges e at r, and VE (r, e) for those at q
+    c2 = np.flatnonzero(n_pts == 2)
+    if len(c2):
+        gg = np.sort(g[np.isin(cell, c2)].reshape(-1, 2), 1)
+        for a, b in ((gg[:, 0], gg[:, 1]), (gg[:, 1], gg[:, 0])):
+            r, k = _expand(sptr, b - E)
+            e = sedge[k]
+            ok = ~same_body(a[r], e)
+            rows.append(np.column_stack([np.full(ok.sum(), VE), a[r[ok]], e[ok], np.full(ok.sum(), -1)]))
+    if not rows:
+        return np.zeros(0, np.int64), np.zeros((0, 3), np.int64)
+    fam = np.unique(np.concatenate(rows).astype(np.int64), axis=0)
+    return fam[:, 0].copy(), fam[:, 1:].copy()
+
+
+def _cells_on_families(G, sk, star, fam_code):
+    """(family, 0-cell) pairs: the 0-cells lying on each family. A VE (q, e) holds the cells
+    through q that imply e, an EEE the cells that imply its three edges; a cell implies its
+    edges and the generator edges at its points."""
+    E = G.n_edges
+    sptr, sedge = star
+    if not len(fam_code):
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    cell, g = _flat_generators(sk)
+    isp = g >= E
+    r, k = _expand(sptr, g[isp] - E)
+    ic = np.concatenate([cell[~isp], cell[isp][r]])
+    ie = np.concatenate([g[~isp], sedge[k]])
+    code = np.unique(ic * E + ie)
+    ic, ie = code // E, code % E                               # implied edges, sorted per cell
+    iptr = _csr(ic, sk.n_zero_cells)
+    order = np.argsort(fam_code)
+    sorted_codes = fam_code[order]
+
+    def lookup(codes):
+        pos = np.clip(np.searchsorted(sorted_codes, codes), 0, max(len(sorted_codes) - 1, 0))
+        hit = (sorted_codes[pos] == codes) if len(sorted_codes) else np.zeros(len(codes), bool)
+        return order[pos], hit
+
+    F, C = [], []
+    # VE: each point of a cell with each edge it implies
+    pc, pq = cell[isp], g[isp]
+    r, k = _expand(iptr, pc)
+    f, hit = lookup(_codes(G, np.full(len(r), VE), np.column_stack([pq[r], ie[k], np.full(len(r), -1)])))
+    F.append(f[hit]), C.append(pc[r][hit])
+    # EEE: every triple of implied edges (cells implying at most 12 edges)
+    n = np.diff(iptr)
+    for m in range(3, 13):
+        cs = np.flatnonzero(n == m)
+        if not len(cs):
             continue
-        edges = [int(x) for x in g if x < E]
-        pts = [int(x) - E for x in g if x >= E]
-        if len(pts) == 0:
-            for k in range(4):
-                fams.setdefault((EEE, tuple(sorted(edges[:k] + edges[k + 1:]))), set()).add(i)
-        elif len(pts) == 1:
-            q = pts[0]
-            for e in edges:
-                if not same_body(E + q, e):
-                    fams.setdefault((VE, (E + q, e)), set()).add(i)
-            for e in star.get(q, []):
-                if e not in edges and not same_body(e, edges[0]) and not same_body(e, edges[1]):
-                    fams.setdefault((EEE, tuple(sorted(edges + [int(e)]))), set()).add(i)
-        else:
-            q, r = pts[:2]
-            for a, b in ((q, r), (r, q)):
-                for e in star.get(b, []):
-                    if not same_body(E + a, int(e)):
-                        fams.setdefault((VE, (E + a, int(e))), set()).add(i)
-    return fams
+        ed = ie[iptr[cs][:, None] + np.arange(m)[None]]         # (c, m), ascending
+        tri = np.array(list(combinations(range(m), 3)))
+        t = ed[:, tri].reshape(-1, 3)
+        f, hit = lookup(_codes(G, np.full(len(t), EEE), t))
+        F.append(f[hit]), C.append(np.repeat(cs, len(tri))[hit])
+    return np.concatenate(F), np.concatenate(C)
 
 
 def _pierce_points(G, scene, eps):
-    """Where each generator edge passes through a face (objects that interpenetrate): dict
-    edge -> list of points. A contact sliding over such a point changes what blocks the span."""
+    """Where each generator edge passes through a face (objects that interpenetrate), as CSR
+    over feature edges: (ptr (E+1,), points (k,3)). A contact sliding over such a point changes
+    what blocks the span."""
     from .generators import inside_face_strictly
     Eg = np.flatnonzero(G.edge_generator)
-    out = {}
+    empty = (np.zeros(G.n_edges + 1, np.int64), np.zeros((0, 3)))
     if not len(Eg):
-        return out
+        return empty
     a, b = G.edge_a[Eg], G.edge_b[Eg]
     N, off = scene.piece_normals, scene.piece_offsets
     da = a @ N.T - off[None]
     db = b @ N.T - off[None]
     i, j = np.nonzero(((da > eps) & (db < -eps)) | ((da < -eps) & (db > eps)))
     if not len(i):
-        return out
+        return empty
     t = da[i, j] / (da[i, j] - db[i, j])
     x = a[i] + t[:, None] * (b[i] - a[i])
     ok = inside_face_strictly(scene, x, j, eps)
-    for e, p in zip(Eg[i[ok]], x[ok]):
-        out.setdefault(int(e), []).append(p)
-    return out
+    e, x = Eg[i[ok]], x[ok]
+    order = np.argsort(e, kind="stable")
+    return _csr(e[order], G.n_edges), x[order]
 
 
 def build_one_cells(G, sk, scene, eps, progress=None):
     """1-cells of the skeleton ``sk`` (its 0-cells, with generators ``G``). Returns a dict of
     arrays (see :class:`core.skeleton.VisibilitySkeleton` ``one_*``) and the boundary 0-cells
-    to append: (kind name, line point, line dir, reason) per new cell."""
+    to append, as a dict of arrays: ``kind`` (names), ``point``, ``dir``, ``support`` (N,3)."""
     E = G.n_edges
     faces = _Faces(scene)
     step = 10.0 * eps
-    star = _star_edges(G)
-    implied = []
-    for g in sk.generators:
-        s = {int(x) for x in g if x < E}
-        for x in g:
-            if x >= E:
-                s |= set(star.get(int(x) - E, np.zeros(0, np.int64)).tolist())
-        implied.append(s)
-    fams = _families_of_cells(G, sk)
-    pierce = _pierce_points(G, scene, eps)
-    keys = sorted(fams)
-    F = len(keys)
-    fam_sup = np.full((F, 3), -1, np.int64)
-    fam_kind = np.zeros(F, np.int64)
-    for f, (kind, sup) in enumerate(keys):
-        fam_kind[f] = kind
-        fam_sup[f, :len(sup)] = sup
-    fam_index = {k: f for f, k in enumerate(keys)}
+    star = _star(G)
+    fam_kind, fam_sup = _families_of_cells(G, sk, star)
+    F = len(fam_kind)
+    pptr, ppts = _pierce_points(G, scene, eps)
     # the edge that carries each family's parameter: VE its edge, EEE its first edge
     pe = np.where(fam_kind == VE, fam_sup[:, 1], fam_sup[:, 0])
     pa, pb = G.edge_a[pe], G.edge_b[pe]
@@ -214,34 +294,17 @@ def build_one_cells(G, sk, scene, eps, progress=None):
         BF.append(f[keep]), BS.append(s_[keep])
         BZ.append(np.broadcast_to(np.asarray(z, np.int64), f.shape)[keep]), BR.append(np.full(keep.sum(), reason))
 
-    # 0-cells on each family: VE (q, e) holds the cells through q that imply e; EEE holds the
-    # cells that imply its three edges
-    on_f, on_c = [], []
-    for i, imp in enumerate(implied):
-        g = sk.generators[i]
-        pts = [int(x) for x in g if x >= E]
-        for q in pts:
-            for e in imp:
-                f = fam_index.get((VE, (q, e)))
-                if f is not None:
-                    on_f.append(f), on_c.append(i)
-        imp_sorted = sorted(imp)
-        if len(imp_sorted) <= 12:
-            for t3 in combinations(imp_sorted, 3):
-                f = fam_index.get((EEE, t3))
-                if f is not None:
-                    on_f.append(f), on_c.append(i)
-    on_f, on_c = np.array(on_f, np.int64), np.array(on_c, np.int64)
+    on_f, on_c = _cells_on_families(G, sk, star, _codes(G, fam_kind, fam_sup))
     if len(on_f):
         _, sp, _ = _line_segment_closest(sk.line_point[on_c], sk.line_dir[on_c], pa[on_f], pb[on_f])
         add(on_f, sp, on_c, "")
     add(np.arange(F), np.zeros(F), -1, "END")
     add(np.arange(F), np.ones(F), -1, "END")
     # contacts passing through a face (interpenetrating objects), on the parameter edge
-    for f in range(F):
-        for x in pierce.get(int(pe[f]), []):
-            d = pb[f] - pa[f]
-            add([f], [(x - pa[f]) @ d / (d @ d)], -1, "CROSS")
+    r, k = _expand(pptr, pe)
+    if len(r):
+        d = pb[r] - pa[r]
+        add(r, ((ppts[k] - pa[r]) * d).sum(1) / (d * d).sum(1), -1, "CROSS")
     ve = np.flatnonzero(fam_kind == VE)
     if len(ve):
         # VE: the line through v turning into the plane of one of v's faces
@@ -274,21 +337,21 @@ def build_one_cells(G, sk, scene, eps, progress=None):
                 s_ = meet_e1_through(x, ej, rows)
                 ok = (s_ > 0) & (s_ < 1)
                 add(ee[ok], s_[ok], -1, "END")
-            for r in rows:
-                for x in pierce.get(int(ek[r]), []):
-                    s_ = meet_e1_through(x[None], ej[r:r + 1], np.array([r]))
-                    if 0 < s_[0] < 1:
-                        add([ee[r]], s_, -1, "CROSS")
+            r, k = _expand(pptr, ek)
+            if len(r):
+                s_ = meet_e1_through(ppts[k], ej[r], r)
+                ok = (s_ > 0) & (s_ < 1)
+                add(ee[r[ok]], s_[ok], -1, "CROSS")
         # the line turning into a face plane of e1, e2 or e3: through the points where that
         # plane meets the other two support lines
-        for k, (ek, o1, o2) in enumerate(((e1, e2, e3), (e2, e1, e3), (e3, e1, e2))):
-            R, FC = [], []
-            for r in rows:
-                for fc in G.edge_faces[ek[r]]:
-                    R.append(r), FC.append(fc)
-            if not R:
+        nf = np.array([len(x) for x in G.edge_faces], np.int64)
+        fptr = np.concatenate([[0], np.cumsum(nf)])
+        fidx = np.concatenate(G.edge_faces).astype(np.int64) if len(nf) else np.zeros(0, np.int64)
+        for ek, o1, o2 in ((e1, e2, e3), (e2, e1, e3), (e3, e1, e2)):
+            R, k = _expand(fptr, ek)
+            if not len(R):
                 continue
-            R, FC = np.array(R), np.array(FC)
+            FC = fidx[k]
             n, off = scene.face_normals[FC], scene.face_offsets[FC]
             pts = []
             for eo in (o1[R], o2[R]):
@@ -318,25 +381,22 @@ def build_one_cells(G, sk, scene, eps, progress=None):
     pick = np.lexsort((np.arange(len(run)), bz < 0, run))
     first = np.concatenate([[True], run[pick][1:] != run[pick][:-1]])
     keep = np.sort(pick[first])
-    bf, bs, bz, breason = bf[keep], bs[keep], bz[keep], list(breason[keep])
-    # ---------------- validity of each interval: just after its start, middle, before its end
+    bf, bs, bz, breason = bf[keep], bs[keep], bz[keep], breason[keep]
+    # ---------------- validity of each interval, at its middle (the breakpoints are every
+    # place where validity can change, so one line per interval decides it)
     same = bf[1:] == bf[:-1]
     i0 = np.flatnonzero(same)
-    s_a, s_b = bs[i0], bs[i0 + 1]
     fam = bf[i0]
-    width = s_b - s_a
-    probes = np.stack([s_a + 1e-6 * width, 0.5 * (s_a + s_b), s_b - 1e-6 * width], 1)   # (I,3)
-    P = probes.ravel()
-    PF = np.repeat(fam, 3)
+    P = 0.5 * (bs[i0] + bs[i0 + 1])
     valid = np.zeros(len(P), bool)
     chunk = 100_000
     for c0 in range(0, len(P), chunk):
         sl = slice(c0, c0 + chunk)
         for kind in (VE, EEE):
-            m = np.flatnonzero(fam_kind[PF[sl]] == kind) + c0
+            m = np.flatnonzero(fam_kind[fam[sl]] == kind) + c0
             if not len(m):
                 continue
-            sup = fam_sup[PF[m]]
+            sup = fam_sup[fam[m]]
             o, u, ok = family_lines(G, kind, sup, P[m])
             supp = sup[:, :2] if kind == VE else sup
             v = np.zeros(len(m), bool)
@@ -345,54 +405,35 @@ def build_one_cells(G, sk, scene, eps, progress=None):
             valid[m] = v
         if progress:
             progress(0.3 + 0.5 * min(c0 + chunk, len(P)) / max(len(P), 1))
-    valid = valid.reshape(-1, 3)
     if progress:
         progress(0.8)
-    # ---------------- runs of valid intervals between 0-cells
-    cells = []       # (family, s0, s1, start bp index, end bp index)
-    boundary = {}    # bp index -> new 0-cell slot
-    unexplained = 0
-    cur = None
-    for k, bi in enumerate(i0):
-        full = valid[k].all()
-        part = valid[k].any() and not full
-        if part:
-            unexplained += 1
-        if valid[k, 1]:
-            if cur is None or cur[0] != fam[k]:
-                cur = [fam[k], bi, bi + 1]
-            else:
-                cur[2] = bi + 1
-        # a run ends at a 0-cell, at an invalid interval, or at the family's last breakpoint
-        nxt_same = k + 1 < len(i0) and i0[k + 1] == bi + 1 and fam[k + 1] == fam[k]
-        end_here = cur is not None and cur[2] == bi + 1 and (
-            bz[bi + 1] >= 0 or not nxt_same or not valid[k + 1, 1])
-        if end_here:
-            cells.append(tuple(cur))
-            cur = None
-    # ends that are not 0-cells become boundary 0-cells
-    new_cells = []
-    ends = np.zeros((len(cells), 2), np.int64)
-    for c, (f, b0, b1) in enumerate(cells):
-        for side, bi in ((0, b0), (1, b1)):
-            if bz[bi] >= 0:
-                ends[c, side] = bz[bi]
-                continue
-            if bi not in boundary:
-                kind = fam_kind[f]
-                sup = fam_sup[f][None]
-                o, u, _ = family_lines(G, kind, sup, np.array([bs[bi]]))
-                boundary[bi] = sk.n_zero_cells + len(new_cells)
-                supp = sup[0, :2] if kind == VE else sup[0]
-                new_cells.append((breason[bi] or "END", o[0], u[0], supp))
-            ends[c, side] = boundary[bi]
-    C = len(cells)
+    # ---------------- runs of valid intervals, joined across breakpoints that are not 0-cells
+    cont = np.zeros(len(i0), bool)
+    cont[1:] = valid[1:] & valid[:-1] & (fam[1:] == fam[:-1]) & (i0[1:] == i0[:-1] + 1) & (bz[i0[1:]] < 0)
+    first = np.flatnonzero(valid & ~cont)
+    last = np.flatnonzero(valid & ~np.concatenate([cont[1:], [False]]))
+    cf, b0, b1 = fam[first], i0[first], i0[last] + 1
+    C = len(cf)
+    # ends that are not 0-cells become boundary 0-cells (one per breakpoint)
+    bp = np.stack([b0, b1], 1)
+    need = bz[bp] < 0
+    nb = np.unique(bp[need])
+    ends = np.where(need, sk.n_zero_cells + np.searchsorted(nb, bp), bz[bp])
+    nf, ns = bf[nb], bs[nb]
+    bo, bu = np.zeros((len(nb), 3)), np.zeros((len(nb), 3))
+    for kind in (VE, EEE):
+        m = fam_kind[nf] == kind
+        if m.any():
+            bo[m], bu[m], _ = family_lines(G, kind, fam_sup[nf[m]], ns[m])
+    bsup = fam_sup[nf].copy()
+    bsup[fam_kind[nf] == VE, 2] = -1
+    new_cells = {"kind": np.where(breason[nb] == "", "END", breason[nb]), "point": bo, "dir": bu,
+                 "support": bsup}
     one = {
-        "kind": np.array([fam_kind[f] for f, _, _ in cells], np.int64),
-        "support": np.array([fam_sup[f] for f, _, _ in cells], np.int64).reshape(C, 3),
-        "s": np.array([[bs[b0], bs[b1]] for _, b0, b1 in cells]).reshape(C, 2),
-        "ends": ends,
-        "unexplained": unexplained,
+        "kind": fam_kind[cf],
+        "support": fam_sup[cf].reshape(C, 3),
+        "s": np.stack([bs[b0], bs[b1]], 1).reshape(C, 2),
+        "ends": ends.reshape(C, 2).astype(np.int64),
     }
     # orientation of EEE cells and blockers of the middle segment
     orient = np.zeros((C, 2), np.int64)

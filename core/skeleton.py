@@ -928,24 +928,19 @@ def _add_one_cells(sk, G, faces, scene, eps, step, progress):
     from .one_cells import build_one_cells, family_lines
 
     one, new = build_one_cells(G, sk, scene, eps, progress=progress)
-    if new:
-        names = [n for n, _, _, _ in new]
-        o = np.array([x for _, x, _, _ in new])
-        u = np.array([x for _, _, x, _ in new])
+    if len(new["kind"]):
+        o, u, sup = new["point"], new["dir"], new["support"]
         o = o - (o * u).sum(1)[:, None] * u
-        sup = np.full((len(new), 3), -1, np.int64)
-        for i, (_, _, _, g) in enumerate(new):
-            sup[i, :len(g)] = g
         lo, hi = _support_span(G, sup, o, u)
         ends, blk = maximal_segments(G, faces, scene, o, u, lo, hi, _touches(G, o, u, eps), eps, step)
-        sk.kind = np.concatenate([sk.kind, [KINDS.index(n) for n in names]]).astype(np.int64)
+        sk.kind = np.concatenate([sk.kind, [KINDS.index(n) for n in new["kind"]]]).astype(np.int64)
         sk.generators = sk.generators + [g[g >= 0] for g in sup]
         sk.line_point = np.concatenate([sk.line_point, o])
         sk.line_dir = np.concatenate([sk.line_dir, u])
         seg = np.stack([o + ends[:, :1] * u, o + ends[:, 1:] * u], 1)
         sk.segment = np.concatenate([sk.segment, seg])
         sk.blockers = np.concatenate([sk.blockers, blk])
-        sk.degenerate = np.concatenate([sk.degenerate, np.zeros(len(new), bool)])
+        sk.degenerate = np.concatenate([sk.degenerate, np.zeros(len(o), bool)])
         sk._gi = None
     C = len(one["kind"])
     sk.one_kind, sk.one_support, sk.one_s = one["kind"], one["support"], one["s"]
