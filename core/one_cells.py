@@ -12,9 +12,14 @@ until the family stops being valid for a reason that no E4/VEE/VV describes: a c
 off the end of its edge at a vertex that is not a generator (a block standing on the floor), or
 the line turning into the plane of a face of one of its generators. Those are solved for in
 closed form and, where a 1-cell ends on one, kept as a *boundary* 0-cell (kind "FACE" or
-"END"), so that every 1-cell has a 0-cell at each end: the skeleton is a graph. 1-cells are
-split at 0-cells only, not where a blocker behind the segment changes; ``blockers`` are those of
-the cell's middle segment.
+"END"), so that every 1-cell has a 0-cell at each end: the skeleton is a graph.
+
+Validity is constant between consecutive breakpoints (they are every place where it can
+change), so one line in the middle of each interval decides it. A VE 1-cell is further cut
+where an end of its segments crosses an edge of its blocker (:func:`ve_blocker_splits`; a
+"BLOCK" 0-cell), so that each VE cell lies between one pair of faces, as the paper's VE
+half-cells do (§4.1). EEE cells are not cut there; their ``blockers`` are those of the cell's
+middle segment.
 
 EEE orientation (§4.2): ``orientation`` holds sgn(de2/de1) and sgn(de3/de1) by forward
 differences of the contact parameters at the middle of the cell.
@@ -25,7 +30,7 @@ from itertools import combinations
 
 import numpy as np
 
-from .generators import _unit
+from .generators import _unit, points_in_pieces
 from .skeleton import _Faces, _line_segment_closest, _touches
 
 VE, EEE = 0, 1          # one_kind values, as VisibilitySkeleton.counts() names them
@@ -455,3 +460,207 @@ def build_one_cells(G, sk, scene, eps, progress=None):
             orient[m] = np.where(np.abs(d[:, 1:]) > 1e-10, np.sign(d[:, 1:] * d[:, :1]), 0).astype(np.int64)
     one["orientation"] = orient
     return one, new_cells
+
+
+# ---------------------------------------------------------------------------- VE cells by blocker
+def _face_loops(scene):
+    """Every face's vertex loop, padded: positions (F,K,3) and counts (F,)."""
+    nv = np.array([len(f) for f in scene.faces], np.int64)
+    K = int(nv.max(initial=3))
+    idx = np.zeros((len(nv), K), np.int64)
+    for f, vs in enumerate(scene.faces):
+        idx[f, :len(vs)] = vs
+        idx[f, len(vs):] = vs[0]
+    return scene.vertices[idx], nv
+
+
+def _face_contacts(scene, tol):
+    """Convex pieces of other faces that meet each face (touch it or pass through it), as CSR
+    over faces: (ptr (F+1,), pieces). Where the end of a segment running on a face reaches
+    such a piece, the piece may take over as the blocker (a block standing on the floor, two
+    boxes that interpenetrate)."""
+    P, nv = _face_loops(scene)
+    real = np.arange(P.shape[1])[None] < nv[:, None]
+    flo = np.where(real[..., None], P, np.inf).min(1) - tol
+    fhi = np.where(real[..., None], P, -np.inf).max(1) + tol
+    pv, pnv = scene.piece_verts, scene.piece_nv
+    preal = np.arange(pv.shape[1])[None] < pnv[:, None]
+    plo = np.where(preal[..., None], pv, np.inf).min(1)
+    phi = np.where(preal[..., None], pv, -np.inf).max(1)
+    Fi, Pi = [], []
+    step = max(1, 4_000_000 // max(len(pv), 1))
+    for f0 in range(0, len(P), step):
+        sl = slice(f0, f0 + step)
+        ov = np.all((plo[None] <= fhi[sl, None]) & (phi[None] >= flo[sl, None]), axis=2)
+        f, p = np.nonzero(ov)
+        f += f0
+        keep = scene.piece_face[p] != f
+        f, p = f[keep], p[keep]
+        # the piece's corners reach the face's plane from both sides (or touch it), and the
+        # face's corners reach the piece's plane: the two meet
+        dp = np.einsum("mkj,mj->mk", pv[p], scene.face_normals[f]) - scene.face_offsets[f][:, None]
+        dp = np.where(preal[p], dp, np.nan)
+        df = np.einsum("mkj,mj->mk", P[f], scene.piece_normals[p]) - scene.piece_offsets[p][:, None]
+        df = np.where(real[f], df, np.nan)
+        meet = ((np.nanmin(dp, 1) <= tol) & (np.nanmax(dp, 1) >= -tol)
+                & (np.nanmin(df, 1) <= tol) & (np.nanmax(df, 1) >= -tol))
+        # coplanar pieces take over only across the face's own boundary (handled there)
+        meet &= np.abs((scene.face_normals[f] * scene.piece_normals[p]).sum(1)) < 1 - 1e-12
+        Fi.append(f[meet]), Pi.append(p[meet])
+    f, p = np.concatenate(Fi), np.concatenate(Pi)
+    order = np.lexsort((p, f))
+    return _csr(f[order], len(P)), p[order]
+
+
+def _face_exits(G, scene, loops, contacts, q, e, face, side, s_from, s_to, eps):
+    """For VE families (point q, edge e) and blocker ``face`` at the ``side`` end (0: behind q,
+    1: beyond e), the nearest s strictly between s_from and s_to where the end of the line
+    through q and e(s), running on the face's plane, may change face (NaN for none): it
+    reaches the face's boundary (the ray meets the line of a boundary edge at a point of that
+    edge), or a piece of another face that meets this one (the end on the face's plane reaches
+    the piece's plane at a point of the piece)."""
+    P, nv = loops
+    v = G.point_pos[q]
+    a, b = G.edge_a[e], G.edge_b[e]
+    M = len(q)
+    dirn = np.sign(s_to - s_from)
+    best = np.full(M, np.inf)
+    out = np.full(M, np.nan)
+
+    def offer(rows, s, ok):
+        ok = ok & ((s - s_from[rows]) * dirn[rows] > 1e-9) & ((s_to[rows] - s) * dirn[rows] > 1e-9)
+        rows, s = rows[ok], s[ok]
+        d = (s - s_from[rows]) * dirn[rows]
+        np.minimum.at(best, rows, d)
+        win = d <= best[rows]
+        out[rows[win]] = s[win]
+
+    def end_on_face(rows, s):
+        """Where the line through q and e(s) meets the face's plane: (lam, point)."""
+        w = a[rows] + s[:, None] * (b[rows] - a[rows]) - v[rows]
+        fn, fo = scene.face_normals[face[rows]], scene.face_offsets[face[rows]]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lam = (fo - (fn * v[rows]).sum(1)) / (w * fn).sum(1)
+        return lam, v[rows] + lam[:, None] * w
+
+    def on_side(lam):
+        return (lam < 0) if side == 0 else (lam > 1)
+
+    # the face's boundary edges
+    K = P.shape[1]
+    rows = np.repeat(np.arange(M), K)
+    k = np.tile(np.arange(K), M)
+    p0 = P[face[rows], k]
+    p1 = P[face[rows], (k + 1) % np.maximum(nv[face[rows]], 1)]
+    real = k < nv[face[rows]]
+    n = np.cross(p0 - v[rows], p1 - v[rows])               # plane through q and the edge
+    den = (n * (b[rows] - a[rows])).sum(1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(np.abs(den) > 1e-300, (n * (v[rows] - a[rows])).sum(1) / den, np.nan)
+        lam, y = end_on_face(rows, s)
+        d = p1 - p0
+        tau = ((y - p0) * d).sum(1) / (d * d).sum(1)
+    offer(rows, s, real & np.isfinite(s) & on_side(lam) & (tau >= -1e-9) & (tau <= 1 + 1e-9))
+    # pieces of other faces that meet this one
+    cptr, cpieces = contacts
+    rows, kk = _expand(cptr, face)
+    if len(rows):
+        g = cpieces[kk]
+        fn, fo = scene.face_normals[face[rows]], scene.face_offsets[face[rows]]
+        gn, go = scene.piece_normals[g], scene.piece_offsets[g]
+        vv = v[rows]
+        w0, dd = a[rows] - vv, b[rows] - a[rows]
+        cF, cg = fo - (fn * vv).sum(1), go - (gn * vv).sum(1)
+        num = cg * (fn * w0).sum(1) - cF * (gn * w0).sum(1)
+        den = cF * (gn * dd).sum(1) - cg * (fn * dd).sum(1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.where(np.abs(den) > 1e-300, num / den, np.nan)
+            lam, y = end_on_face(rows, s)
+        ok = np.isfinite(s) & on_side(lam) & np.isfinite(y).all(1)
+        ok[ok] = points_in_pieces(scene, y[ok], g[ok], 10 * eps)
+        offer(rows, s, ok)
+    return out
+
+
+def _end_face(G, faces, scene, q, e, s, side, eps, step):
+    """The face the line through point q and e(s) ends on at its ``side`` end (-1 for none):
+    the first confirmed crossing beyond e (side 1) or behind q (side 0)."""
+    o, u = _ve_lines(G, q, e, s)
+    if side == 1:
+        t0 = ((G.edge_a[e] + s[:, None] * (G.edge_b[e] - G.edge_a[e]) - o) * u).sum(1)
+        tc, pc, _ = faces.first_crossing(o, u, t0, np.full(len(o), np.inf), eps, step)
+    else:
+        tc, pc, _ = faces.first_crossing(o, u, np.zeros(len(o)), np.full(len(o), -np.inf), eps, step)
+    return np.where(pc >= 0, scene.piece_face[np.maximum(pc, 0)], -1)
+
+
+_PROBE = 0.5 * (3 - 5 ** 0.5)     # 0.382: where a probe between two parameters goes
+
+
+def ve_blocker_splits(G, sk, scene, faces, eps, step, max_steps=256):
+    """Where each VE 1-cell's blockers change: (cell, s) pairs, sorted. Along a VE 1-cell the
+    segment's ends move continuously (a jump is a 0-cell: another generator is grazed), so an
+    end stays on its blocker face until it reaches the face's boundary or a piece of another
+    face that meets it (:func:`_face_exits`, solved exactly). Each end is walked from the
+    cell's middle towards both ends of the cell. The face past an exit is the one the ray
+    meets at a probe part of the way on; when that face was entered later than the exit, the
+    probe moves closer (so a face crossed in between is not skipped). A cut is kept where the
+    face changes."""
+    ve = np.flatnonzero(sk.one_kind == VE)
+    if not len(ve):
+        return np.zeros(0, np.int64), np.zeros(0)
+    E = G.n_edges
+    loops = _face_loops(scene)
+    contacts = _face_contacts(scene, 10 * eps)
+    out_c, out_s = [], []
+    q_all = sk.one_support[ve, 0] - E
+    e_all = sk.one_support[ve, 1]
+    s0_all, s1_all = sk.one_s[ve, 0], sk.one_s[ve, 1]
+    mid = 0.5 * (s0_all + s1_all)
+    for side in (0, 1):
+        for lim in (s0_all, s1_all):
+            act = np.flatnonzero(sk.one_blockers[ve, side] >= 0)
+            cur = mid[act].copy()
+            face = sk.one_blockers[ve[act], side].copy()
+            for _ in range(max_steps):
+                if not len(act):
+                    break
+                q, e = q_all[act], e_all[act]
+                x = _face_exits(G, scene, loops, contacts, q, e, face, side, cur, lim[act], eps)
+                go = np.isfinite(x)
+                act, cur, face, x, q, e = act[go], cur[go], face[go], x[go], q[go], e[go]
+                if not len(act):
+                    break
+                # the face past the exit: probe part of the way to the end of the cell, then
+                # closer while the face found there was entered after x (the golden fraction,
+                # so that a probe in an aligned scene does not land on the next event)
+                probe = x + _PROBE * (lim[act] - x)
+                nxt = np.full(len(act), -1, np.int64)
+                todo = np.arange(len(act))
+                for _ in range(30):
+                    if not len(todo):
+                        break
+                    f = _end_face(G, faces, scene, q[todo], e[todo], probe[todo], side, eps, step)
+                    back = np.full(len(todo), np.nan)
+                    hit = f >= 0
+                    if hit.any():
+                        back[hit] = _face_exits(G, scene, loops, contacts, q[todo[hit]], e[todo[hit]],
+                                                f[hit], side, probe[todo[hit]], x[todo[hit]], eps)
+                    done = ~np.isfinite(back) | (np.abs(back - x[todo]) <= 1e-9)
+                    nxt[todo[done]] = f[done]
+                    probe[todo[~done]] = x[todo[~done]] + _PROBE * (back[~done] - x[todo[~done]])
+                    todo = todo[~done]
+                # a cut where the face changes (the end may reach another face's piece that
+                # lies behind it, and stay)
+                change = (nxt >= 0) & (nxt != face)
+                out_c.append(ve[act[change]]), out_s.append(x[change])
+                keep = nxt >= 0
+                act, cur, face = act[keep], x[keep], nxt[keep]
+    c = np.concatenate(out_c) if out_c else np.zeros(0, np.int64)
+    s = np.concatenate(out_s) if out_s else np.zeros(0)
+    if not len(c):
+        return c, s
+    order = np.lexsort((s, c))
+    c, s = c[order], s[order]
+    keep = np.concatenate([[True], (c[1:] != c[:-1]) | (s[1:] - s[:-1] > 1e-9)])
+    return c[keep], s[keep]

@@ -38,8 +38,9 @@ from .plucker import lines_through_four_batch, plucker
 from .rays import RayOracle
 
 #: E4, VEE, VV are the 0-cells found by the enumeration; FACE, END and CROSS the boundary
-#: 0-cells where a 1-cell ends without another generator (see core.one_cells)
-KINDS = ("E4", "VEE", "VV", "FACE", "END", "CROSS")
+#: 0-cells where a 1-cell ends without another generator (see core.one_cells); BLOCK where a
+#: VE 1-cell is cut because an end of its segments crosses an edge of its blocker
+KINDS = ("E4", "VEE", "VV", "FACE", "END", "CROSS", "BLOCK")
 _CHUNK = 200_000
 
 
@@ -425,13 +426,20 @@ def _solve_vee(G, vee):
 # ---------------------------------------------------------------------------- the skeleton
 @dataclass
 class VisibilitySkeleton:
-    """The visibility skeleton of a scene (so far its 0-cells, §4), as arrays.
+    """The visibility skeleton of a scene (§4): its 0-cells and 1-cells, as arrays.
 
     ``kind`` (N,) index into KINDS; ``generators`` list of (N,) int arrays in the joint id space
     (feature edge e, or ``n_feature_edges + point``), ordered along the line; ``line_point``,
     ``line_dir`` (N,3); ``segment`` (N,2,3); ``blockers`` (N,2) faces, -1 for none;
     ``degenerate`` (N,) bool. ``feature_edge_halfedges`` and ``point_vertices`` map generators
-    back to the mesh (``VisibilitySkeleton.cells_of_edge`` / ``cells_of_vertex``)."""
+    back to the mesh (``VisibilitySkeleton.cells_of_edge`` / ``cells_of_vertex``);
+    ``feature_edge_ends`` (E,2,3) and ``point_pos`` (Q,3) are their positions.
+
+    1-cells (C of them): ``one_kind`` 0 = VE, 1 = EEE; ``one_support`` (C,3) joint ids (VE:
+    point, edge, -1); ``one_s`` (C,2) the family parameter at the two ends, along the VE edge or
+    the first EEE edge; ``one_ends`` (C,2) the 0-cells there; ``one_orientation`` (C,2) the EEE
+    signs sgn(de2/de1), sgn(de3/de1); ``one_blockers`` (C,2) the faces behind and beyond
+    (constant along a VE cell). :meth:`ve_half_cell` gives a VE cell as the paper's half-cell."""
 
     kind: np.ndarray
     generators: list
@@ -452,6 +460,8 @@ class VisibilitySkeleton:
     one_ends: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
     one_orientation: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
     one_blockers: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
+    feature_edge_ends: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 3)))
+    point_pos: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
     # ---------------------------------------------------------------- counts and lookups
     @property
@@ -479,12 +489,64 @@ class VisibilitySkeleton:
         """Lines (points (M,3), unit directions (M,3)) of 1-cell c at family parameters s (M,):
         s runs along the cell's edge (VE: its edge; EEE: its first edge), within one_s[c]."""
         from .one_cells import family_lines
-        if self._generators is None:
-            raise VisibilityError("one_cell_lines needs the skeleton as built (not loaded)")
         s = np.atleast_1d(np.asarray(s, float))
         sup = np.repeat(self.one_support[c][None], len(s), 0)
-        o, u, _ = family_lines(self._generators, int(self.one_kind[c]), sup, s)
+        o, u, _ = family_lines(self._geometry(), int(self.one_kind[c]), sup, s)
         return o, u
+
+    def _geometry(self):
+        """The generators' positions, as far as the 1-cell families need them."""
+        if self._generators is not None:
+            return self._generators
+        if len(self.feature_edge_ends) != self.n_feature_edges:
+            raise VisibilityError("this skeleton was saved without its generators' positions "
+                                  "(format 1): build it again")
+        from types import SimpleNamespace
+        return SimpleNamespace(n_edges=self.n_feature_edges, n_points=len(self.point_pos),
+                               edge_a=self.feature_edge_ends[:, 0], edge_b=self.feature_edge_ends[:, 1],
+                               point_pos=self.point_pos)
+
+    def ve_half_cell(self, scene, c: int, opp: bool = False):
+        """VE 1-cell c as the paper's half-cell (§4.1, eq. 2): ``(upface, v, e, downface, start,
+        end)`` with e the mesh half-edge of the cell's edge whose face (``e.left``, the
+        downface) faces v, start/end where the cell begins and ends on e, in e's direction, and
+        upface the blocker behind v. ``opp=True`` makes its opposite on the fly (eq. 3): e.opp
+        (-1 on an open mesh's border), the blocker beyond e as downface, start and end swapped.
+        Returns a :class:`core.polyhedron.VEHalfCell` whose ``id`` is c. ``scene`` is the scene
+        the skeleton was built from. Faces in the plane of v and e are not VE 1-cells here (the
+        self-occlusion case, ``down = v``, is :func:`core.vertex_polyhedron`'s)."""
+        from .polyhedron import VEHalfCell
+        if not 0 <= c < self.n_one_cells or self.one_kind[c] != 0:
+            raise VisibilityError(f"1-cell {c} is not a VE cell")
+        geo = self._geometry()
+        E = self.n_feature_edges
+        q, e = int(self.one_support[c, 0]) - E, int(self.one_support[c, 1])
+        v = np.asarray(geo.point_pos[q], float)
+        a, b = geo.edge_a[e], geo.edge_b[e]
+        s0, s1 = self.one_s[c]
+        xm = a + 0.5 * (s0 + s1) * (b - a)
+        mesh = scene.mesh
+        hs = np.asarray(self.feature_edge_halfedges[e], np.int64)
+        st, en = scene.vertices[mesh.start[hs]], scene.vertices[mesh.end[hs]]
+        # the half-edges whose segment holds the cell's middle contact, and of those the one
+        # whose face has v in front of it
+        d = en - st
+        tt = ((xm - st) * d).sum(1) / (d * d).sum(1)
+        near = np.abs(tt - np.clip(tt, 0, 1)) * np.linalg.norm(d, axis=1) <= 10 * self.epsilon
+        hs, st, en = hs[near], st[near], en[near]
+        f = mesh.left[hs]
+        front = (scene.face_normals[f] * v).sum(1) - scene.face_offsets[f]
+        k = int(np.argmax(front))
+        h = int(hs[k])
+        fwd = bool(((en[k] - st[k]) * (b - a)).sum() > 0)
+        p0, p1 = a + s0 * (b - a), a + s1 * (b - a)
+        start, end = (p0, p1) if fwd else (p1, p0)
+        up, down = (int(x) for x in self.one_blockers[c])
+        if not opp:
+            return VEHalfCell(upface=up, v=v, e=h, downface=int(mesh.left[h]), start=start.copy(),
+                              end=end.copy(), forward=True, id=int(c))
+        return VEHalfCell(upface=up, v=v, e=int(mesh.opp[h]), downface=down, start=end.copy(),
+                          end=start.copy(), forward=True, id=int(c))
 
     def zero_cell(self, i: int) -> ZeroCell:
         g = self.generators[i]
@@ -570,7 +632,7 @@ class VisibilitySkeleton:
         pf = np.concatenate(self.point_vertices) if len(pl) else np.zeros(0, np.int64)
         with open(path, "wb") as fh:
             np.savez_compressed(
-                fh, format=np.array([1]), kind=self.kind, gen_len=lens, gen_flat=flat,
+                fh, format=np.array([2]), kind=self.kind, gen_len=lens, gen_flat=flat,
                 line_point=self.line_point, line_dir=self.line_dir, segment=self.segment,
                 blockers=self.blockers, degenerate=self.degenerate,
                 n_feature_edges=np.array([self.n_feature_edges]), he_len=hl, he_flat=hf,
@@ -578,6 +640,7 @@ class VisibilitySkeleton:
                 one_kind=self.one_kind, one_support=self.one_support, one_s=self.one_s,
                 one_ends=self.one_ends, one_orientation=self.one_orientation,
                 one_blockers=self.one_blockers,
+                feature_edge_ends=self.feature_edge_ends, point_pos=self.point_pos,
                 report=np.array([json.dumps(self.report)]))
         return path
 
@@ -587,8 +650,9 @@ class VisibilitySkeleton:
             z = np.load(Path(path), allow_pickle=False)
         except (OSError, ValueError) as exc:
             raise VisibilityError(f"'{path}' is not a saved visibility skeleton ({exc})") from None
-        if "format" not in z or int(z["format"][0]) != 1:
-            raise VisibilityError(f"'{path}' is not a saved visibility skeleton (format 1)")
+        if "format" not in z or int(z["format"][0]) not in (1, 2):
+            raise VisibilityError(f"'{path}' is not a saved visibility skeleton (format 1 or 2)")
+        extra = {k: z[k] for k in ("feature_edge_ends", "point_pos") if k in z}
         split = lambda n, f: np.split(f, np.cumsum(n)[:-1]) if len(n) else []
         return cls(kind=z["kind"], generators=split(z["gen_len"], z["gen_flat"]),
                    line_point=z["line_point"], line_dir=z["line_dir"], segment=z["segment"],
@@ -598,7 +662,7 @@ class VisibilitySkeleton:
                    point_vertices=split(z["pv_len"], z["pv_flat"]), epsilon=float(z["epsilon"][0]),
                    report=json.loads(str(z["report"][0])), one_kind=z["one_kind"],
                    one_support=z["one_support"], one_s=z["one_s"], one_ends=z["one_ends"],
-                   one_orientation=z["one_orientation"], one_blockers=z["one_blockers"])
+                   one_orientation=z["one_orientation"], one_blockers=z["one_blockers"], **extra)
 
 
 def _attach_joint_ids(G: Generators, eps: float) -> None:
@@ -897,6 +961,7 @@ def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=N
         line_dir=u[cells] if len(cells) else np.zeros((0, 3)), segment=seg,
         blockers=blockers[cells] if len(cells) else np.zeros((0, 2), np.int64), degenerate=degen,
         n_feature_edges=E, feature_edge_halfedges=G.edge_halfedges, point_vertices=G.point_vertices,
+        feature_edge_ends=np.stack([G.edge_a, G.edge_b], 1), point_pos=G.point_pos.copy(),
         epsilon=eps, report=report)
     sk._generators = G
     report["seconds_0_cells"] = round(time.perf_counter() - t_start, 3)
@@ -956,4 +1021,59 @@ def _add_one_cells(sk, G, faces, scene, eps, step, progress):
         sup = np.where((one["kind"] == 0)[:, None] & (np.arange(3)[None] == 2), -1, one["support"])
         lo, hi = _support_span(G, sup, o, u)
         _, sk.one_blockers = maximal_segments(G, faces, scene, o, u, lo, hi, _touches(G, o, u, eps), eps, step)
+    _split_ve_at_blockers(sk, G, faces, scene, eps, step)
+
+
+def _split_ve_at_blockers(sk, G, faces, scene, eps, step):
+    """Cut the VE 1-cells where a blocker changes (core.one_cells.ve_blocker_splits), so that
+    each VE cell lies between one pair of faces (paper §4.1): the cuts become BLOCK 0-cells
+    (the segment's end on an edge of its blocker) and the pieces take their blockers from
+    their middle segments."""
+    from .one_cells import VE, family_lines, ve_blocker_splits
+
+    sc, ss = ve_blocker_splits(G, sk, scene, faces, eps, step)
+    sk.report["blocker_changes"] = int(len(sc))
+    if not len(sc):
+        return
+    C, n0 = sk.n_one_cells, sk.n_zero_cells
+    # the new 0-cells, in (cell, s) order
+    sup = sk.one_support[sc]
+    o, u, _ = family_lines(G, VE, sup, ss)
+    o = o - (o * u).sum(1)[:, None] * u
+    sup2 = np.column_stack([sup[:, :2], np.full(len(sc), -1)])
+    lo, hi = _support_span(G, sup2, o, u)
+    ends, blk = maximal_segments(G, faces, scene, o, u, lo, hi, _touches(G, o, u, eps), eps, step)
+    sk.kind = np.concatenate([sk.kind, np.full(len(sc), KINDS.index("BLOCK"))]).astype(np.int64)
+    sk.generators = sk.generators + [g.copy() for g in sup[:, :2]]
+    sk.line_point = np.concatenate([sk.line_point, o])
+    sk.line_dir = np.concatenate([sk.line_dir, u])
+    sk.segment = np.concatenate([sk.segment, np.stack([o + ends[:, :1] * u, o + ends[:, 1:] * u], 1)])
+    sk.blockers = np.concatenate([sk.blockers, blk])
+    sk.degenerate = np.concatenate([sk.degenerate, np.zeros(len(sc), bool)])
+    sk._gi = None
+    # the pieces of each 1-cell: its cuts in order, numbered from base[c]
+    nsplit = np.bincount(sc, minlength=C)
+    base = np.cumsum(nsplit) - nsplit
+    rep = nsplit + 1
+    row = np.repeat(np.arange(C), rep)
+    j = np.arange(len(row)) - np.repeat(np.cumsum(rep) - rep, rep)
+    first, last = j == 0, j == nsplit[row]
+    gi = base[row] + j                                   # index of the cut after each piece
+    s_lo = np.where(first, sk.one_s[row, 0], ss[np.maximum(gi - 1, 0)])
+    s_hi = np.where(last, sk.one_s[row, 1], ss[np.minimum(gi, len(ss) - 1)])
+    e_lo = np.where(first, sk.one_ends[row, 0], n0 + gi - 1)
+    e_hi = np.where(last, sk.one_ends[row, 1], n0 + gi)
+    blockers = sk.one_blockers[row].copy()
+    cut = np.flatnonzero(nsplit[row] > 0)
+    if len(cut):
+        sup_c = sk.one_support[row[cut]]
+        o, u, _ = family_lines(G, VE, sup_c, 0.5 * (s_lo[cut] + s_hi[cut]))
+        sup_c = np.column_stack([sup_c[:, :2], np.full(len(cut), -1)])
+        lo, hi = _support_span(G, sup_c, o, u)
+        _, blockers[cut] = maximal_segments(G, faces, scene, o, u, lo, hi, _touches(G, o, u, eps), eps, step)
+    sk.one_kind, sk.one_support = sk.one_kind[row], sk.one_support[row]
+    sk.one_orientation = sk.one_orientation[row]
+    sk.one_s = np.stack([s_lo, s_hi], 1)
+    sk.one_ends = np.stack([e_lo, e_hi], 1).astype(np.int64)
+    sk.one_blockers = blockers
 

@@ -54,7 +54,7 @@ def counts_on_scene():
     s = bpy.context.scene.visibility.skeleton
     return {"valid": s.valid, "E4": s.e4, "VEE": s.vee, "VV": s.vv,
             "degenerate": s.degenerate, "FACE": s.face, "END": s.end, "CROSS": s.cross,
-            "VE": s.ve, "EEE": s.eee, "polygons": s.polygons}
+            "BLOCK": s.block, "VE": s.ve, "EEE": s.eee, "polygons": s.polygons}
 
 
 def core_skeleton(epsilon=None):
@@ -493,7 +493,8 @@ def test_panel_shows_the_buttons_and_the_counts(fresh):
     c = counts_on_scene()
     labels = [e[1] for e in draw_skeleton_panel() if e[0] == "label"]
     assert f"0-cells: {c['E4']} E4, {c['VEE']} VEE, {c['VV']} VV" in labels
-    assert f"Degenerate: {c['degenerate']}; boundary: {c['FACE'] + c['END'] + c['CROSS']}" in labels
+    assert (f"Degenerate: {c['degenerate']}; boundary: {c['FACE'] + c['END'] + c['CROSS']}; "
+            f"blocker cuts: {c['BLOCK']}") in labels
     assert f"1-cells: {c['VE']} VE, {c['EEE']} EEE" in labels
     assert any(t.startswith(f"{c['polygons']} polygons, ") and t.endswith(" s") for t in labels)
 

@@ -134,3 +134,87 @@ def test_boundary_zero_cells_say_why_a_one_cell_ends(built):
     # interpenetrating random boxes do give CROSS cells: a contact sliding through a face
     _, sk, _ = built["boxes-5"]
     assert sk.counts()["CROSS"] > 0
+
+
+def ve_samples(sk, G, n_per=5, seed=2):
+    """Lines at random parameters inside every VE 1-cell: (cell, q, u, contact point on e)."""
+    rng = np.random.default_rng(seed)
+    ve = np.flatnonzero(sk.one_kind == VE)
+    c = np.repeat(ve, n_per)
+    s0, s1 = sk.one_s[c, 0], sk.one_s[c, 1]
+    s = s0 + (s1 - s0) * rng.uniform(0.02, 0.98, len(c))
+    o, u, _ = family_lines(G, VE, sk.one_support[c], s)
+    e = sk.one_support[c, 1]
+    x = G.edge_a[e] + s[:, None] * (G.edge_b[e] - G.edge_a[e])
+    return c, o, u, x
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_ve_cells_run_between_one_pair_of_blockers(built, name):
+    """Embree rays along lines inside every VE 1-cell: beyond the edge and behind the vertex,
+    the face first hit is the cell's down and up blocker. Where a ray ends within 1e-5 of the
+    scene's size of the recorded face (the edge between two faces), the recorded face counts
+    as hit. Without the cuts at blocker changes (BLOCK 0-cells) this fails on four of the five
+    scenes."""
+    from core.generators import points_in_pieces
+    scene, sk, G = built[name]
+    c, q, u, x = ve_samples(sk, G)
+    oracle = scene.ray_oracle()
+    h = 1e-4 * scene.size          # rays start off the edge and the vertex (embree is float32)
+    tol = 1e-5 * scene.size
+    for side, org, d in ((1, x + h * u, u), (0, q - h * u, -u)):
+        tri, t = oracle.first_hit(org, d)
+        face = np.where(tri >= 0, oracle.tri_face[np.maximum(tri, 0)], -1)
+        rec = sk.one_blockers[c, side]
+        ok = face == rec
+        # a hit on a neighbour within tol of the recorded face (its pieces)
+        far = np.flatnonzero(~ok & (tri >= 0) & (rec >= 0))
+        p = org[far] + t[far, None] * d[far]
+        for i, pt in zip(far, p):
+            pieces = np.flatnonzero(scene.piece_face == rec[i])
+            ok[i] = points_in_pieces(scene, np.repeat(pt[None], len(pieces), 0), pieces, tol).any()
+        assert ok.all(), (name, side, int((~ok).sum()), len(ok))
+        assert (face == rec).mean() > 0.99
+
+
+@pytest.mark.parametrize("name", ["boxes-in-room", "cornell"])
+def test_block_zero_cells_cut_where_the_blocker_changes(built, name):
+    """Every BLOCK 0-cell ends two VE 1-cells of one family that meet there, with a different
+    blocker pair on each side; the subdivided walls of a room give such cuts."""
+    _, sk, _ = built[name]
+    block = np.flatnonzero(sk.kind == KINDS.index("BLOCK"))
+    assert len(block) > 0
+    for i in block:
+        cells = sk.one_cells_of(i)
+        assert len(cells) == 2 and (sk.one_kind[cells] == VE).all()
+        assert (sk.one_support[cells[0]] == sk.one_support[cells[1]]).all()
+        assert (sk.one_blockers[cells[0]] != sk.one_blockers[cells[1]]).any()
+
+
+def test_ve_half_cells_and_their_opposites(built, tmp_path):
+    """(upface, v, e, downface, start, end) and ve.opp (§4.1, eqs. 2-3) from the stored VE
+    1-cells: e's face (the downface) faces v, start->end runs along e over the cell, the
+    opposite swaps them onto e.opp and takes the blocker beyond e; the same after save/load."""
+    from core.skeleton import VisibilitySkeleton
+    scene, sk, G = built["boxes-5"]
+    mesh = scene.mesh
+    back = VisibilitySkeleton.load(sk.save(tmp_path / "s.npz"))
+    for c in np.flatnonzero(sk.one_kind == VE)[::7]:
+        ve, op = sk.ve_half_cell(scene, c), sk.ve_half_cell(scene, c, opp=True)
+        assert np.allclose(ve.v, G.point_pos[sk.one_support[c, 0] - G.n_edges])
+        assert ve.downface == mesh.left[ve.e]
+        f = ve.downface
+        assert scene.face_normals[f] @ ve.v - scene.face_offsets[f] > 0
+        a, b = scene.vertices[mesh.start[ve.e]], scene.vertices[mesh.end[ve.e]]
+        assert (ve.end - ve.start) @ (b - a) > 0
+        assert op.e == mesh.opp[ve.e] and op.upface == ve.upface == sk.one_blockers[c, 0]
+        assert op.downface == sk.one_blockers[c, 1]
+        assert np.allclose(op.start, ve.end) and np.allclose(op.end, ve.start)
+        # start and end are the cell's ends on e
+        e = sk.one_support[c, 1]
+        ends = G.edge_a[e] + sk.one_s[c][:, None] * (G.edge_b[e] - G.edge_a[e])
+        assert np.allclose(sorted([tuple(ve.start), tuple(ve.end)]), sorted(map(tuple, ends)))
+        lb = back.ve_half_cell(scene, c)
+        assert lb.e == ve.e and np.allclose(lb.start, ve.start) and lb.upface == ve.upface
+    with pytest.raises(Exception, match="not a VE cell"):
+        sk.ve_half_cell(scene, int(np.flatnonzero(sk.one_kind == EEE)[0]))

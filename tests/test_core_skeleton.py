@@ -268,12 +268,18 @@ def test_a_line_through_five_edges_is_one_degenerate_cell():
 # ---------------------------------------------------------------------------- what Blender scenes hold
 def test_cornell_generators_follow_the_scene_not_its_subdivision():
     """Subdividing the walls changes no generator: collinear border edges merge, boxes
-    standing on the floor do not graze it, the room's inside corners are not generators."""
+    standing on the floor do not graze it, the room's inside corners are not generators. So
+    the grazing cells stay; only the VE cells are cut more often, where the segments' ends
+    cross the edges between the finer wall tiles (their blockers are faces)."""
     a, b = build_generators(cornell(4)), build_generators(cornell(12))
     assert a.edge_generator.sum() == b.edge_generator.sum() == 20
     assert a.point_generator.sum() == b.point_generator.sum() == 12
     ka, kb = build_skeleton(cornell(4)).counts(), build_skeleton(cornell(12)).counts()
-    assert ka == kb and ka["VV"] > 0
+    for k in ("E4", "VEE", "VV", "FACE", "END", "CROSS", "EEE"):
+        assert ka[k] == kb[k], k
+    assert ka["VV"] > 0
+    assert kb["BLOCK"] > ka["BLOCK"] > 0
+    assert kb["VE"] - kb["BLOCK"] == ka["VE"] - ka["BLOCK"]       # each cut adds one piece
 
 
 def test_convex_box_edges_graze_exactly_where_their_faces_disagree():
