@@ -126,3 +126,36 @@ def test_agrees_with_visibility_polyhedron_where_both_are_defined(name):
     both = (d @ old.normal > 1e-6) & new.is_free(d)
     assert both.mean() > 0.2
     assert np.mean(new.face_at(d[both]) == old.face_at(d[both])) >= 0.9999
+
+
+def test_ve_half_cells_of_the_skeleton_bound_the_vcells_of_their_vertex():
+    """Each VE 1-cell (v, e) of the skeleton, as a half-cell and its opposite, is a boundary
+    piece of v's V-cells built by shafts: just to either side of its middle line, seen from v,
+    one side shows e's face (ve's downface), the other the blocker beyond e (ve.opp's), and
+    behind v both show the up face."""
+    for scene in (boxes_in_room(2), l_block_scene()):
+        sk = build_skeleton(scene)
+        E = sk.n_feature_edges
+        ve_cells = np.flatnonzero(sk.one_kind == 0)
+        checked = 0
+        for q in np.unique(sk.one_support[ve_cells, 0] - E):
+            verts = sk.point_vertices[q]
+            if not len(verts):
+                continue
+            vp = vertex_polyhedron(scene, scene.vertices[verts[0]])
+            cells = ve_cells[sk.one_support[ve_cells, 0] == E + q]
+            U, W, want_side, want_up = [], [], [], []
+            for c in cells:
+                ve, op = sk.ve_half_cell(scene, c), sk.ve_half_cell(scene, c, opp=True)
+                _, u = sk.one_cell_lines(c, [sk.one_s[c].mean()])
+                a, b = sk.feature_edge_ends[sk.one_support[c, 1]]
+                w = np.cross(b - a, u[0])
+                U.append(u[0]), W.append(w / np.linalg.norm(w))
+                want_side.append(sorted([ve.downface, op.downface])), want_up.append(ve.upface)
+            U, W = np.array(U), 1e-4 * np.array(W)
+            side = np.sort(np.stack([vp.face_at(U + W), vp.face_at(U - W)], 1), 1)
+            back = np.stack([vp.face_at(-U + W), vp.face_at(-U - W)], 1)
+            assert (side == np.array(want_side)).all(), q
+            assert (back == np.array(want_up)[:, None]).all(), q
+            checked += len(cells)
+        assert checked > 50, checked
