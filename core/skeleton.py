@@ -679,10 +679,44 @@ def _attach_joint_ids(G: Generators, eps: float) -> None:
     G.eps = eps
 
 
+def _feature_clusters(G, eps, per=32):
+    """Features (edges, then points, as joint ids) grouped by a grid over their middles, about
+    ``per`` to a group, each group with a bounding sphere grown by 2ε: (center (K,3), radius²
+    (K,), row pointers (K+1,), members) — cached on G."""
+    key = (eps, per)
+    cached = getattr(G, "_clusters", None)
+    if cached is not None and cached[0] == key:
+        return cached[1]
+    E, Q = G.n_edges, G.n_points
+    X = np.concatenate([0.5 * (G.edge_a + G.edge_b), G.point_pos])
+    rad = np.concatenate([0.5 * G.edge_len, np.zeros(Q)]) + 2 * eps
+    lo, hi = X.min(0), X.max(0)
+    n = max(1, int(round((len(X) / per) ** (1 / 3))))
+    cell = np.minimum(((X - lo) / np.maximum(hi - lo, 1e-300) * n).astype(np.int64), n - 1)
+    cid = (cell[:, 0] * n + cell[:, 1]) * n + cell[:, 2]
+    order = np.argsort(cid, kind="stable")
+    uc, first = np.unique(cid[order], return_index=True)
+    ptr = np.concatenate([first, [len(order)]])
+    K = len(uc)
+    grp = np.repeat(np.arange(K), np.diff(ptr))
+    cmin = np.full((K, 3), np.inf)
+    cmax = np.full((K, 3), -np.inf)
+    np.minimum.at(cmin, grp, X[order] - rad[order, None])
+    np.maximum.at(cmax, grp, X[order] + rad[order, None])
+    center = 0.5 * (cmin + cmax)
+    r = np.zeros(K)
+    np.maximum.at(r, grp, np.linalg.norm(X[order] - center[grp], axis=1) + rad[order])
+    out = (center, r * r, ptr, order)
+    G._clusters = (key, out)
+    return out
+
+
 def _touches(G, o, u, eps, chunk=_CHUNK * 2):
     """Every feature within ε of each line (edges inside their span, points anywhere):
     flat arrays (line, joint id, t along the line, grazed). Candidates come from the distance
-    of each feature's middle to the line (matrix products), the exact test runs on those."""
+    of each feature's middle to the line, computed in dense blocks: the lines that pass a
+    group's bounding sphere (:func:`_feature_clusters`) against that group's features; the
+    exact test runs on those."""
     E, Q = G.n_edges, G.n_points
     L, J, T = [], [], []
     mid = 0.5 * (G.edge_a + G.edge_b)
@@ -690,13 +724,29 @@ def _touches(G, o, u, eps, chunk=_CHUNK * 2):
     X = np.concatenate([mid, G.point_pos])
     R2 = np.concatenate([rad, np.full(Q, 2 * eps)]) ** 2
     XX = (X * X).sum(1)
-    step = max(1, chunk // max(E + Q, 1))
+    center, cr2, ptr, members = _feature_clusters(G, eps)
+    K = len(center)
+    CC = (center * center).sum(1)
+    step = max(1, chunk // max(K, 1))
     for s in range(0, len(o), step):
         oo, uu = o[s:s + step], u[s:s + step]
         ou = (oo * uu).sum(1)
-        wu = uu @ X.T - ou[:, None]                                   # (m, E+Q)
-        ww = XX[None] - 2 * (oo @ X.T) + (oo * oo).sum(1)[:, None]
-        i, j = np.nonzero(ww - wu * wu <= R2[None])
+        oo2 = (oo * oo).sum(1)
+        wu = uu @ center.T - ou[:, None]
+        ww = CC[None] - 2 * (oo @ center.T) + oo2[:, None]
+        hit = ww - wu * wu <= cr2[None]                                # (m, K) line meets sphere
+        I, J_ = [], []
+        for k in np.flatnonzero(hit.any(0)):
+            li = np.flatnonzero(hit[:, k])
+            fj = members[ptr[k]:ptr[k + 1]]
+            Xk = X[fj]
+            a = uu[li] @ Xk.T - ou[li, None]
+            b = XX[fj][None] - 2 * (oo[li] @ Xk.T) + oo2[li, None]
+            ii, jj = np.nonzero(b - a * a <= R2[fj][None])
+            I.append(li[ii]), J_.append(fj[jj])
+        if not I:
+            continue
+        i, j = np.concatenate(I), np.concatenate(J_)
         e = j < E
         ie, je = i[e], j[e]
         if len(ie):
