@@ -979,31 +979,38 @@ def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=N
     report["rejected_end_contact"] = int((~inner).sum())
     # ---------------- the 0-cells: every grazed generator on the final segment
     on = Gz & (T > ends[L, 0] + 0.5 * step) & (T < ends[L, 1] - 0.5 * step) & inner[L]
-    Lg, Jg, Tg = L[on], J[on], T[on]
-    gens = np.split(Jg, np.searchsorted(Lg, np.arange(1, N))) if N else []
-    keys = {}
-    cells = []
-    for i, g in enumerate(gens):
-        gk = tuple(sorted(set(int(x) for x in g)))
-        if not gk:
-            continue
-        lst = keys.setdefault(gk, [])
-        if any(abs(abs(u[i] @ u[j]) - 1.0) < 1e-9 and np.linalg.norm(o[i] - o[j]) <= 2 * eps for j in lst):
-            continue
-        lst.append(i)
-        cells.append(i)
-    cells = np.array(cells, np.int64)
-    gl = []
-    kinds = np.zeros(len(cells), np.int64)
-    degen = np.zeros(len(cells), bool)
-    for n_, i in enumerate(cells):
-        g = gens[i]
-        _, first = np.unique(g, return_index=True)
-        g = g[np.sort(first)]
-        gl.append(g.astype(np.int64))
-        npnt = int((g >= E).sum())
-        kinds[n_] = 0 if npnt == 0 else (1 if npnt == 1 else 2)
-        degen[n_] = (len(g) - npnt) + 2 * npnt > 4
+    Lg, Jg = L[on], J[on]                                     # sorted by line, then t
+    # each generator once per line, in order along it
+    first = np.ones(len(Lg), bool)
+    if len(Lg):
+        by = np.lexsort((np.arange(len(Lg)), Jg, Lg))
+        dup = np.concatenate([[False], (Lg[by][1:] == Lg[by][:-1]) & (Jg[by][1:] == Jg[by][:-1])])
+        first[by[dup]] = False
+    Lg, Jg = Lg[first], Jg[first]
+    cnt = np.bincount(Lg, minlength=N)
+    has = np.flatnonzero(cnt > 0)
+    # lines with the same generator set are one 0-cell when they are the same line (an E4's
+    # two transversals share their four edges but are two cells)
+    width = int(cnt.max(initial=0))
+    pos = np.arange(len(Lg)) - (np.cumsum(cnt) - cnt)[Lg]
+    setm = np.full((N, max(width, 1)), -1, np.int64)
+    setm[Lg, pos] = Jg
+    setm = np.sort(setm, 1)
+    _, grp, gsize = np.unique(setm[has], axis=0, return_inverse=True, return_counts=True)
+    grp = grp.ravel()
+    keep = gsize[grp] == 1
+    for g_ in np.flatnonzero(gsize > 1):
+        seen = []
+        for i in has[grp == g_]:
+            if not any(abs(abs(u[i] @ u[j]) - 1.0) < 1e-9 and np.linalg.norm(o[i] - o[j]) <= 2 * eps for j in seen):
+                seen.append(i)
+        keep[np.isin(has, seen)] = True
+    cells = has[keep]
+    starts = np.cumsum(cnt) - cnt
+    gl = [Jg[starts[i]:starts[i] + cnt[i]].astype(np.int64) for i in cells]
+    npnt = np.bincount(Lg, weights=(Jg >= E), minlength=N).astype(np.int64)[cells]
+    kinds = np.minimum(npnt, 2)
+    degen = (cnt[cells] - npnt) + 2 * npnt > 4
     seg = np.stack([o[cells] + ends[cells, 0, None] * u[cells], o[cells] + ends[cells, 1, None] * u[cells]], 1) \
         if len(cells) else np.zeros((0, 2, 3))
     sk = VisibilitySkeleton(
