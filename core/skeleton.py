@@ -179,33 +179,30 @@ def _edge_direction_ok(G: Generators, e, p0, p1, q0, q1):
 
 
 def _aabb_overlap(G, ga, gb, gm):
-    """(M,) bool: generator gm's box overlaps the box of generators ga and gb (ε-grown)."""
+    """(B, M) bool, dense: generator gm[m]'s box overlaps the box of generators ga[i] and gb[i]
+    (2ε-grown)."""
     a0, a1 = G.gen_seg(ga)
     b0, b1 = G.gen_seg(gb)
     m0, m1 = G.gen_seg(gm)
     lo = np.minimum(np.minimum(a0, a1), np.minimum(b0, b1)) - 2 * G.eps
     hi = np.maximum(np.maximum(a0, a1), np.maximum(b0, b1)) + 2 * G.eps
-    return np.all((np.maximum(m0, m1) >= lo) & (np.minimum(m0, m1) <= hi), axis=1)
-
-
-def _pairs(n, m=None):
-    if m is None:
-        i, j = np.triu_indices(n, 1)
-    else:
-        i, j = np.meshgrid(np.arange(n), np.arange(m), indexing="ij")
-        i, j = i.ravel(), j.ravel()
-    return i, j
+    mlo, mhi = np.minimum(m0, m1).T.copy(), np.maximum(m0, m1).T.copy()
+    ok = np.ones((len(lo), mlo.shape[1]), bool)
+    tmp = np.empty_like(ok)
+    for k in range(3):
+        ok &= np.greater_equal(mhi[k], lo[:, k, None], out=tmp)
+        ok &= np.less_equal(mlo[k], hi[:, k, None], out=tmp)
+    return ok
 
 
 def _edge_compat(G, E):
-    """(E,E) bool over generator edges E: each can be tangent to a line that reaches the other."""
+    """(E,E) bool over generator edges E: each can be tangent to a line that reaches the other
+    (False on the diagonal)."""
     n = len(E)
     C = np.zeros((n, n), bool)
     if n < 2:
         return C
-    i, j = _pairs(n, n)
-    k = i != j
-    i, j = i[k], j[k]
+    i, j = np.nonzero(~np.eye(n, dtype=bool))
     ok = _edge_sees_segment(G, E[i], G.edge_a[E[j]], G.edge_b[E[j]])
     C[i, j] = ok
     cc = G.edge_convex[E]
@@ -236,20 +233,31 @@ def _tetra_planes(G, ga, gb):
     return N, Cc, solid
 
 
+def _beyond_a_face(planes, x, eps):
+    """(B, M) bool, dense: point x[m] is beyond a face plane of the proper tetrahedron i of
+    ``planes`` (:func:`_tetra_planes`) by more than eps, so that :func:`_meets_hull` rejects it
+    when eps exceeds its 2ε by the rounding of the products."""
+    N, Cc, solid = planes
+    out = np.zeros((len(N), len(x)), bool)
+    for k in range(4):
+        out |= N[:, k] @ x.T > (Cc[:, k] + eps)[:, None]
+    return out & solid[:, None]
+
+
 def _meets_hull(G, ga, gb, gm, planes=None, rows=None):
     """Conservative: generator gm (joint ids) can meet the convex hull of generators ga and gb
     (a generator is a segment; a point is a zero-length one). The hull is a tetrahedron, a
     triangle or a segment; the segment gm is clipped against the tetrahedron's face planes
     (Cyrus–Beck), against the triangle's plane and sides, or kept when the hull is flat.
     planes, rows: :func:`_tetra_planes` of the pairs computed once, and the pair of each gm."""
-    a0, a1 = G.gen_seg(ga)
-    b0, b1 = G.gen_seg(gb)
+    ga, gb = np.asarray(ga), np.asarray(gb)
     m0, m1 = G.gen_seg(gm)
     eps = 2.0 * G.eps
-    if planes is None and np.all(np.linalg.norm(a1 - a0, axis=1) <= 1e-300):
-        keep = np.ones(len(m0), bool)            # every hull is a triangle (point, segment)
-        return keep & _segment_meets_triangle(a0, b0, b1, m0, m1, eps)
     if planes is None:
+        a0, a1 = G.gen_seg(ga)
+        if np.all(np.linalg.norm(a1 - a0, axis=1) <= 1e-300):
+            b0, b1 = G.gen_seg(gb)               # every hull is a triangle (point, segment)
+            return _segment_meets_triangle(a0, b0, b1, m0, m1, eps)
         N, Cc, solid = _tetra_planes(G, ga, gb)
     else:
         N, Cc, solid = planes[0][rows], planes[1][rows], planes[2][rows]
@@ -262,10 +270,13 @@ def _meets_hull(G, ga, gb, gm, planes=None, rows=None):
     hi = np.where(cross & (f1 > 0), s, 1.0).min(1)
     keep = ~solid | (~out & (lo <= hi + 1e-12))
     # a point generator as one side of the hull: the hull is the triangle (point, segment)
-    tri = ~solid & (np.linalg.norm(a1 - a0, axis=1) <= 1e-300)
+    i = np.flatnonzero(~solid)
+    a0, a1 = G.gen_seg(ga[i])
+    tri = np.linalg.norm(a1 - a0, axis=1) <= 1e-300
     if tri.any():
-        i = np.flatnonzero(tri)
-        keep[i] &= _segment_meets_triangle(a0[i], b0[i], b1[i], m0[i], m1[i], eps)
+        i, a0 = i[tri], a0[tri]
+        b0, b1 = G.gen_seg(gb[i])
+        keep[i] &= _segment_meets_triangle(a0, b0, b1, m0[i], m1[i], eps)
     return keep
 
 
@@ -287,6 +298,21 @@ def _segment_meets_triangle(p, q0, q1, m0, m1, eps):
         side = np.einsum("ij,ij->i", np.cross(b - a, x - a), n)
         inside &= side >= -eps * np.maximum(np.linalg.norm(b - a, axis=1), 1e-300)
     return ~ok | coplanar | (~apart & inside)
+
+
+def _may_meet_triangles(p, q0, q1, m0, m1, eps, slack):
+    """(M, T) bool, dense: what :func:`_segment_meets_triangle` can keep of segment m0[m]->m1[m]
+    and triangle (p, q0[t], q1[t]) (p (3,) shared) by the triangle's plane alone: the triangle
+    is degenerate, or the segment does not lie beyond ε on one side of the plane (with the
+    ends' distances f0, f1: not min(f0, f1) > ε nor max(f0, f1) < -ε, i.e. |f0 + f1| - |f0 - f1|
+    <= 2ε). slack (a length) absorbs the rounding of the dense products."""
+    n = np.cross(q0 - p, q1 - p)
+    nn = np.linalg.norm(n, axis=1)
+    ok = nn > 1e-300
+    n = n / np.where(ok, nn, 1.0)[:, None]
+    beyond = np.abs(((m0 - p) + (m1 - p)) @ n.T)
+    beyond -= np.abs((m0 - m1) @ n.T)
+    return (beyond <= 2 * (eps + slack)) | ~ok
 
 
 def _group_pairs(group, member, n_groups):
@@ -315,29 +341,36 @@ def _candidates_reference(G, E, Qg):
 
 def _candidates_pruned(G, E, Qg, progress=None):
     """Generator sets that pass the tangent-wedge and hull tests, with the two generators
-    assumed outermost along the line (checked after solving, so that each set is kept once)."""
+    assumed outermost along the line (checked after solving, so that each set is kept once).
+    Each stage first culls dense (pair or point, generator) blocks with boxes, compatibility and
+    necessary conditions of the hull test (a point beyond a tetrahedron's face plane, a segment
+    beyond a triangle's plane), then runs the hull test itself on the rows left and the
+    tangent-wedge tests last."""
     nE = len(E)
     C = _edge_compat(G, E)
     e4_rows = []
     vee_rows, vee_out = [], []
     off = G.n_edges
+    ea, eb, P = G.edge_a[E], G.edge_b[E], G.point_pos[Qg]
+    # far above the rounding of the dense products (a few ulps of the coordinates), far below ε:
+    # it only loosens the dense culls, so they never drop a row the tests would keep
+    slack = 1e-10 * max(np.abs(ea).max(initial=0.0), np.abs(eb).max(initial=0.0),
+                        np.abs(P).max(initial=0.0))
     # E4: for each compatible pair (a, d), inner edges in their hull, compatible with both
     ia, id_ = np.nonzero(np.triu(C, 1))
     for k0 in range(0, len(ia), 4096):
         a, d = ia[k0:k0 + 4096], id_[k0:k0 + 4096]
         planes = _tetra_planes(G, E[a], E[d])
-        inner = C[a] & C[d]                                   # (B, nE)
-        pa, pm = np.nonzero(inner)
-        keep = _aabb_overlap(G, E[a[pa]], E[d[pa]], E[pm])
+        inner = _aabb_overlap(G, E[a], E[d], E)                               # (B, nE)
+        inner &= C[a]
+        inner &= C[d]
+        pa, pm = np.nonzero(inner)                            # row-major: pa is sorted
+        keep = _meets_hull(G, E[a[pa]], E[d[pa]], E[pm], planes=planes, rows=pa)
         pa, pm = pa[keep], pm[keep]
         ea_, ed_, em_ = E[a[pa]], E[d[pa]], E[pm]
         keep = _edge_direction_ok(G, em_, G.edge_a[ea_], G.edge_b[ea_], G.edge_a[ed_], G.edge_b[ed_])
         pa, pm = pa[keep], pm[keep]
-        keep = _meets_hull(G, E[a[pa]], E[d[pa]], E[pm], planes=planes, rows=pa)
-        pa, pm = pa[keep], pm[keep]
         # pairs of inner edges (b < c) of the same (a, d), compatible with each other
-        order = np.argsort(pa, kind="stable")
-        pa, pm = pa[order], pm[order]
         r, b, c = _group_pairs(pa, pm, len(a))
         ok = C[b, c]
         if ok.any():
@@ -349,42 +382,45 @@ def _candidates_pruned(G, E, Qg, progress=None):
         for n_q, q in enumerate(Qg):
             if progress and n_q % 16 == 0:
                 progress(0.5 + 0.25 * n_q / len(Qg))
-            x = np.repeat(G.point_pos[q][None], nE, 0)
-            see = _edge_wedge_ok(G, E, x)
+            p = G.point_pos[q]
+            see = _edge_wedge_ok(G, E, np.repeat(p[None], nE, 0))
             if G.point_convex[q] >= 0:
                 see &= G.edge_convex[E] != G.point_convex[q]
             es = np.flatnonzero(see)
             if len(es) < 2:
                 continue
-            i, j = _pairs(len(es), len(es))
-            k = (i != j) & C[es[i], es[j]]
-            i, j = es[i[k]], es[j[k]]
-            pq_ = np.repeat(G.point_pos[q][None], len(i), 0)
-            keep = _edge_direction_ok(G, E[i], pq_, pq_, G.edge_a[E[j]], G.edge_b[E[j]])
-            i, j = i[keep], j[keep]
+            # inner edge i (rows), outer edge j (columns): compatible, i near the plane of (q, j)
+            ok = C[np.ix_(es, es)] & _may_meet_triangles(p, ea[es], eb[es], ea[es], eb[es],
+                                                         2 * G.eps, slack)
+            i, j = np.nonzero(ok)
+            i, j = es[i], es[j]
             keep = _meets_hull(G, np.full(len(i), off + q), E[j], E[i])
+            i, j = i[keep], j[keep]
+            pq_ = np.repeat(p[None], len(i), 0)
+            keep = _edge_direction_ok(G, E[i], pq_, pq_, G.edge_a[E[j]], G.edge_b[E[j]])
             i, j = i[keep], j[keep]
             if len(i):
                 vee_rows.append(np.stack([np.full(len(i), q), E[i], E[j]], 1))
                 vee_out.append(np.full(len(i), 2))          # outer: point and the edge in slot 2
         # VEE with the point inside: compatible edge pair (a, d), point in their hull
         if len(ia):
+            pc_ = G.point_convex[Qg]
             for k0 in range(0, len(ia), 4096):
                 if progress:
                     progress(0.75 + 0.25 * k0 / len(ia))
                 a, d = ia[k0:k0 + 4096], id_[k0:k0 + 4096]
                 planes = _tetra_planes(G, E[a], E[d])
-                pa, pq = _pairs(len(a), len(Qg))
-                keep = _aabb_overlap(G, E[a[pa]], E[d[pa]], off + Qg[pq])
+                ca, cd = G.edge_convex[E[a]][:, None], G.edge_convex[E[d]][:, None]
+                ok = _aabb_overlap(G, E[a], E[d], off + Qg) & ((pc_ < 0) | ((ca != pc_) & (cd != pc_)))
+                ok &= ~_beyond_a_face(planes, P, 2 * G.eps + slack)         # (B, nQ)
+                pa, pq = np.nonzero(ok)
+                keep = _meets_hull(G, E[a[pa]], E[d[pa]], off + Qg[pq], planes=planes, rows=pa)
                 pa, pq = pa[keep], pq[keep]
-                x = G.point_pos[Qg[pq]]
-                pc_ = G.point_convex[Qg[pq]]
-                ok = ((pc_ < 0) | ((G.edge_convex[E[a[pa]]] != pc_) & (G.edge_convex[E[d[pa]]] != pc_)))
-                ok &= (_edge_wedge_ok(G, E[a[pa]], x) & _edge_wedge_ok(G, E[d[pa]], x)
-                      & _meets_hull(G, E[a[pa]], E[d[pa]], off + Qg[pq], planes=planes, rows=pa))
-                if ok.any():
-                    vee_rows.append(np.stack([Qg[pq[ok]], E[a[pa[ok]]], E[d[pa[ok]]]], 1))
-                    vee_out.append(np.full(ok.sum(), 12))     # outer: the two edges
+                keep = _edge_wedge_ok(G, E[a[pa]], P[pq]) & _edge_wedge_ok(G, E[d[pa]], P[pq])
+                pa, pq = pa[keep], pq[keep]
+                if len(pa):
+                    vee_rows.append(np.stack([Qg[pq], E[a[pa]], E[d[pa]]], 1))
+                    vee_out.append(np.full(len(pa), 12))      # outer: the two edges
     e4 = np.concatenate(e4_rows) if e4_rows else np.zeros((0, 4), np.int64)
     vee = np.concatenate(vee_rows) if vee_rows else np.zeros((0, 3), np.int64)
     vout = np.concatenate(vee_out) if vee_out else np.zeros(0, np.int64)

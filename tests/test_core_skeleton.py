@@ -377,3 +377,70 @@ def test_bad_arguments_progress_and_cancel():
     assert seen[-1] == 1.0 and seen == sorted(seen)
     with pytest.raises(core.Cancelled):
         build_skeleton(scene, cancel=lambda: True)
+
+
+# ---------------------------------------------------------------------------- dense culls
+def rowwise_candidates(G, E, Qg):
+    """The pruned candidate sets (E4 rows a,b,c,d; VEE rows q,e1,e2 with the outer-pair code)
+    from the row-wise tests alone, applied to every (pair, generator) row: no dense culls."""
+    from core.skeleton import _edge_compat, _edge_direction_ok, _edge_wedge_ok, _meets_hull
+    C = _edge_compat(G, E)
+    off = G.n_edges
+
+    def box_ok(ga, gb, gm):
+        a0, a1 = G.gen_seg(ga)
+        b0, b1 = G.gen_seg(gb)
+        m0, m1 = G.gen_seg(gm)
+        lo = np.minimum(np.minimum(a0, a1), np.minimum(b0, b1)) - 2 * G.eps
+        hi = np.maximum(np.maximum(a0, a1), np.maximum(b0, b1)) + 2 * G.eps
+        return np.all((np.maximum(m0, m1) >= lo) & (np.minimum(m0, m1) <= hi), axis=1)
+
+    ia, id_ = np.nonzero(np.triu(C, 1))
+    k, m = np.nonzero(C[ia] & C[id_])
+    a, d, m = E[ia[k]], E[id_[k]], E[m]
+    ok = box_ok(a, d, m) & _meets_hull(G, a, d, m)
+    ok &= _edge_direction_ok(G, m, G.edge_a[a], G.edge_b[a], G.edge_a[d], G.edge_b[d])
+    inner = {}
+    for kk, mm in zip(k[ok], m[ok]):
+        inner.setdefault(kk, []).append(mm)
+    pos = {e: i for i, e in enumerate(E)}
+    e4 = {(E[ia[kk]], b, c, E[id_[kk]]) for kk, ms in inner.items() for b in ms for c in ms
+          if b < c and C[pos[b], pos[c]]}
+    vee = set()
+    nE, nQ = len(E), len(Qg)
+    q, i, j = (x.ravel() for x in np.meshgrid(Qg, np.arange(nE), np.arange(nE), indexing="ij"))
+    x = G.point_pos[q]
+    pc = G.point_convex[q]
+    ok = C[i, j] & _edge_wedge_ok(G, E[i], x) & _edge_wedge_ok(G, E[j], x)
+    ok &= (pc < 0) | ((G.edge_convex[E[i]] != pc) & (G.edge_convex[E[j]] != pc))
+    ok &= _meets_hull(G, off + q, E[j], E[i])
+    ok &= _edge_direction_ok(G, E[i], x, x, G.edge_a[E[j]], G.edge_b[E[j]])
+    vee |= {(qq, E[ii], E[jj], 2) for qq, ii, jj in zip(q[ok], i[ok], j[ok])}
+    k, n = (x.ravel() for x in np.meshgrid(np.arange(len(ia)), np.arange(nQ), indexing="ij"))
+    a, d, q = E[ia[k]], E[id_[k]], Qg[n]
+    x = G.point_pos[q]
+    pc = G.point_convex[q]
+    ok = box_ok(a, d, off + q) & _edge_wedge_ok(G, a, x) & _edge_wedge_ok(G, d, x)
+    ok &= (pc < 0) | ((G.edge_convex[a] != pc) & (G.edge_convex[d] != pc))
+    ok &= _meets_hull(G, a, d, off + q)
+    vee |= {(qq, aa, dd, 12) for qq, aa, dd in zip(q[ok], a[ok], d[ok])}
+    return e4, vee
+
+
+@pytest.mark.parametrize("name", list(SCENES))
+def test_dense_culls_of_the_pruned_candidates_drop_nothing_the_tests_keep(name):
+    """The pruned candidates cull dense blocks (boxes, face planes, triangle planes) before the
+    row-wise tangent-wedge and hull tests: they give exactly the sets of the tests alone."""
+    from core.skeleton import _attach_joint_ids, _candidates_pruned
+    scene = SCENES[name]()
+    G = build_generators(scene, scene.epsilon)
+    _attach_joint_ids(G, scene.epsilon)
+    E, Qg = np.flatnonzero(G.edge_generator), np.flatnonzero(G.point_generator)
+    e4, vee, vv, vout = _candidates_pruned(G, E, Qg)
+    ref_e4, ref_vee = rowwise_candidates(G, E, Qg)
+    got_e4 = {tuple(int(x) for x in r) for r in e4}
+    got_vee = {(*(int(x) for x in r), int(o)) for r, o in zip(vee, vout)}
+    assert len(got_e4) == len(e4) and len(got_vee) == len(vee)
+    assert got_e4 == {tuple(int(x) for x in r) for r in ref_e4}
+    assert got_vee == {tuple(int(x) for x in r) for r in ref_vee}
+    assert len(e4) + len(vee) > 0
