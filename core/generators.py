@@ -33,8 +33,18 @@ from .halfedge import union_labels
 TWO_PI = 2.0 * np.pi
 
 
+def _dot(a, b):
+    """Dot products over the last axis (broadcasting): einsum, several times faster than
+    (a * b).sum(-1) on (M,3) rows."""
+    return np.einsum("...j,...j->...", a, b)
+
+
+def _norm(v):
+    return np.sqrt(_dot(v, v))
+
+
 def _unit(v):
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    n = _norm(v)[..., None]
     return v / np.where(n > 0, n, 1.0)
 
 
@@ -51,13 +61,13 @@ def points_in_pieces(scene, x, pieces, tol):
     pv = scene.piece_verts[pieces]
     nv = scene.piece_nv[pieces]
     n = scene.piece_normals[pieces]
-    ok = np.abs((n * x).sum(1) - scene.piece_offsets[pieces]) <= tol
+    ok = np.abs(_dot(n, x) - scene.piece_offsets[pieces]) <= tol
     V = pv.shape[1]
     for k in range(V):
         a = pv[:, k]
         b = pv[np.arange(len(pv)), (k + 1) % np.maximum(nv, 1)]
         active = k < nv
-        side = (np.cross(b - a, x - a) * n).sum(1) / np.maximum(np.linalg.norm(b - a, axis=1), 1e-300)
+        side = _dot(np.cross(b - a, x - a), n) / np.maximum(_norm(b - a), 1e-300)
         ok &= ~active | (side >= -tol)
     return ok
 
@@ -70,16 +80,16 @@ def inside_face_strictly(scene, x, pieces, tol):
     nv = scene.piece_nv[pieces]
     pe = scene.piece_edge[pieces]
     n = scene.piece_normals[pieces]
-    ok = np.abs((n * x).sum(1) - scene.piece_offsets[pieces]) <= tol
+    ok = np.abs(_dot(n, x) - scene.piece_offsets[pieces]) <= tol
     for k in range(pv.shape[1]):
         a = pv[:, k]
         b = pv[np.arange(len(pv)), (k + 1) % np.maximum(nv, 1)]
         active = k < nv
-        side = (np.cross(b - a, x - a) * n).sum(1) / np.maximum(np.linalg.norm(b - a, axis=1), 1e-300)
+        side = _dot(np.cross(b - a, x - a), n) / np.maximum(_norm(b - a), 1e-300)
         need = np.where(pe[:, k] >= 0, tol, -tol)
         ok &= ~active | (side > need)
         # every piece corner is a vertex of the face: near it is not inside
-        ok &= ~active | (np.linalg.norm(x - a, axis=1) > tol)
+        ok &= ~active | (_norm(x - a) > tol)
     return ok
 
 
@@ -161,15 +171,50 @@ class Generators:
     def edge_tangent(self, e, d):
         """(M,) bool: the lines of direction d (M,3) through feature edges e (M,) graze them."""
         d = _unit(d)
-        th = np.arctan2((d * self.edge_y[e]).sum(1), (d * self.edge_x[e]).sum(1))
+        th = np.arctan2(_dot(d, self.edge_y[e]), _dot(d, self.edge_x[e]))
         phi = np.mod(th - self.edge_gap0[e], np.pi)
-        along = np.abs((d * self.edge_u[e]).sum(1)) < 1.0 - self.tau
+        along = np.abs(_dot(d, self.edge_u[e])) < 1.0 - self.tau
         return (self.edge_generator[e] & along & (phi > self.tau)
                 & (phi < self.edge_gap[e] - np.pi - self.tau))
 
     def point_tangent(self, q, d):
-        """(M,) bool: the lines of direction d (M,3) through points q (M,) graze them."""
+        """(M,) bool: the lines of direction d (M,3) through points q (M,) graze them. A vertex
+        of a convex solid takes :meth:`_tangent_convex`, any other point :meth:`_tangent_star`."""
+        q = np.asarray(q, np.int64)
         d = _unit(d)
+        out = np.zeros(len(q), bool)
+        conv = self.point_convex[q] >= 0
+        if conv.any():
+            out[conv] = self._tangent_convex(q[conv], d[conv])
+        if (~conv).any():
+            out[~conv] = self._tangent_star(q[~conv], d[~conv])
+        return out
+
+    def _tangent_convex(self, q, d):
+        """A vertex of a convex solid: the solid's tangent cone there is {x: n·x <= 0} over the
+        faces' outward normals, so the line grazes when it lies in no face plane and neither
+        direction is strictly inside the cone. The normals' orientation is read once per point
+        from the general test (:meth:`_enters_solid` on the cone's central direction)."""
+        n, valid = self.sec_n[q], self.sec_valid[q]
+        nd = _dot(n, d[:, None]) * self._convex_sign()[q][:, None]
+        ok = self.point_generator[q] & ~np.any(valid & (np.abs(nd) <= self.tau), axis=1)
+        ok &= ~np.all(~valid | (nd < 0), axis=1) & ~np.all(~valid | (nd > 0), axis=1)
+        return ok
+
+    def _convex_sign(self):
+        """(Q,) +1 where the sector normals of a convex point face out of its solid, -1 where in."""
+        if getattr(self, "_csign", None) is None:
+            sign = np.ones(self.n_points)
+            q = np.flatnonzero(self.point_convex >= 0)
+            if len(q):
+                c = -(np.where(self.sec_valid[q][..., None], self.sec_n[q], 0.0)).sum(1)
+                sign[q] = np.where(self._enters_solid(q, _unit(c)), 1.0, -1.0)
+            self._csign = sign
+        return self._csign
+
+    def _tangent_star(self, q, d):
+        """Any point: no face plane through the line, the projected sectors leave a gap, and
+        (closed star) neither direction enters the solid (nearest-feature test)."""
         tau = self.tau
         a, b, n, valid = self.sec_a[q], self.sec_b[q], self.sec_n[q], self.sec_valid[q]
         nd = (n * d[:, None]).sum(2)

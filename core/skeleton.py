@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import Cancelled, VisibilityError
-from .generators import Generators, _unit, build_generators, inside_face_strictly
+from .generators import Generators, _dot, _norm, _unit, build_generators, inside_face_strictly
 from .plucker import lines_through_four_batch, plucker
 from .rays import RayOracle
 
@@ -67,16 +67,16 @@ def _line_segment_closest(o, u, a, b):
     segment, distance between the line and the segment's point at s clipped to [0,1])."""
     e = b - a
     w = a - o
-    ee = (e * e).sum(-1)
-    ue = (u * e).sum(-1)
-    uw = (u * w).sum(-1)
-    ew = (e * w).sum(-1)
+    ee = _dot(e, e)
+    ue = _dot(u, e)
+    uw = _dot(u, w)
+    ew = _dot(e, w)
     den = ee - ue * ue
     s = np.where(den > 1e-300 * np.maximum(ee, 1e-300), (ue * uw - ew) / np.where(den > 0, den, 1.0), 0.0)
     sc = np.clip(s, 0.0, 1.0)
     x = a + sc[..., None] * e
-    t = ((x - o) * u).sum(-1)
-    dist = np.linalg.norm(o + t[..., None] * u - x, axis=-1)
+    t = _dot(x - o, u)
+    dist = _norm(o + t[..., None] * u - x)
     return t, s, dist
 
 
@@ -124,9 +124,9 @@ class _Faces:
                 break
             pc = self.tri_piece[tri[~beyond]]
             n = sc.piece_normals[pc]
-            nu = (n * u[cand]).sum(1)
+            nu = _dot(n, u[cand])
             graze = np.abs(nu) <= 1e-12
-            tstar = (sc.piece_offsets[pc] - (n * o[cand]).sum(1)) / np.where(graze, 1.0, nu)
+            tstar = (sc.piece_offsets[pc] - _dot(n, o[cand])) / np.where(graze, 1.0, nu)
             x = o[cand] + tstar[:, None] * u[cand]
             conf = ~graze & inside_face_strictly(sc, x, pc, eps) & ((tstar - cur[cand]) * sgn[cand] > 0)
             res_t[cand[conf]] = tstar[conf]
@@ -766,8 +766,8 @@ def _touches(G, o, u, eps, chunk=_CHUNK * 2):
     step = max(1, chunk // max(K, 1))
     for s in range(0, len(o), step):
         oo, uu = o[s:s + step], u[s:s + step]
-        ou = (oo * uu).sum(1)
-        oo2 = (oo * oo).sum(1)
+        ou = _dot(oo, uu)
+        oo2 = _dot(oo, oo)
         wu = uu @ center.T - ou[:, None]
         ww = CC[None] - 2 * (oo @ center.T) + oo2[:, None]
         hit = ww - wu * wu <= cr2[None]                                # (m, K) line meets sphere
@@ -793,8 +793,8 @@ def _touches(G, o, u, eps, chunk=_CHUNK * 2):
         ip, jp = i[~e], j[~e] - E
         if len(ip):
             w = G.point_pos[jp] - oo[ip]
-            tp = (w * uu[ip]).sum(1)
-            dp = np.linalg.norm(w - tp[:, None] * uu[ip], axis=1)
+            tp = _dot(w, uu[ip])
+            dp = _norm(w - tp[:, None] * uu[ip])
             ok = dp <= eps
             L.append(ip[ok] + s), J.append(jp[ok] + E), T.append(tp[ok])
     if not L:
