@@ -102,9 +102,8 @@ def lines_through_four_batch(lines, rel_tol=1e-10):
         return X, ok, np.zeros(0, bool)
     A = np.concatenate([L[..., 3:], L[..., :3]], axis=2)
     A = A / np.abs(A).reshape(N, -1).max(1)[:, None, None]
-    # the null space of a 4x6 system: pad to 6x6 so that batched SVD returns all of Vt
-    A6 = np.concatenate([A, np.zeros((N, 2, 6))], axis=1)
-    _, s, Vt = np.linalg.svd(A6)
+    # the null space of a 4x6 system: the last two rows of the full Vt
+    _, s, Vt = np.linalg.svd(A, full_matrices=True)
     rank = (s[:, :4] > rel_tol * s[:, :1]).sum(1)
     degenerate = rank < 4
     F, G = Vt[:, 4], Vt[:, 5]
