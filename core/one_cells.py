@@ -99,8 +99,7 @@ def valid_lines(G, faces, sup, o, u, eps, step):
     lo, hi = np.nanmin(t, 1), np.nanmax(t, 1)
     idx = np.flatnonzero(ok)
     if len(idx):
-        tc, _, unres = faces.first_crossing(o[idx], u[idx], lo[idx], hi[idx], eps, step)
-        ok[idx] &= ~np.isfinite(tc) & ~unres
+        ok[idx] &= faces.free_between(o[idx], u[idx], lo[idx], hi[idx], eps, step)
     idx = np.flatnonzero(ok)
     if len(idx):
         L, J, T, Gz = _touches(G, o[idx], u[idx], eps)

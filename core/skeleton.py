@@ -95,6 +95,25 @@ class _Faces:
         self.tri_piece = np.concatenate(piece)
         self.oracle = RayOracle(self.tri)
 
+    def free_between(self, o, u, t0, t1, eps, step):
+        """(M,) bool: no confirmed crossing farther than ``step`` inside (t0, t1), and none left
+        unresolved, walked from both ends (as the touches between two contacts are counted).
+        A walk steps past a hit it cannot confirm (near an edge) by ``step`` and may miss a
+        crossing that close behind it; walking both ways makes the answer the same for either
+        orientation of the line."""
+        sgn = np.where(t1 >= t0, 1.0, -1.0)
+        a, b = t0 + sgn * step, t1 - sgn * step
+        free = (b - a) * sgn <= 0
+        i = np.flatnonzero(~free)
+        if len(i):
+            tc, _, unres = self.first_crossing(o[i], u[i], a[i], b[i], eps, step)
+            free[i] = ~np.isfinite(tc) & ~unres
+        i = np.flatnonzero(free & ((b - a) * sgn > 0))
+        if len(i):
+            tc, _, unres = self.first_crossing(o[i], u[i], b[i], a[i], eps, step)
+            free[i] = ~np.isfinite(tc) & ~unres
+        return free
+
     def first_crossing(self, o, u, t0, t1, eps, step, max_iter=48):
         """First confirmed face crossing of lines (o,u) with parameter in (t0, t1), walking in
         the sign of t1 - t0 (t1 may be ±inf): (t, piece) with piece -1 where there is none."""
@@ -987,8 +1006,7 @@ def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=N
     # ---------------- freedom between the outer tangency points (embree proposes, float64 decides)
     faces = _Faces(scene)
     step = 10.0 * eps
-    tc, pc, unres = faces.first_crossing(o, u, t_lo, t_hi, eps, step)
-    free = ~np.isfinite(tc) & ~unres
+    free = faces.free_between(o, u, t_lo, t_hi, eps, step)
     report["rejected_crossing"] = int((~free).sum())
     keep = np.flatnonzero(free)
     S, o, u, t_lo, t_hi = S[keep], o[keep], u[keep], t_lo[keep], t_hi[keep]
