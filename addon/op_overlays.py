@@ -7,6 +7,8 @@ says what they show); objects without it are the user's and are never touched.
 """
 from __future__ import annotations
 
+import contextlib
+
 import bpy
 import numpy as np
 
@@ -73,6 +75,25 @@ def polyline_mesh(name: str, loops) -> bpy.types.Mesh:
     return mesh
 
 
+@contextlib.contextmanager
+def object_mode(context):
+    """Leave Edit Mode while the scene is read (the evaluated mesh of an object in Edit Mode
+    has no vertices to read), and go back to it afterwards."""
+    ob = context.view_layer.objects.active
+    editing = ob is not None and ob.mode == 'EDIT'
+    if editing:
+        bpy.ops.object.mode_set(mode='OBJECT')
+    try:
+        yield
+    finally:
+        if editing:
+            try:
+                if ob.mode != 'EDIT':
+                    bpy.ops.object.mode_set(mode='EDIT')
+            except (ReferenceError, RuntimeError):
+                pass
+
+
 class VISIBILITY_OT_show_visibility(bpy.types.Operator):
     """Draw the visibility polyhedron of the 3D cursor: the V-cell boundaries on their blockers"""
 
@@ -87,7 +108,8 @@ class VISIBILITY_OT_show_visibility(bpy.types.Operator):
         epsilon = settings.epsilon if settings is not None and settings.epsilon > 0 else None
         point = np.array(context.scene.cursor.location, dtype=np.float64)
         try:
-            data = scene_io.read_scene(context, (), disk_segments=segments, epsilon=epsilon)
+            with object_mode(context):
+                data = scene_io.read_scene(context, (), disk_segments=segments, epsilon=epsilon)
             vp = core.visibility_polyhedron(data.scene, point)
             loops = [np.asarray(p, dtype=np.float64) for p in vp.boundary_polylines()]
         except Exception as exc:  # noqa: BLE001 - every failure becomes a report

@@ -25,7 +25,7 @@ from bpy.props import StringProperty
 
 from .. import core
 from . import reporting, scene_io
-from .op_overlays import OVERLAY_TAG, overlay_collection, polyline_mesh, remove_overlays
+from .op_overlays import OVERLAY_TAG, object_mode, overlay_collection, polyline_mesh, remove_overlays
 
 #: The last skeleton computed for each scene (by scene name) and the core.Scene it is of
 #: (its face, edge and vertex ids refer to that scene); emptied when a file is loaded.
@@ -61,25 +61,6 @@ _NOT_GEOMETRY = ("Light '", "Material '")
 
 
 # --- reading ---------------------------------------------------------------------------------
-
-@contextlib.contextmanager
-def object_mode(context):
-    """Leave Edit Mode while the scene is read (the evaluated mesh of an object in Edit Mode
-    has no vertices to read), and go back to it afterwards."""
-    ob = context.view_layer.objects.active
-    editing = ob is not None and ob.mode == 'EDIT'
-    if editing:
-        bpy.ops.object.mode_set(mode='OBJECT')
-    try:
-        yield
-    finally:
-        if editing:
-            try:
-                if ob.mode != 'EDIT':
-                    bpy.ops.object.mode_set(mode='EDIT')
-            except (ReferenceError, RuntimeError):
-                pass
-
 
 def read_geometry(context, epsilon: float | None = None):
     """(core.Scene, messages): every visible surface in world space, read by

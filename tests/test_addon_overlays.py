@@ -102,3 +102,18 @@ def test_show_visibility_without_mesh_is_a_clear_error(fresh):
     with pytest.raises(RuntimeError, match="No visible mesh object"):
         bpy.ops.visibility.show_visibility()
     assert COLLECTION not in bpy.data.collections
+
+
+def test_show_visibility_from_edit_mode_reads_the_whole_mesh(fresh):
+    """An object in Edit Mode used to be read with no vertices: the cursor's V-cells ignored it.
+    Now the scene is read in Object Mode and Edit Mode is restored."""
+    floor, box = room()
+    bpy.ops.visibility.show_visibility()
+    want = len(overlay_objects()[0].data.vertices)
+    bpy.context.view_layer.objects.active = box
+    bpy.ops.object.mode_set(mode='EDIT')
+    assert bpy.ops.visibility.show_visibility() == {'FINISHED'}
+    assert box.mode == 'EDIT'
+    bpy.ops.object.mode_set(mode='OBJECT')
+    (ob,) = overlay_objects()
+    assert len(ob.data.vertices) == want > 0
