@@ -102,7 +102,7 @@ def valid_lines(G, faces, sup, o, u, eps, step):
         ok[idx] &= faces.free_between(o[idx], u[idx], lo[idx], hi[idx], eps, step)
     idx = np.flatnonzero(ok)
     if len(idx):
-        L, J, T, Gz = _touches(G, o[idx], u[idx], eps)
+        L, J, T, Gz = _touches(G, o[idx], u[idx], eps, t_range=(lo[idx], hi[idx]))
         inside = (T > lo[idx][L] + step) & (T < hi[idx][L] - step) & ~Gz
         bad = np.zeros(len(idx), bool)
         np.logical_or.at(bad, L[inside], True)

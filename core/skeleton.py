@@ -766,12 +766,13 @@ def _feature_clusters(G, eps, per=32):
     return out
 
 
-def _touches(G, o, u, eps, chunk=_CHUNK * 2):
-    """Every feature within ε of each line (edges inside their span, points anywhere):
+def _touches(G, o, u, eps, chunk=_CHUNK * 2, t_range=None):
+    """Every feature within ε of each line (edges inside their span, points anywhere), or,
+    with t_range (lo (M,), hi (M,)), those whose closest point on the line lies in [lo, hi]:
     flat arrays (line, joint id, t along the line, grazed). Candidates come from the distance
     of each feature's middle to the line, computed in dense blocks: the lines that pass a
-    group's bounding sphere (:func:`_feature_clusters`) against that group's features; the
-    exact test runs on those."""
+    group's bounding sphere (:func:`_feature_clusters`, within the range) against that group's
+    features; the exact test runs on those."""
     E, Q = G.n_edges, G.n_points
     L, J, T = [], [], []
     mid = 0.5 * (G.edge_a + G.edge_b)
@@ -782,6 +783,7 @@ def _touches(G, o, u, eps, chunk=_CHUNK * 2):
     center, cr2, ptr, members = _feature_clusters(G, eps)
     K = len(center)
     CC = (center * center).sum(1)
+    cr = np.sqrt(cr2)
     step = max(1, chunk // max(K, 1))
     for s in range(0, len(o), step):
         oo, uu = o[s:s + step], u[s:s + step]
@@ -790,6 +792,9 @@ def _touches(G, o, u, eps, chunk=_CHUNK * 2):
         wu = uu @ center.T - ou[:, None]
         ww = CC[None] - 2 * (oo @ center.T) + oo2[:, None]
         hit = ww - wu * wu <= cr2[None]                                # (m, K) line meets sphere
+        if t_range is not None:
+            lo_, hi_ = t_range[0][s:s + step, None], t_range[1][s:s + step, None]
+            hit &= (wu + cr[None] >= lo_) & (wu - cr[None] <= hi_)
         I, J_ = [], []
         for k in np.flatnonzero(hit.any(0)):
             li = np.flatnonzero(hit[:, k])
@@ -820,6 +825,9 @@ def _touches(G, o, u, eps, chunk=_CHUNK * 2):
         z = np.zeros(0, np.int64)
         return z, z, np.zeros(0), np.zeros(0, bool)
     L, J, T = np.concatenate(L), np.concatenate(J), np.concatenate(T)
+    if t_range is not None:
+        inr = (T >= t_range[0][L]) & (T <= t_range[1][L])
+        L, J, T = L[inr], J[inr], T[inr]
     graze = np.zeros(len(L), bool)
     ise = J < E
     if ise.any():
@@ -841,20 +849,39 @@ def _pick_blocker(G, gid, walk_dir, scene):
     return int(faces[k])
 
 
-def maximal_segments(G, faces, scene, o, u, t_lo, t_hi, touches, eps, step):
+def _crossings_out(faces, scene, o, u, t_lo, t_hi, eps, step):
+    """The first confirmed face crossing beyond each end of the spans [t_lo, t_hi]: t (N,2)
+    (a far point where the line leaves the scene) and its face (N,2), -1 for none."""
+    N = len(o)
+    far = 4.0 * scene.size + np.abs(o).max(initial=0.0) * 2
+    t = np.zeros((N, 2))
+    face = np.full((N, 2), -1, np.int64)
+    for side, sgn in ((0, -1.0), (1, 1.0)):
+        t0 = t_lo if side == 0 else t_hi
+        tc, pc, _ = faces.first_crossing(o, u, t0, sgn * np.full(N, np.inf), eps, step)
+        t[:, side] = np.where(np.isfinite(tc), tc, sgn * far)
+        face[:, side] = np.where(pc >= 0, scene.piece_face[np.maximum(pc, 0)], -1)
+    return t, face
+
+
+def maximal_segments(G, faces, scene, o, u, t_lo, t_hi, touches, eps, step, crossings=None):
     """Extend the free spans [t_lo, t_hi] of lines (o, u) both ways to the first face crossing
     or feature they do not graze (its blocker; -1 and a far end when the line leaves the
-    scene). touches: :func:`_touches` of the lines. Returns ends (N,2) along u, blockers (N,2)."""
+    scene). touches: :func:`_touches` of the lines at least between the crossings, or None to
+    compute them there; crossings: :func:`_crossings_out`, or None. Returns ends (N,2) along u,
+    blockers (N,2)."""
+    if crossings is None:
+        crossings = _crossings_out(faces, scene, o, u, t_lo, t_hi, eps, step)
+    tcs, bfaces = crossings
+    if touches is None:
+        touches = _touches(G, o, u, eps, t_range=(tcs[:, 0] - step, tcs[:, 1] + step))
     L, J, T, Gz = touches
     N = len(o)
     ends = np.zeros((N, 2))
     blockers = np.full((N, 2), -1, np.int64)
-    far = 4.0 * scene.size + np.abs(o).max(initial=0.0) * 2
     for side, sgn in ((0, -1.0), (1, 1.0)):
         t0 = t_lo if side == 0 else t_hi
-        tcross, pcross, unres = faces.first_crossing(o, u, t0, sgn * np.full(N, np.inf), eps, step)
-        tcross = np.where(np.isfinite(tcross), tcross, sgn * far)
-        bface = np.where(pcross >= 0, scene.piece_face[np.maximum(pcross, 0)], -1)
+        tcross, bface = tcs[:, side], bfaces[:, side]
         # the nearest non-grazed feature beyond t0 (before the crossing) ends the segment first
         beyond = ((T - t0[L]) * sgn > step) & ((tcross[L] - T) * sgn > 0) & ~Gz
         tend = tcross.copy()
@@ -1011,8 +1038,10 @@ def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=N
     keep = np.flatnonzero(free)
     S, o, u, t_lo, t_hi = S[keep], o[keep], u[keep], t_lo[keep], t_hi[keep]
     tick(0.7)
-    # ---------------- features on each line; non-grazed ones between the ends block it
-    L, J, T, Gz = _touches(G, o, u, eps)
+    # ---------------- features on each line up to the crossings beyond its ends; non-grazed
+    # ones between the ends block it
+    crossings = _crossings_out(faces, scene, o, u, t_lo, t_hi, eps, step)
+    L, J, T, Gz = _touches(G, o, u, eps, t_range=(crossings[0][:, 0] - step, crossings[0][:, 1] + step))
     inside = (T > t_lo[L] + step) & (T < t_hi[L] - step)
     blocked = np.zeros(len(S), bool)
     np.logical_or.at(blocked, L[inside & ~Gz], True)
@@ -1021,12 +1050,14 @@ def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=N
     remap = np.full(len(S), -1)
     remap[keep] = np.arange(len(keep))
     S, o, u, t_lo, t_hi = S[keep], o[keep], u[keep], t_lo[keep], t_hi[keep]
+    crossings = (crossings[0][keep], crossings[1][keep])
     m = remap[L] >= 0
     L, J, T, Gz = remap[L[m]], J[m], T[m], Gz[m]
     tick(0.8)
     # ---------------- extend both ways to the blockers, collecting every grazed generator
     N = len(S)
-    ends, blockers = maximal_segments(G, faces, scene, o, u, t_lo, t_hi, (L, J, T, Gz), eps, step)
+    ends, blockers = maximal_segments(G, faces, scene, o, u, t_lo, t_hi, (L, J, T, Gz), eps, step,
+                                      crossings=crossings)
     tick(0.9)
     # a seed that ends up at an end of the segment (a face met right at it) is no tangency
     inner = (ends[:, 0] < t_lo - 0.5 * step) & (ends[:, 1] > t_hi + 0.5 * step)
@@ -1108,7 +1139,7 @@ def _add_one_cells(sk, G, faces, scene, eps, step, progress):
         o, u, sup = new["point"], new["dir"], new["support"]
         o = o - (o * u).sum(1)[:, None] * u
         lo, hi = _support_span(G, sup, o, u)
-        ends, blk = maximal_segments(G, faces, scene, o, u, lo, hi, _touches(G, o, u, eps), eps, step)
+        ends, blk = maximal_segments(G, faces, scene, o, u, lo, hi, None, eps, step)
         sk.kind = np.concatenate([sk.kind, [KINDS.index(n) for n in new["kind"]]]).astype(np.int64)
         sk.generators = sk.generators + [g[g >= 0] for g in sup]
         sk.line_point = np.concatenate([sk.line_point, o])
@@ -1131,7 +1162,7 @@ def _add_one_cells(sk, G, faces, scene, eps, step, progress):
                 o[m], u[m], _ = family_lines(G, kind, one["support"][m], smid[m])
         sup = np.where((one["kind"] == 0)[:, None] & (np.arange(3)[None] == 2), -1, one["support"])
         lo, hi = _support_span(G, sup, o, u)
-        _, sk.one_blockers = maximal_segments(G, faces, scene, o, u, lo, hi, _touches(G, o, u, eps), eps, step)
+        _, sk.one_blockers = maximal_segments(G, faces, scene, o, u, lo, hi, None, eps, step)
     _split_ve_at_blockers(sk, G, faces, scene, eps, step)
 
 
@@ -1153,7 +1184,7 @@ def _split_ve_at_blockers(sk, G, faces, scene, eps, step):
     o = o - (o * u).sum(1)[:, None] * u
     sup2 = np.column_stack([sup[:, :2], np.full(len(sc), -1)])
     lo, hi = _support_span(G, sup2, o, u)
-    ends, blk = maximal_segments(G, faces, scene, o, u, lo, hi, _touches(G, o, u, eps), eps, step)
+    ends, blk = maximal_segments(G, faces, scene, o, u, lo, hi, None, eps, step)
     sk.kind = np.concatenate([sk.kind, np.full(len(sc), KINDS.index("BLOCK"))]).astype(np.int64)
     sk.generators = sk.generators + [g.copy() for g in sup[:, :2]]
     sk.line_point = np.concatenate([sk.line_point, o])
@@ -1181,7 +1212,7 @@ def _split_ve_at_blockers(sk, G, faces, scene, eps, step):
         o, u, _ = family_lines(G, VE, sup_c, 0.5 * (s_lo[cut] + s_hi[cut]))
         sup_c = np.column_stack([sup_c[:, :2], np.full(len(cut), -1)])
         lo, hi = _support_span(G, sup_c, o, u)
-        _, blockers[cut] = maximal_segments(G, faces, scene, o, u, lo, hi, _touches(G, o, u, eps), eps, step)
+        _, blockers[cut] = maximal_segments(G, faces, scene, o, u, lo, hi, None, eps, step)
     sk.one_kind, sk.one_support = sk.one_kind[row], sk.one_support[row]
     sk.one_orientation = sk.one_orientation[row]
     sk.one_s = np.stack([s_lo, s_hi], 1)
