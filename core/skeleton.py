@@ -197,33 +197,74 @@ def _edge_direction_ok(G: Generators, e, p0, p1, q0, q1):
     return tiny | (hi - lo >= np.pi - 1e-9) | (s <= lim) | (s + (hi - lo) >= np.pi)
 
 
-def _aabb_overlap(G, ga, gb, gm):
-    """(B, M) bool, dense: generator gm[m]'s box overlaps the box of generators ga[i] and gb[i]
-    (2ε-grown)."""
-    a0, a1 = G.gen_seg(ga)
-    b0, b1 = G.gen_seg(gb)
-    m0, m1 = G.gen_seg(gm)
-    lo = np.minimum(np.minimum(a0, a1), np.minimum(b0, b1)) - 2 * G.eps
-    hi = np.maximum(np.maximum(a0, a1), np.maximum(b0, b1)) + 2 * G.eps
-    mlo, mhi = np.minimum(m0, m1).T.copy(), np.maximum(m0, m1).T.copy()
-    ok = np.ones((len(lo), mlo.shape[1]), bool)
-    tmp = np.empty_like(ok)
-    for k in range(3):
-        ok &= np.greater_equal(mhi[k], lo[:, k, None], out=tmp)
-        ok &= np.less_equal(mlo[k], hi[:, k, None], out=tmp)
-    return ok
+def _rank_sets(v, below):
+    """v sorted, and bit sets (np.packbits rows) by rank in that order: row r holds the members
+    of rank >= r (below=False) or < r (below=True), so that {m: v[m] >= t} is row
+    searchsorted(sorted, t, "left") of the first and {m: v[m] <= t} row
+    searchsorted(sorted, t, "right") of the second."""
+    order = np.argsort(v, kind="stable")
+    rank = np.empty(len(v), np.int64)
+    rank[order] = np.arange(len(v))
+    r = np.arange(len(v) + 1)[:, None]
+    return v[order], np.packbits(rank < r if below else rank >= r, axis=1)
 
 
-def _edge_compat(G, E):
+class _BoxSets:
+    """The boxes of generators gm (joint ids), queried as bit sets over gm (np.packbits rows):
+    per axis, the boxes whose high side reaches a query's low side are a row of a rank table
+    (:func:`_rank_sets`) of the high sides, those whose low side reaches its high side a row of
+    one of the low sides, and the six rows are ANDed. These are the comparisons of a dense test
+    of every box, so the sets are exact."""
+
+    def __init__(self, G, gm):
+        m0, m1 = G.gen_seg(gm)
+        lo, hi = np.minimum(m0, m1), np.maximum(m0, m1)
+        self.G = G
+        self.tables = [(_rank_sets(hi[:, k], False), _rank_sets(lo[:, k], True)) for k in range(3)]
+
+    def overlap(self, ga, gb):
+        """(B, bytes) uint8 bit sets: the generators whose boxes overlap the box of generators
+        ga[i] and gb[i], grown by 2ε."""
+        a0, a1 = self.G.gen_seg(ga)
+        b0, b1 = self.G.gen_seg(gb)
+        lo = np.minimum(np.minimum(a0, a1), np.minimum(b0, b1)) - 2 * self.G.eps
+        hi = np.maximum(np.maximum(a0, a1), np.maximum(b0, b1)) + 2 * self.G.eps
+        out = None
+        for k, ((s_hi, t_hi), (s_lo, t_lo)) in enumerate(self.tables):
+            reach = t_hi.take(np.searchsorted(s_hi, lo[:, k], "left"), 0)
+            if out is None:
+                out = reach
+            else:
+                out &= reach
+            out &= t_lo.take(np.searchsorted(s_lo, hi[:, k], "right"), 0)
+        return out
+
+
+def _set_bits(sets):
+    """Rows and columns of the bits set in bit sets (B, bytes) (np.packbits rows), in the
+    row-major order of np.nonzero on the unpacked array."""
+    flat = sets.ravel()
+    nz = np.flatnonzero(flat != 0)
+    bit = np.flatnonzero(np.unpackbits(flat[nz]).view(bool))
+    byte = nz[bit >> 3]
+    row = byte // sets.shape[1]
+    return row, (byte - row * sets.shape[1]) * 8 + (bit & 7)
+
+
+def _edge_compat(G, E, rows=1 << 17):
     """(E,E) bool over generator edges E: each can be tangent to a line that reaches the other
-    (False on the diagonal)."""
+    (False on the diagonal). Computed in blocks of about ``rows`` edge pairs."""
     n = len(E)
     C = np.zeros((n, n), bool)
     if n < 2:
         return C
-    i, j = np.nonzero(~np.eye(n, dtype=bool))
-    ok = _edge_sees_segment(G, E[i], G.edge_a[E[j]], G.edge_b[E[j]])
-    C[i, j] = ok
+    ea, eb = G.edge_a[E], G.edge_b[E]
+    step = max(1, rows // n)
+    for r0 in range(0, n, step):
+        b = min(step, n - r0)
+        C[r0:r0 + b] = _edge_sees_segment(G, np.repeat(E[r0:r0 + b], n), np.tile(ea, (b, 1)),
+                                          np.tile(eb, (b, 1))).reshape(b, n)
+    np.fill_diagonal(C, False)
     cc = G.edge_convex[E]
     same = (cc[:, None] == cc[None, :]) & (cc[:, None] >= 0)
     return C & C.T & ~same
@@ -252,15 +293,25 @@ def _tetra_planes(G, ga, gb):
     return N, Cc, solid
 
 
-def _beyond_a_face(planes, x, eps):
-    """(B, M) bool, dense: point x[m] is beyond a face plane of the proper tetrahedron i of
-    ``planes`` (:func:`_tetra_planes`) by more than eps, so that :func:`_meets_hull` rejects it
-    when eps exceeds its 2ε by the rounding of the products."""
+def _within_faces(planes, rows, x0, x1, eps):
+    """Positions r (ascending) of segments x0[:, r]->x1[:, r] ((3, R) coordinates; x1 None: the
+    points x0[:, r]) not beyond one face plane of the proper tetrahedron rows[r] of ``planes``
+    (:func:`_tetra_planes`) by more than eps at both ends: the others :func:`_meets_hull` rejects
+    when eps exceeds its 2ε by the rounding of the products. Face by face, on the rows left."""
     N, Cc, solid = planes
-    out = np.zeros((len(N), len(x)), bool)
+    NT, CT = N.transpose(1, 2, 0).copy(), Cc.T + eps                  # (4, 3, B), (4, B)
+    CT[:, ~solid] = np.inf                                           # flat hulls reject nothing
+    pos = np.arange(len(rows))
     for k in range(4):
-        out |= N[:, k] @ x.T > (Cc[:, k] + eps)[:, None]
-    return out & solid[:, None]
+        n, c = NT[k].take(rows, 1), CT[k].take(rows)
+        stay = np.einsum("ij,ij->j", n, x0) <= c
+        if x1 is not None:
+            stay |= np.einsum("ij,ij->j", n, x1) <= c
+        s = np.flatnonzero(stay)
+        pos, rows, x0 = pos.take(s), rows.take(s), x0.take(s, 1)
+        if x1 is not None:
+            x1 = x1.take(s, 1)
+    return pos
 
 
 def _meets_hull(G, ga, gb, gm, planes=None, rows=None):
@@ -319,19 +370,52 @@ def _segment_meets_triangle(p, q0, q1, m0, m1, eps):
     return ~ok | coplanar | (~apart & inside)
 
 
-def _may_meet_triangles(p, q0, q1, m0, m1, eps, slack):
-    """(M, T) bool, dense: what :func:`_segment_meets_triangle` can keep of segment m0[m]->m1[m]
-    and triangle (p, q0[t], q1[t]) (p (3,) shared) by the triangle's plane alone: the triangle
-    is degenerate, or the segment does not lie beyond ε on one side of the plane (with the
-    ends' distances f0, f1: not min(f0, f1) > ε nor max(f0, f1) < -ε, i.e. |f0 + f1| - |f0 - f1|
-    <= 2ε). slack (a length) absorbs the rounding of the dense products."""
-    n = np.cross(q0 - p, q1 - p)
+def _may_meet_triangles(u0, u1, d, C, eps, slack, tile=64):
+    """Index pairs (i, j), row-major, among those with C[i, j], of segment i and triangle j that
+    :func:`_segment_meets_triangle` (p, q0, q1, m0, m1, eps) can keep, for M segments that are
+    also the far sides of M triangles with the shared corner p: u0, u1 (M,3) their ends relative
+    to p (m0 - p, m1 - p, and q0 - p, q1 - p as the test forms them), d (M,3) m0 - m1 formed
+    from the coordinates. First, dense in tiles of rows, by the triangle's plane: the segment is
+    not beyond eps on one side of it (with the ends' distances f0, f1: |f0 + f1| - |f0 - f1| <=
+    2 eps). Then, on the pairs left, by the sides: the segment lies within eps of the plane, or
+    no side (a, b) has the segment beyond eps outside it (the test keeps a point x of the
+    segment when every side has (n × (b - a))·(x - a) >= -eps |b - a|, linear in x; b - a is
+    formed as the test forms it). A degenerate triangle, which the test keeps, passes both: its
+    normal, formed as the test forms it, is all but zero. slack (a length) absorbs the rounding
+    of the products."""
+    m = len(u0)
+    n = np.cross(u0, u1)
     nn = np.linalg.norm(n, axis=1)
-    ok = nn > 1e-300
-    n = n / np.where(ok, nn, 1.0)[:, None]
-    beyond = np.abs(((m0 - p) + (m1 - p)) @ n.T)
-    beyond -= np.abs((m0 - m1) @ n.T)
-    return (beyond <= 2 * (eps + slack)) | ~ok
+    n = n / np.where(nn > 1e-300, nn, 1.0)[:, None]
+    nT, S = n.T.copy(), u0 + u1
+    lim = 2 * (eps + slack)
+    A, B = np.empty((tile, m)), np.empty((tile, m))
+    ii, jj = [], []
+    for r in range(0, m, tile):
+        a = np.einsum("ik,kj->ij", S[r:r + tile], nT, out=A[:min(tile, m - r)])
+        b = np.einsum("ik,kj->ij", d[r:r + tile], nT, out=B[:len(a)])
+        np.abs(a, out=a)
+        a -= np.abs(b, out=b)
+        keep = a <= lim
+        keep &= C[r:r + tile]
+        f = np.flatnonzero(keep)
+        row = f // m
+        ii.append(r + row)
+        jj.append(f - row * m)
+    i, j = np.concatenate(ii), np.concatenate(jj)
+    e = eps + slack
+    x0, x1 = u0.T.take(i, 1), u1.T.take(i, 1)
+    nj = nT.take(j, 1)
+    keep = (np.abs(np.einsum("ij,ij->j", nj, x0)) <= e) & (np.abs(np.einsum("ij,ij->j", nj, x1)) <= e)
+    inside = np.ones(len(i), bool)
+    zero = np.zeros_like(u0)
+    for a, ba in ((zero, u0), (u0, -d), (u1, -u1)):                  # sides (p, q0), (q0, q1), (q1, p)
+        w = np.cross(n, ba) / np.maximum(np.linalg.norm(ba, axis=1), 1e-300)[:, None]
+        c = (np.einsum("ij,ij->i", w, a) - e).take(j)
+        w = w.T.take(j, 1)
+        inside &= (np.einsum("ij,ij->j", w, x0) >= c) | (np.einsum("ij,ij->j", w, x1) >= c)
+    keep |= inside
+    return i[keep], j[keep]
 
 
 def _group_pairs(group, member, n_groups):
@@ -361,85 +445,103 @@ def _candidates_reference(G, E, Qg):
 def _candidates_pruned(G, E, Qg, progress=None):
     """Generator sets that pass the tangent-wedge and hull tests, with the two generators
     assumed outermost along the line (checked after solving, so that each set is kept once).
-    Each stage first culls dense (pair or point, generator) blocks with boxes, compatibility and
-    necessary conditions of the hull test (a point beyond a tetrahedron's face plane, a segment
-    beyond a triangle's plane), then runs the hull test itself on the rows left and the
-    tangent-wedge tests last."""
+    For each compatible pair of edges, the inner generators whose boxes meet the pair's and that
+    are compatible with both (edges) or lie in both tangent wedges (points) are bit sets
+    (:class:`_BoxSets`), and those beyond a face plane of the pair's tetrahedron go
+    (:func:`_within_faces`); for each point, the (inner, outer) pairs of the edges it sees come
+    from :func:`_may_meet_triangles`. The hull test runs on the rows left, the direction tests
+    last."""
     nE = len(E)
     C = _edge_compat(G, E)
     e4_rows = []
-    vee_rows, vee_out = [], []
+    vee_rows, vee_out, inner_rows = [], [], []
     off = G.n_edges
     ea, eb, P = G.edge_a[E], G.edge_b[E], G.point_pos[Qg]
-    # far above the rounding of the dense products (a few ulps of the coordinates), far below ε:
-    # it only loosens the dense culls, so they never drop a row the tests would keep
+    # far above the rounding of the products (a few ulps of the coordinates), far below ε: it
+    # only loosens the culls, so they never drop a row the tests would keep
     slack = 1e-10 * max(np.abs(ea).max(initial=0.0), np.abs(eb).max(initial=0.0),
                         np.abs(P).max(initial=0.0))
-    # E4: for each compatible pair (a, d), inner edges in their hull, compatible with both
+    eaT, ebT, PT = ea.T.copy(), eb.T.copy(), P.T.copy()
+    # sees[q, e]: point Qg[q] lies in edge E[e]'s tangent wedge
+    sees = np.zeros((len(Qg), nE), bool)
+    step = max(1, (1 << 17) // max(nE, 1))
+    for q0 in range(0, len(Qg), step):
+        b = min(step, len(Qg) - q0)
+        sees[q0:q0 + b] = _edge_wedge_ok(G, np.tile(E, b), np.repeat(P[q0:q0 + b], nE, 0)).reshape(b, nE)
+    # for each compatible pair (a, d): E4 with inner edges in their hull, compatible with both;
+    # VEE with a point inside their hull, not on the convex component of either
     ia, id_ = np.nonzero(np.triu(C, 1))
+    if len(ia):
+        Cb, edge_boxes = np.packbits(C, axis=1), _BoxSets(G, E)
+    if len(ia) and len(Qg):
+        point_boxes, seen = _BoxSets(G, off + Qg), np.packbits(sees.T, axis=1)
+        pc, ec = G.point_convex[Qg], G.edge_convex[E]
+        cv = np.unique(np.append(pc, -1))                      # cv[0] = -1: no component
+        on = np.packbits(pc[None, :] == cv[:, None], axis=1)   # the points on component cv[t]
+        on[0] = 0
+        t = np.minimum(np.searchsorted(cv, ec), len(cv) - 1)
+        erow = np.where(cv.take(t) == ec, t, 0)                # the edge's row of ``on``
     for k0 in range(0, len(ia), 4096):
         a, d = ia[k0:k0 + 4096], id_[k0:k0 + 4096]
         planes = _tetra_planes(G, E[a], E[d])
-        inner = _aabb_overlap(G, E[a], E[d], E)                               # (B, nE)
-        inner &= C[a]
-        inner &= C[d]
-        pa, pm = np.nonzero(inner)                            # row-major: pa is sorted
+        inner = edge_boxes.overlap(E[a], E[d])
+        inner &= Cb.take(a, 0)
+        inner &= Cb.take(d, 0)
+        pa, pm = _set_bits(inner)                                  # row-major: pa is sorted
+        keep = _within_faces(planes, pa, eaT.take(pm, 1), ebT.take(pm, 1), 2 * G.eps + slack)
+        pa, pm = pa[keep], pm[keep]
         keep = _meets_hull(G, E[a[pa]], E[d[pa]], E[pm], planes=planes, rows=pa)
         pa, pm = pa[keep], pm[keep]
-        ea_, ed_, em_ = E[a[pa]], E[d[pa]], E[pm]
-        keep = _edge_direction_ok(G, em_, G.edge_a[ea_], G.edge_b[ea_], G.edge_a[ed_], G.edge_b[ed_])
+        A, D = a[pa], d[pa]
+        keep = _edge_direction_ok(G, E[pm], ea.take(A, 0), eb.take(A, 0), ea.take(D, 0), eb.take(D, 0))
         pa, pm = pa[keep], pm[keep]
         # pairs of inner edges (b < c) of the same (a, d), compatible with each other
         r, b, c = _group_pairs(pa, pm, len(a))
         ok = C[b, c]
         if ok.any():
             e4_rows.append(E[np.stack([a[r[ok]], b[ok], c[ok], d[r[ok]]], 1)])
+        if len(Qg):
+            ok = point_boxes.overlap(E[a], E[d])
+            ok &= ~(on.take(erow.take(a), 0) | on.take(erow.take(d), 0))
+            ok &= seen.take(a, 0)
+            ok &= seen.take(d, 0)
+            pa, pq = _set_bits(ok)
+            keep = _within_faces(planes, pa, PT.take(pq, 1), None, 2 * G.eps + slack)
+            pa, pq = pa[keep], pq[keep]
+            keep = _meets_hull(G, E[a[pa]], E[d[pa]], off + Qg[pq], planes=planes, rows=pa)
+            pa, pq = pa[keep], pq[keep]
+            if len(pa):
+                inner_rows.append(np.stack([Qg[pq], E[a[pa]], E[d[pa]]], 1))
         if progress:
-            progress(0.5 * (k0 + len(a)) / max(len(ia), 1))
+            progress(0.5 * (k0 + len(a)) / len(ia))
     # VEE with the point outermost: (q, e) compatible, inner edge in their hull (a triangle)
     if len(Qg) and nE:
         for n_q, q in enumerate(Qg):
             if progress and n_q % 16 == 0:
-                progress(0.5 + 0.25 * n_q / len(Qg))
+                progress(0.5 + 0.5 * n_q / len(Qg))
             p = G.point_pos[q]
-            see = _edge_wedge_ok(G, E, np.repeat(p[None], nE, 0))
+            see = sees[n_q]
             if G.point_convex[q] >= 0:
-                see &= G.edge_convex[E] != G.point_convex[q]
+                see = see & (G.edge_convex[E] != G.point_convex[q])
             es = np.flatnonzero(see)
             if len(es) < 2:
                 continue
-            # inner edge i (rows), outer edge j (columns): compatible, i near the plane of (q, j)
-            ok = C[np.ix_(es, es)] & _may_meet_triangles(p, ea[es], eb[es], ea[es], eb[es],
-                                                         2 * G.eps, slack)
-            i, j = np.nonzero(ok)
+            # inner edge i, outer edge j
+            i, j = _may_meet_triangles(ea[es] - p, eb[es] - p, ea[es] - eb[es],
+                                       C.take(es, 0).take(es, 1), 2 * G.eps, slack)
             i, j = es[i], es[j]
-            keep = _meets_hull(G, np.full(len(i), off + q), E[j], E[i])
-            i, j = i[keep], j[keep]
             pq_ = np.repeat(p[None], len(i), 0)
-            keep = _edge_direction_ok(G, E[i], pq_, pq_, G.edge_a[E[j]], G.edge_b[E[j]])
+            # the hull of a point and a segment is a triangle (_meets_hull)
+            keep = _segment_meets_triangle(pq_, ea.take(j, 0), eb.take(j, 0), ea.take(i, 0),
+                                           eb.take(i, 0), 2.0 * G.eps)
+            i, j, pq_ = i[keep], j[keep], pq_[keep]
+            keep = _edge_direction_ok(G, E[i], pq_, pq_, ea.take(j, 0), eb.take(j, 0))
             i, j = i[keep], j[keep]
             if len(i):
                 vee_rows.append(np.stack([np.full(len(i), q), E[i], E[j]], 1))
                 vee_out.append(np.full(len(i), 2))          # outer: point and the edge in slot 2
-        # VEE with the point inside: compatible edge pair (a, d), point in their hull
-        if len(ia):
-            pc_ = G.point_convex[Qg]
-            for k0 in range(0, len(ia), 4096):
-                if progress:
-                    progress(0.75 + 0.25 * k0 / len(ia))
-                a, d = ia[k0:k0 + 4096], id_[k0:k0 + 4096]
-                planes = _tetra_planes(G, E[a], E[d])
-                ca, cd = G.edge_convex[E[a]][:, None], G.edge_convex[E[d]][:, None]
-                ok = _aabb_overlap(G, E[a], E[d], off + Qg) & ((pc_ < 0) | ((ca != pc_) & (cd != pc_)))
-                ok &= ~_beyond_a_face(planes, P, 2 * G.eps + slack)         # (B, nQ)
-                pa, pq = np.nonzero(ok)
-                keep = _meets_hull(G, E[a[pa]], E[d[pa]], off + Qg[pq], planes=planes, rows=pa)
-                pa, pq = pa[keep], pq[keep]
-                keep = _edge_wedge_ok(G, E[a[pa]], P[pq]) & _edge_wedge_ok(G, E[d[pa]], P[pq])
-                pa, pq = pa[keep], pq[keep]
-                if len(pa):
-                    vee_rows.append(np.stack([Qg[pq], E[a[pa]], E[d[pa]]], 1))
-                    vee_out.append(np.full(len(pa), 12))      # outer: the two edges
+    vee_rows += inner_rows
+    vee_out += [np.full(len(x), 12) for x in inner_rows]    # outer: the two edges
     e4 = np.concatenate(e4_rows) if e4_rows else np.zeros((0, 4), np.int64)
     vee = np.concatenate(vee_rows) if vee_rows else np.zeros((0, 3), np.int64)
     vout = np.concatenate(vee_out) if vee_out else np.zeros(0, np.int64)

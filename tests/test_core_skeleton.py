@@ -444,3 +444,96 @@ def test_dense_culls_of_the_pruned_candidates_drop_nothing_the_tests_keep(name):
     assert got_e4 == {tuple(int(x) for x in r) for r in ref_e4}
     assert got_vee == {tuple(int(x) for x in r) for r in ref_vee}
     assert len(e4) + len(vee) > 0
+
+
+# ---------------------------------------------------------------------------- bit sets and culls
+def _segments(seg_a, seg_b, eps):
+    """A stand-in for the generators' joint-id segments (G.gen_seg, G.eps)."""
+    from types import SimpleNamespace
+    return SimpleNamespace(gen_seg=lambda g: (seg_a[np.asarray(g)], seg_b[np.asarray(g)]), eps=eps)
+
+
+def test_box_bit_sets_are_the_dense_box_test():
+    """The rank-table bit sets of the boxes hold exactly the boxes a dense comparison keeps, ties
+    included, and their set bits come in np.nonzero's order."""
+    from core.skeleton import _BoxSets, _set_bits
+    rng = np.random.default_rng(3)
+    seg_a = rng.integers(0, 8, (300, 3)) / 4.0                  # a coarse grid: boxes touch
+    seg_b = seg_a + rng.integers(-2, 3, (300, 3)) / 4.0
+    seg_b[250:] = seg_a[250:]                                   # points
+    G = _segments(seg_a, seg_b, 0.125)
+    gm, ga, gb = np.arange(13, 300), rng.integers(0, 300, 500), rng.integers(0, 300, 500)
+    sets = _BoxSets(G, gm).overlap(ga, gb)
+    lo = np.minimum(np.minimum(seg_a[ga], seg_b[ga]), np.minimum(seg_a[gb], seg_b[gb])) - 0.25
+    hi = np.maximum(np.maximum(seg_a[ga], seg_b[ga]), np.maximum(seg_a[gb], seg_b[gb])) + 0.25
+    mlo, mhi = np.minimum(seg_a[gm], seg_b[gm]), np.maximum(seg_a[gm], seg_b[gm])
+    dense = np.all((mhi[None] >= lo[:, None]) & (mlo[None] <= hi[:, None]), axis=2)
+    assert np.any(mhi[None] == lo[:, None]) and np.any(mlo[None] == hi[:, None])
+    bits = np.unpackbits(sets, axis=1)
+    assert np.array_equal(bits[:, :len(gm)], dense) and not bits[:, len(gm):].any()
+    r, c = _set_bits(sets)
+    rr, cc = np.nonzero(dense)
+    assert np.array_equal(r, rr) and np.array_equal(c, cc)
+
+
+def test_triangle_culls_keep_every_pair_the_triangle_test_keeps():
+    """The dense plane test and the side tests of the (segment, triangle) pairs around a point
+    keep every pair the triangle test keeps, among them segments within about ε of the
+    triangles' planes, through the point, collinear with it and sharing ends."""
+    from core.skeleton import _may_meet_triangles, _segment_meets_triangle
+    rng = np.random.default_rng(5)
+    eps, p = 1e-3, np.array([0.3, -0.2, 0.1])
+    ea = p + rng.normal(size=(120, 3))
+    eb = ea + rng.normal(scale=0.6, size=(120, 3))
+    # ends near two planes through p, by multiples of ε off them
+    for rows in (slice(20, 50), slice(50, 80)):
+        nrm = rng.normal(size=3)
+        nrm /= np.linalg.norm(nrm)
+        for x in (ea, eb):
+            x[rows] -= ((x[rows] - p) @ nrm)[:, None] * nrm
+            x[rows] += rng.choice([-1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5], 30)[:, None] * eps * nrm
+    eb[80:90] = ea[81:91]                                      # chains of shared ends
+    ea[90:95] = p                                              # through p
+    eb[95:100] = p + 0.7 * (ea[95:100] - p)                    # collinear with p
+    m = len(ea)
+    C = rng.random((m, m)) < 0.9
+    i, j = _may_meet_triangles(ea - p, eb - p, ea - eb, C, eps, 1e-10 * np.abs(ea).max())
+    I, J = np.nonzero(C)
+    ref = _segment_meets_triangle(np.repeat(p[None], len(I), 0), ea[J], eb[J], ea[I], eb[I], eps)
+    assert np.all(np.diff(i * m + j) > 0) and C[i, j].all()
+    assert set(zip(I[ref].tolist(), J[ref].tolist())) <= set(zip(i.tolist(), j.tolist()))
+    assert ref.sum() < len(i) < 0.5 * len(I)
+
+
+def test_face_culls_keep_every_row_the_hull_test_keeps():
+    """Segments and points by about 2ε beyond a face of a pair's tetrahedron, and members of
+    flat hulls, are culled only where the hull test rejects them."""
+    from core.skeleton import _meets_hull, _tetra_planes, _within_faces
+    rng = np.random.default_rng(7)
+    eps = 1e-3
+    A = rng.normal(size=(40, 3))
+    B = A + rng.normal(scale=0.8, size=(40, 3))
+    B[30:] = A[30:] + 0.6 * (B[20:30] - A[20:30])              # parallel to their partners
+    ga, gb = np.r_[0:10, 20:30], np.r_[10:20, 30:40]           # pairs: 10 solid, 10 flat
+    N, _, solid = _tetra_planes(_segments(A, B, eps), ga, gb)
+    assert solid[:10].all() and not solid[10:].any()
+    # on each face, pairs of points 2ε ± a little beyond it
+    tet = np.stack([A[ga], B[ga], A[gb], B[gb]], 1)
+    near = []
+    for k in range(4):
+        w = rng.dirichlet(np.ones(3), (len(ga), 2))
+        x = np.einsum("bsv,bvc->bsc", w, tet[:, [v for v in range(4) if v != k]])
+        off = rng.choice([1.9, 1.99, 2.0, 2.01, 2.1, 3.0], (len(ga), 2)) * eps
+        near.append(x + off[:, :, None] * N[:, k, None])
+    near = np.concatenate(near)
+    pts = np.r_[near[:, 0], rng.normal(size=(100, 3))]
+    seg_a, seg_b = np.r_[A, near[:, 0], pts], np.r_[B, near[:, 1], pts]
+    G = _segments(seg_a, seg_b, eps)
+    planes = _tetra_planes(G, ga, gb)
+    for gm, segments in ((40 + np.arange(len(near)), True), (40 + len(near) + np.arange(len(pts)), False)):
+        rows, col = (x.ravel() for x in np.meshgrid(np.arange(len(ga)), np.arange(len(gm)), indexing="ij"))
+        keep = np.flatnonzero(_meets_hull(G, ga[rows], gb[rows], gm[col], planes=planes, rows=rows))
+        x0, x1 = seg_a[gm[col]].T.copy(), seg_b[gm[col]].T.copy()
+        pos = _within_faces(planes, rows, x0, x1 if segments else None, 2 * eps + 1e-10 * np.abs(seg_a).max())
+        assert np.all(np.diff(pos) > 0) and set(keep.tolist()) <= set(pos.tolist())
+        assert len(pos) < len(rows) and np.isin(np.flatnonzero(~solid[rows]), pos).all()
