@@ -11,13 +11,14 @@ Along a family the segment stays free and grazing until a 0-cell (another genera
 until the family stops being valid for a reason that no E4/VEE/VV describes: a contact running
 off the end of its edge at a vertex that is not a generator (a block standing on the floor), or
 the line turning into the plane of a face of one of its generators. Those are solved for in
-closed form and, where a 1-cell ends on one, kept as a *boundary* 0-cell (kind "FACE" or
-"END"), so that every 1-cell has a 0-cell at each end: the skeleton is a graph.
+closed form and, where a 1-cell ends on one, kept as a *boundary* 0-cell (kind "FACE", "END",
+or "CROSS" where a contact passes through a face of an interpenetrating object), so that
+every 1-cell has a 0-cell at each end: the skeleton is a graph.
 
 Validity is constant between consecutive breakpoints (they are every place where it can
 change), so one line in the middle of each interval decides it. A VE 1-cell is further cut
-where an end of its segments crosses an edge of its blocker (:func:`ve_blocker_splits`; a
-"BLOCK" 0-cell), so that each VE cell lies between one pair of faces, as the paper's VE
+where an end of its segments leaves its blocker face, across an edge of it or onto a face that
+meets it (:func:`ve_blocker_splits`; a "BLOCK" 0-cell), so that each VE cell lies between one pair of faces, as the paper's VE
 half-cells do (§4.1). EEE cells are not cut there; their ``blockers`` are those of the cell's
 middle segment.
 
@@ -169,15 +170,16 @@ def _families_of_cells(G, sk, star):
         b = _body(G, x)
         return (b >= 0) & (b == _body(G, y))
 
+    n_gen = np.bincount(cell, minlength=sk.n_zero_cells)
     # E4: the four triples
-    c4 = np.flatnonzero((n_pts == 0) & (np.bincount(cell, minlength=sk.n_zero_cells) == 4))
+    c4 = np.flatnonzero((n_pts == 0) & (n_gen == 4))
     if len(c4):
         ed = np.sort(g[np.isin(cell, c4)].reshape(-1, 4), 1)
         for k in range(4):
             t = np.delete(ed, k, axis=1)
             rows.append(np.column_stack([np.full(len(t), EEE), t]))
     # VEE (q, e1, e2): VE (q, e) for e1, e2; EEE (e1, e2, e) for the generator edges e at q
-    c1 = np.flatnonzero(n_pts == 1)
+    c1 = np.flatnonzero((n_pts == 1) & (n_gen == 3))
     if len(c1):
         sel = np.isin(cell, c1)
         cc, gg = cell[sel], g[sel]
@@ -193,7 +195,7 @@ def _families_of_cells(G, sk, star):
         t = np.sort(np.column_stack([e1[r[ok]], e2[r[ok]], e[ok]]), 1)
         rows.append(np.column_stack([np.full(len(t), EEE), t]))
     # VV (q, r): VE (q, e) for the edges e at r, and VE (r, e) for those at q
-    c2 = np.flatnonzero(n_pts == 2)
+    c2 = np.flatnonzero((n_pts == 2) & (n_gen == 2))
     if len(c2):
         gg = np.sort(g[np.isin(cell, c2)].reshape(-1, 2), 1)
         for a, b in ((gg[:, 0], gg[:, 1]), (gg[:, 1], gg[:, 0])):
@@ -285,6 +287,12 @@ def build_one_cells(G, sk, scene, eps, progress=None):
     star = _star(G)
     fam_kind, fam_sup = _families_of_cells(G, sk, star)
     F = len(fam_kind)
+    if not F:                                   # no 0-cell lets go of a generator
+        z = np.zeros(0, np.int64)
+        return ({"kind": z, "support": np.zeros((0, 3), np.int64), "s": np.zeros((0, 2)),
+                 "ends": np.zeros((0, 2), np.int64), "orientation": np.zeros((0, 2), np.int64)},
+                {"kind": np.zeros(0, "<U5"), "point": np.zeros((0, 3)), "dir": np.zeros((0, 3)),
+                 "support": np.zeros((0, 3), np.int64)})
     pptr, ppts = _pierce_points(G, scene, eps)
     # the edge that carries each family's parameter: VE its edge, EEE its first edge
     pe = np.where(fam_kind == VE, fam_sup[:, 1], fam_sup[:, 0])
@@ -378,11 +386,15 @@ def build_one_cells(G, sk, scene, eps, progress=None):
     breason = np.concatenate(BR)
     order = np.lexsort((bz < 0, bs, bf))
     bf, bs, bz, breason = bf[order], bs[order], bz[order], breason[order]
-    # merge breakpoints closer than the tolerance (a 0-cell wins over a closed-form limit)
+    # merge breakpoints closer than the tolerance: a 0-cell wins over a closed-form limit, and
+    # of two limits that coincide (an edge piercing a face of another generator's solid is
+    # also where the line turns into that face's plane) FACE wins over CROSS over END, so the
+    # name does not depend on rounding
     tol_s = 1e-9
     new_run = np.concatenate([[True], (bf[1:] != bf[:-1]) | (bs[1:] - bs[:-1] > tol_s)])
     run = np.cumsum(new_run) - 1
-    pick = np.lexsort((np.arange(len(run)), bz < 0, run))
+    rank = np.select([breason == "FACE", breason == "CROSS", breason == "END"], [0, 1, 2], 3)
+    pick = np.lexsort((np.arange(len(run)), rank, bz < 0, run))
     first = np.concatenate([[True], run[pick][1:] != run[pick][:-1]])
     keep = np.sort(pick[first])
     bf, bs, bz, breason = bf[keep], bs[keep], bz[keep], breason[keep]
@@ -429,10 +441,8 @@ def build_one_cells(G, sk, scene, eps, progress=None):
         m = fam_kind[nf] == kind
         if m.any():
             bo[m], bu[m], _ = family_lines(G, kind, fam_sup[nf[m]], ns[m])
-    bsup = fam_sup[nf].copy()
-    bsup[fam_kind[nf] == VE, 2] = -1
     new_cells = {"kind": np.where(breason[nb] == "", "END", breason[nb]), "point": bo, "dir": bu,
-                 "support": bsup}
+                 "support": fam_sup[nf]}
     one = {
         "kind": fam_kind[cf],
         "support": fam_sup[cf].reshape(C, 3),
@@ -597,7 +607,9 @@ _PROBE = 0.5 * (3 - 5 ** 0.5)     # 0.382: where a probe between two parameters 
 
 
 def ve_blocker_splits(G, sk, scene, faces, eps, step, max_steps=256):
-    """Where each VE 1-cell's blockers change: (cell, s) pairs, sorted. Along a VE 1-cell the
+    """Where each VE 1-cell's blockers change: (cell, s) pairs, sorted, and the number of walks
+    that stopped before the end of their cell (no face found past an exit; 0 on every test
+    scene). Along a VE 1-cell the
     segment's ends move continuously (a jump is a 0-cell: another generator is grazed), so an
     end stays on its blocker face until it reaches the face's boundary or a piece of another
     face that meets it (:func:`_face_exits`, solved exactly). Each end is walked from the
@@ -607,11 +619,12 @@ def ve_blocker_splits(G, sk, scene, faces, eps, step, max_steps=256):
     face changes."""
     ve = np.flatnonzero(sk.one_kind == VE)
     if not len(ve):
-        return np.zeros(0, np.int64), np.zeros(0)
+        return np.zeros(0, np.int64), np.zeros(0), 0
     E = G.n_edges
     loops = _face_loops(scene)
     contacts = _face_contacts(scene, 10 * eps)
     out_c, out_s = [], []
+    stopped = 0          # walks given up before the end of their cell (no face found past an exit)
     q_all = sk.one_support[ve, 0] - E
     e_all = sk.one_support[ve, 1]
     s0_all, s1_all = sk.one_s[ve, 0], sk.one_s[ve, 1]
@@ -645,7 +658,7 @@ def ve_blocker_splits(G, sk, scene, faces, eps, step, max_steps=256):
                     if hit.any():
                         back[hit] = _face_exits(G, scene, loops, contacts, q[todo[hit]], e[todo[hit]],
                                                 f[hit], side, probe[todo[hit]], x[todo[hit]], eps)
-                    done = ~np.isfinite(back) | (np.abs(back - x[todo]) <= 1e-9)
+                    done = ~np.isfinite(back)
                     nxt[todo[done]] = f[done]
                     probe[todo[~done]] = x[todo[~done]] + _PROBE * (back[~done] - x[todo[~done]])
                     todo = todo[~done]
@@ -654,12 +667,14 @@ def ve_blocker_splits(G, sk, scene, faces, eps, step, max_steps=256):
                 change = (nxt >= 0) & (nxt != face)
                 out_c.append(ve[act[change]]), out_s.append(x[change])
                 keep = nxt >= 0
+                stopped += int((~keep).sum())
                 act, cur, face = act[keep], x[keep], nxt[keep]
+            stopped += len(act)
     c = np.concatenate(out_c) if out_c else np.zeros(0, np.int64)
     s = np.concatenate(out_s) if out_s else np.zeros(0)
     if not len(c):
-        return c, s
+        return c, s, stopped
     order = np.lexsort((s, c))
     c, s = c[order], s[order]
     keep = np.concatenate([[True], (c[1:] != c[:-1]) | (s[1:] - s[:-1] > 1e-9)])
-    return c[keep], s[keep]
+    return c[keep], s[keep], stopped

@@ -39,7 +39,8 @@ from .rays import RayOracle
 
 #: E4, VEE, VV are the 0-cells found by the enumeration; FACE, END and CROSS the boundary
 #: 0-cells where a 1-cell ends without another generator (see core.one_cells); BLOCK where a
-#: VE 1-cell is cut because an end of its segments crosses an edge of its blocker
+#: VE 1-cell is cut because an end of its segments leaves its blocker face (across an edge of
+#: it, or onto a face that meets it)
 KINDS = ("E4", "VEE", "VV", "FACE", "END", "CROSS", "BLOCK")
 _CHUNK = 200_000
 
@@ -627,7 +628,8 @@ class VisibilitySkeleton:
 
     def counts(self) -> dict:
         """Number of cells by kind: 0-cells E4, VEE, VV (and how many of them are degenerate),
-        the boundary 0-cells FACE, END, CROSS, and the 1-cells VE and EEE."""
+        the boundary 0-cells FACE, END, CROSS, the BLOCK cuts of VE cells, and the 1-cells VE
+        and EEE."""
         out = {k: int((self.kind == i).sum()) for i, k in enumerate(KINDS)}
         out["degenerate"] = int(self.degenerate.sum())
         out["VE"] = int((self.one_kind == 0).sum())
@@ -874,25 +876,30 @@ def _touches(G, o, u, eps, chunk=_CHUNK * 2, t_range=None):
     flat arrays (line, joint id, t along the line, grazed). Candidates come from the distance
     of each feature's middle to the line, computed in dense blocks: the lines that pass a
     group's bounding sphere (:func:`_feature_clusters`, within the range) against that group's
-    features; the exact test runs on those."""
+    features; the exact test runs on those. The distances are expanded about the features'
+    middle, not the origin, so that a scene far from the origin loses no digits to them."""
     E, Q = G.n_edges, G.n_points
     L, J, T = [], [], []
     mid = 0.5 * (G.edge_a + G.edge_b)
     rad = 0.5 * G.edge_len + 2 * eps
     X = np.concatenate([mid, G.point_pos])
+    ref = 0.5 * (X.min(0) + X.max(0)) if len(X) else np.zeros(3)
+    X = X - ref
     R2 = np.concatenate([rad, np.full(Q, 2 * eps)]) ** 2
-    XX = (X * X).sum(1)
+    XX = _dot(X, X)
     center, cr2, ptr, members = _feature_clusters(G, eps)
+    center = center - ref
     K = len(center)
-    CC = (center * center).sum(1)
+    CC = _dot(center, center)
     cr = np.sqrt(cr2)
     step = max(1, chunk // max(K, 1))
     for s in range(0, len(o), step):
         oo, uu = o[s:s + step], u[s:s + step]
-        ou = _dot(oo, uu)
-        oo2 = _dot(oo, oo)
+        oc = oo - ref
+        ou = _dot(oc, uu)
+        oo2 = _dot(oc, oc)
         wu = uu @ center.T - ou[:, None]
-        ww = CC[None] - 2 * (oo @ center.T) + oo2[:, None]
+        ww = CC[None] - 2 * (oc @ center.T) + oo2[:, None]
         hit = ww - wu * wu <= cr2[None]                                # (m, K) line meets sphere
         if t_range is not None:
             lo_, hi_ = t_range[0][s:s + step, None], t_range[1][s:s + step, None]
@@ -903,7 +910,7 @@ def _touches(G, o, u, eps, chunk=_CHUNK * 2, t_range=None):
             fj = members[ptr[k]:ptr[k + 1]]
             Xk = X[fj]
             a = uu[li] @ Xk.T - ou[li, None]
-            b = XX[fj][None] - 2 * (oo[li] @ Xk.T) + oo2[li, None]
+            b = XX[fj][None] - 2 * (oc[li] @ Xk.T) + oo2[li, None]
             ii, jj = np.nonzero(b - a * a <= R2[fj][None])
             I.append(li[ii]), J_.append(fj[jj])
         if not I:
@@ -955,7 +962,8 @@ def _crossings_out(faces, scene, o, u, t_lo, t_hi, eps, step):
     """The first confirmed face crossing beyond each end of the spans [t_lo, t_hi]: t (N,2)
     (a far point where the line leaves the scene) and its face (N,2), -1 for none."""
     N = len(o)
-    far = 4.0 * scene.size + np.abs(o).max(initial=0.0) * 2
+    # beyond every vertex from every line's foot point (a scene far from the origin included)
+    far = 4.0 * scene.size + 2.0 * (_norm(o).max(initial=0.0) + _norm(scene.vertices).max(initial=0.0))
     t = np.zeros((N, 2))
     face = np.full((N, 2), -1, np.int64)
     for side, sgn in ((0, -1.0), (1, 1.0)):
@@ -1084,6 +1092,14 @@ def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=N
     eps = float(epsilon if epsilon is not None else scene.epsilon)
     if not eps > 0:
         raise VisibilityError("epsilon must be positive")
+    centered = _centered(scene)
+    if centered is not None:
+        # far from the origin, embree's float32 cannot place hits within ε: build about the
+        # scene's center and move the cells back
+        work, c = centered
+        sk = build_skeleton(work, eps, method, progress, cancel, one_cells)
+        _move(sk, c)
+        return sk
     report = {}
 
     def tick(f):
@@ -1193,6 +1209,12 @@ def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=N
                 seen.append(i)
         keep[np.isin(has, seen)] = True
     cells = has[keep]
+    # a line fixed by fewer generators than a 0-cell needs (edges + 2 x points < 4) is none
+    # (its seed's generators were not all found on it); counted, not kept
+    npt_all = np.bincount(Lg, weights=(Jg >= E), minlength=N).astype(np.int64)
+    fixed = (cnt - npt_all) + 2 * npt_all >= 4
+    report["rejected_underdetermined"] = int((~fixed[cells]).sum())
+    cells = cells[fixed[cells]]
     starts = np.cumsum(cnt) - cnt
     gl = [Jg[starts[i]:starts[i] + cnt[i]].astype(np.int64) for i in cells]
     npnt = np.bincount(Lg, weights=(Jg >= E), minlength=N).astype(np.int64)[cells]
@@ -1217,6 +1239,42 @@ def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=N
     return sk
 
 
+def _centered(scene):
+    """(the scene moved so that its bounding box is centered on the origin, the offset) when
+    the scene lies farther from the origin than its own size; None otherwise (or when the
+    moved scene would not keep the same faces)."""
+    used = np.unique(np.concatenate(scene.faces)) if len(scene.faces) else np.zeros(0, np.int64)
+    if not len(used):
+        return None
+    V = scene.vertices[used]
+    c = 0.5 * (V.min(0) + V.max(0))
+    if np.linalg.norm(c) <= scene.size:
+        return None
+    from .lights import AreaLight
+    from .scene import Scene
+    lights = [AreaLight(l.corners - c, l.radiance, l.color, l.name) for l in scene.lights]
+    work = Scene.from_polygons(scene.vertices - c, scene.faces, lights, face_object=scene.face_object,
+                               object_names=scene.object_names, epsilon=scene.epsilon)
+    if work.n_faces != scene.n_faces or not np.isclose(work.size, scene.size, rtol=1e-9):
+        return None
+    return work, c
+
+
+def _move(sk, c):
+    """Translate a skeleton built about the origin by c (its lines, segments, generators)."""
+    p = sk.line_point + c
+    sk.line_point = p - _dot(p, sk.line_dir)[:, None] * sk.line_dir
+    sk.segment = sk.segment + c
+    sk.feature_edge_ends = sk.feature_edge_ends + c
+    sk.point_pos = sk.point_pos + c
+    G = sk._generators
+    if G is not None:
+        G.edge_a, G.edge_b, G.point_pos = G.edge_a + c, G.edge_b + c, G.point_pos + c
+        G._clusters = None
+        _attach_joint_ids(G, G.eps)
+    sk.report["moved_by"] = [float(x) for x in c]
+
+
 def _support_span(G, sup, o, u):
     """(t_lo, t_hi): the outer contacts of lines (o,u) with their support generators (M,k)."""
     E = G.n_edges
@@ -1238,19 +1296,8 @@ def _add_one_cells(sk, G, faces, scene, eps, step, progress):
 
     one, new = build_one_cells(G, sk, scene, eps, progress=progress)
     if len(new["kind"]):
-        o, u, sup = new["point"], new["dir"], new["support"]
-        o = o - (o * u).sum(1)[:, None] * u
-        lo, hi = _support_span(G, sup, o, u)
-        ends, blk = maximal_segments(G, faces, scene, o, u, lo, hi, None, eps, step)
-        sk.kind = np.concatenate([sk.kind, [KINDS.index(n) for n in new["kind"]]]).astype(np.int64)
-        sk.generators = sk.generators + [g[g >= 0] for g in sup]
-        sk.line_point = np.concatenate([sk.line_point, o])
-        sk.line_dir = np.concatenate([sk.line_dir, u])
-        seg = np.stack([o + ends[:, :1] * u, o + ends[:, 1:] * u], 1)
-        sk.segment = np.concatenate([sk.segment, seg])
-        sk.blockers = np.concatenate([sk.blockers, blk])
-        sk.degenerate = np.concatenate([sk.degenerate, np.zeros(len(o), bool)])
-        sk._gi = None
+        _append_zero_cells(sk, G, faces, scene, [KINDS.index(n) for n in new["kind"]],
+                           new["point"], new["dir"], new["support"], eps, step)
     C = len(one["kind"])
     sk.one_kind, sk.one_support, sk.one_s = one["kind"], one["support"], one["s"]
     sk.one_ends, sk.one_orientation = one["ends"], one["orientation"]
@@ -1268,33 +1315,40 @@ def _add_one_cells(sk, G, faces, scene, eps, step, progress):
     _split_ve_at_blockers(sk, G, faces, scene, eps, step)
 
 
+def _append_zero_cells(sk, G, faces, scene, kinds, o, u, sup, eps, step):
+    """Append 0-cells of ``kinds`` on lines (o, u) with support ``sup`` (M,3) joint ids (-1
+    padded): their maximal free segments and blockers, from the support's outer contacts."""
+    o = o - (o * u).sum(1)[:, None] * u
+    lo, hi = _support_span(G, sup, o, u)
+    ends, blk = maximal_segments(G, faces, scene, o, u, lo, hi, None, eps, step)
+    sk.kind = np.concatenate([sk.kind, np.asarray(kinds, np.int64)]).astype(np.int64)
+    sk.generators = sk.generators + [g[g >= 0].copy() for g in sup]
+    sk.line_point = np.concatenate([sk.line_point, o])
+    sk.line_dir = np.concatenate([sk.line_dir, u])
+    sk.segment = np.concatenate([sk.segment, np.stack([o + ends[:, :1] * u, o + ends[:, 1:] * u], 1)])
+    sk.blockers = np.concatenate([sk.blockers, blk])
+    sk.degenerate = np.concatenate([sk.degenerate, np.zeros(len(o), bool)])
+    sk._gi = None
+
+
 def _split_ve_at_blockers(sk, G, faces, scene, eps, step):
     """Cut the VE 1-cells where a blocker changes (core.one_cells.ve_blocker_splits), so that
     each VE cell lies between one pair of faces (paper §4.1): the cuts become BLOCK 0-cells
-    (the segment's end on an edge of its blocker) and the pieces take their blockers from
-    their middle segments."""
+    (the segment's end where it leaves its blocker face) and the pieces take their blockers
+    from their middle segments."""
     from .one_cells import VE, family_lines, ve_blocker_splits
 
-    sc, ss = ve_blocker_splits(G, sk, scene, faces, eps, step)
+    sc, ss, stopped = ve_blocker_splits(G, sk, scene, faces, eps, step)
     sk.report["blocker_changes"] = int(len(sc))
+    sk.report["blocker_walks_stopped"] = int(stopped)
     if not len(sc):
         return
     C, n0 = sk.n_one_cells, sk.n_zero_cells
     # the new 0-cells, in (cell, s) order
     sup = sk.one_support[sc]
     o, u, _ = family_lines(G, VE, sup, ss)
-    o = o - (o * u).sum(1)[:, None] * u
-    sup2 = np.column_stack([sup[:, :2], np.full(len(sc), -1)])
-    lo, hi = _support_span(G, sup2, o, u)
-    ends, blk = maximal_segments(G, faces, scene, o, u, lo, hi, None, eps, step)
-    sk.kind = np.concatenate([sk.kind, np.full(len(sc), KINDS.index("BLOCK"))]).astype(np.int64)
-    sk.generators = sk.generators + [g.copy() for g in sup[:, :2]]
-    sk.line_point = np.concatenate([sk.line_point, o])
-    sk.line_dir = np.concatenate([sk.line_dir, u])
-    sk.segment = np.concatenate([sk.segment, np.stack([o + ends[:, :1] * u, o + ends[:, 1:] * u], 1)])
-    sk.blockers = np.concatenate([sk.blockers, blk])
-    sk.degenerate = np.concatenate([sk.degenerate, np.zeros(len(sc), bool)])
-    sk._gi = None
+    _append_zero_cells(sk, G, faces, scene, np.full(len(sc), KINDS.index("BLOCK")), o, u,
+                       np.column_stack([sup[:, :2], np.full(len(sc), -1)]), eps, step)
     # the pieces of each 1-cell: its cuts in order, numbered from base[c]
     nsplit = np.bincount(sc, minlength=C)
     base = np.cumsum(nsplit) - nsplit

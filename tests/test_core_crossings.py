@@ -27,3 +27,33 @@ def test_free_between_is_the_same_for_either_orientation(name):
     b = faces.free_between(o + L[:, None] * u, -u, np.zeros(len(o)), L, eps, step)
     assert np.array_equal(a, b)
     assert 0.05 < a.mean() < 0.95
+
+
+@pytest.mark.parametrize("name", ["two boxes", "boxes-5", "l-block", "cornell"])
+def test_the_skeleton_does_not_depend_on_where_the_scene_is(name):
+    """The same scene 1e4-3e4 units from the origin (a georeferenced model) gives the same
+    cells, moved: before the build was centered, embree's float32 could not place hits within
+    ε there and two boxes lost 30 of their 36 VV cells (a crash on others)."""
+    import core
+    from oracles import box, merge
+    if name == "two boxes":
+        scene = core.Scene.from_polygons(*merge(box((0, 0, 0.5), (1, 1, 1)),
+                                                box((1.5, 0.4, 1.6), (0.6, 0.5, 0.4), 0.5)))
+    else:
+        scene = SCENES[name]()
+    shift = np.array([1e4, -3e4, 2e4])
+    moved = core.Scene.from_polygons(scene.vertices + shift, scene.faces)
+    a, b = core.build_skeleton(scene), core.build_skeleton(moved)
+    assert a.counts() == b.counts()
+    key = lambda sk: sorted((int(k), tuple(sorted(g.tolist()))) for k, g in zip(sk.kind, sk.generators))
+    assert key(a) == key(b)
+    grazing = a.kind < 3
+    ia = {(int(k), tuple(sorted(g.tolist()))): i for i, (k, g) in enumerate(zip(a.kind, a.generators)) if k < 3}
+    for i, (k, g) in enumerate(zip(b.kind, b.generators)):
+        if k < 3 and not b.degenerate[i]:
+            j = ia[(int(k), tuple(sorted(g.tolist())))]
+            ends_b = np.sort((b.segment[i] - shift) @ a.line_dir[j])
+            ends_a = np.sort(a.segment[j] @ a.line_dir[j])
+            far = np.abs(ends_a) > 3 * scene.size           # segments leaving the scene end anywhere
+            assert np.allclose(ends_a[~far], ends_b[~far], atol=1e-6 * scene.size)
+    assert grazing.sum() > 10
