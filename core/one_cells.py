@@ -18,9 +18,9 @@ every 1-cell has a 0-cell at each end: the skeleton is a graph.
 Validity is constant between consecutive breakpoints (they are every place where it can
 change), so one line in the middle of each interval decides it. A VE 1-cell is further cut
 where an end of its segments leaves its blocker face, across an edge of it or onto a face that
-meets it (:func:`ve_blocker_splits`; a "BLOCK" 0-cell), so that each VE cell lies between one pair of faces, as the paper's VE
-half-cells do (§4.1). EEE cells are not cut there; their ``blockers`` are those of the cell's
-middle segment.
+meets it (:func:`ve_blocker_splits`; a "BLOCK" 0-cell), so that each VE cell lies between one
+pair of faces, as the paper's VE half-cells do (§4.1). EEE cells are not cut there; their
+``blockers`` are those of the cell's middle segment.
 
 EEE orientation (§4.2): ``orientation`` holds sgn(de2/de1) and sgn(de3/de1) by forward
 differences of the contact parameters at the middle of the cell.
