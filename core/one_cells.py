@@ -608,8 +608,8 @@ _PROBE = 0.5 * (3 - 5 ** 0.5)     # 0.382: where a probe between two parameters 
 
 def ve_blocker_splits(G, sk, scene, faces, eps, step, max_steps=256):
     """Where each VE 1-cell's blockers change: (cell, s) pairs, sorted, and the number of walks
-    that stopped before the end of their cell (no face found past an exit; 0 on every test
-    scene). Along a VE 1-cell the
+    that stopped before the end of their cell (no face found past an exit: one walk each on the
+    10-triangle test scene and on 240 random-box polygons, none on the other test scenes). Along a VE 1-cell the
     segment's ends move continuously (a jump is a 0-cell: another generator is grazed), so an
     end stays on its blocker face until it reaches the face's boundary or a piece of another
     face that meets it (:func:`_face_exits`, solved exactly). Each end is walked from the
