@@ -54,6 +54,12 @@ def _perp(u):
     return _unit(np.cross(u, a))
 
 
+def polygon_boxes(verts, nv):
+    """Bounding boxes (lo (N,3), hi (N,3)) of padded polygons ``verts`` (N,V,3) with ``nv`` corners."""
+    real = (np.arange(verts.shape[1])[None, :] < nv[:, None])[..., None]
+    return np.where(real, verts, np.inf).min(1), np.where(real, verts, -np.inf).max(1)
+
+
 def points_in_pieces(scene, x, pieces, tol):
     """(M,) bool: x (M,3) inside convex piece ``pieces`` (M,), within ``tol`` of its sides,
     and in its plane within ``tol``. Mesh edges and diagonals between pieces are treated alike
@@ -106,10 +112,8 @@ def _in_plane_pairs(scene, x, tol, chunk=2_000_000):
     I = np.concatenate(I) if I else np.zeros(0, np.int64)
     J = np.concatenate(J) if J else np.zeros(0, np.int64)
     # a flat subdivided wall puts every point of it in the plane of every piece: boxes first
-    pv, nv = scene.piece_verts, scene.piece_nv
-    valid = (np.arange(pv.shape[1])[None, :] < nv[:, None])[..., None]
-    lo = np.where(valid, pv, np.inf).min(1) - tol
-    hi = np.where(valid, pv, -np.inf).max(1) + tol
+    lo, hi = polygon_boxes(scene.piece_verts, scene.piece_nv)
+    lo, hi = lo - tol, hi + tol
     inbox = np.all((x[I] >= lo[J]) & (x[I] <= hi[J]), axis=1)
     I, J = I[inbox], J[inbox]
     keep = points_in_pieces(scene, x[I], J, tol) if len(I) else np.zeros(0, bool)

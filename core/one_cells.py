@@ -31,7 +31,7 @@ from itertools import combinations
 
 import numpy as np
 
-from .generators import _unit, points_in_pieces
+from .generators import _unit, points_in_pieces, polygon_boxes
 from .skeleton import _Faces, _line_segment_closest, _touches
 
 VE, EEE = 0, 1          # one_kind values, as VisibilitySkeleton.counts() names them
@@ -476,10 +476,11 @@ def _face_loops(scene):
     """Every face's vertex loop, padded: positions (F,K,3) and counts (F,)."""
     nv = np.array([len(f) for f in scene.faces], np.int64)
     K = int(nv.max(initial=3))
-    idx = np.zeros((len(nv), K), np.int64)
-    for f, vs in enumerate(scene.faces):
-        idx[f, :len(vs)] = vs
-        idx[f, len(vs):] = vs[0]
+    flat = np.concatenate(scene.faces).astype(np.int64)
+    start = np.cumsum(nv) - nv
+    idx = np.repeat(flat[start][:, None], K, 1)          # padding repeats the first corner
+    row = np.repeat(np.arange(len(nv)), nv)
+    idx[row, np.arange(len(flat)) - start[row]] = flat
     return scene.vertices[idx], nv
 
 
@@ -490,12 +491,11 @@ def _face_contacts(scene, tol):
     boxes that interpenetrate)."""
     P, nv = _face_loops(scene)
     real = np.arange(P.shape[1])[None] < nv[:, None]
-    flo = np.where(real[..., None], P, np.inf).min(1) - tol
-    fhi = np.where(real[..., None], P, -np.inf).max(1) + tol
+    flo, fhi = polygon_boxes(P, nv)
+    flo, fhi = flo - tol, fhi + tol
     pv, pnv = scene.piece_verts, scene.piece_nv
     preal = np.arange(pv.shape[1])[None] < pnv[:, None]
-    plo = np.where(preal[..., None], pv, np.inf).min(1)
-    phi = np.where(preal[..., None], pv, -np.inf).max(1)
+    plo, phi = polygon_boxes(pv, pnv)
     Fi, Pi = [], []
     step = max(1, 4_000_000 // max(len(pv), 1))
     for f0 in range(0, len(P), step):

@@ -841,7 +841,8 @@ def _attach_joint_ids(G: Generators, eps: float) -> None:
 def _feature_clusters(G, eps, per=32):
     """Features (edges, then points, as joint ids) grouped by a grid over their middles, about
     ``per`` to a group, each group with a bounding sphere grown by 2ε: (center (K,3), radius²
-    (K,), row pointers (K+1,), members) — cached on G."""
+    (K,), row pointers (K+1,), members, the features' middles (E+Q,3), their radii² grown by
+    2ε) — cached on G."""
     key = (eps, per)
     cached = getattr(G, "_clusters", None)
     if cached is not None and cached[0] == key:
@@ -865,7 +866,7 @@ def _feature_clusters(G, eps, per=32):
     center = 0.5 * (cmin + cmax)
     r = np.zeros(K)
     np.maximum.at(r, grp, np.linalg.norm(X[order] - center[grp], axis=1) + rad[order])
-    out = (center, r * r, ptr, order)
+    out = (center, r * r, ptr, order, X, rad * rad)
     G._clusters = (key, out)
     return out
 
@@ -878,16 +879,12 @@ def _touches(G, o, u, eps, chunk=_CHUNK * 2, t_range=None):
     group's bounding sphere (:func:`_feature_clusters`, within the range) against that group's
     features; the exact test runs on those. The distances are expanded about the features'
     middle, not the origin, so that a scene far from the origin loses no digits to them."""
-    E, Q = G.n_edges, G.n_points
+    E = G.n_edges
     L, J, T = [], [], []
-    mid = 0.5 * (G.edge_a + G.edge_b)
-    rad = 0.5 * G.edge_len + 2 * eps
-    X = np.concatenate([mid, G.point_pos])
+    center, cr2, ptr, members, X, R2 = _feature_clusters(G, eps)
     ref = 0.5 * (X.min(0) + X.max(0)) if len(X) else np.zeros(3)
     X = X - ref
-    R2 = np.concatenate([rad, np.full(Q, 2 * eps)]) ** 2
     XX = _dot(X, X)
-    center, cr2, ptr, members = _feature_clusters(G, eps)
     center = center - ref
     K = len(center)
     CC = _dot(center, center)

@@ -6,6 +6,7 @@ import pytest
 
 from core.generators import build_generators
 from core.one_cells import EEE, VE, contact_params, family_lines
+from core.errors import VisibilityError
 from core.skeleton import KINDS, _line_segment_closest
 from test_core_skeleton import SCENES, inside_boxes
 
@@ -151,30 +152,18 @@ def ve_samples(sk, G, n_per=5, seed=2):
 
 @pytest.mark.parametrize("name", NAMES)
 def test_ve_cells_run_between_one_pair_of_blockers(built, name):
-    """Embree rays along lines inside every VE 1-cell: beyond the edge and behind the vertex,
-    the face first hit is the cell's down and up blocker. Where a ray ends within 1e-5 of the
-    scene's size of the recorded face (the edge between two faces), the recorded face counts
-    as hit. Without the cuts at blocker changes (BLOCK 0-cells) this fails on four of the five
-    scenes."""
-    from core.generators import points_in_pieces
+    """Embree rays along lines inside every VE 1-cell (5 per cell): beyond the edge and behind
+    the vertex, the face first hit is the cell's down and up blocker, on every ray. Without
+    the cuts at blocker changes (BLOCK 0-cells) this fails on four of the five scenes."""
     scene, sk, G = built[name]
     c, q, u, x = ve_samples(sk, G)
     oracle = scene.ray_oracle()
     h = 1e-4 * scene.size          # rays start off the edge and the vertex (embree is float32)
-    tol = 1e-5 * scene.size
     for side, org, d in ((1, x + h * u, u), (0, q - h * u, -u)):
-        tri, t = oracle.first_hit(org, d)
+        tri, _ = oracle.first_hit(org, d)
         face = np.where(tri >= 0, oracle.tri_face[np.maximum(tri, 0)], -1)
         rec = sk.one_blockers[c, side]
-        ok = face == rec
-        # a hit on a neighbour within tol of the recorded face (its pieces)
-        far = np.flatnonzero(~ok & (tri >= 0) & (rec >= 0))
-        p = org[far] + t[far, None] * d[far]
-        for i, pt in zip(far, p):
-            pieces = np.flatnonzero(scene.piece_face == rec[i])
-            ok[i] = points_in_pieces(scene, np.repeat(pt[None], len(pieces), 0), pieces, tol).any()
-        assert ok.all(), (name, side, int((~ok).sum()), len(ok))
-        assert (face == rec).mean() > 0.99
+        assert np.array_equal(face, rec), (name, side, int((face != rec).sum()), len(rec))
 
 
 @pytest.mark.parametrize("name", ["boxes-in-room", "cornell"])
@@ -216,5 +205,5 @@ def test_ve_half_cells_and_their_opposites(built, tmp_path):
         assert np.allclose(sorted([tuple(ve.start), tuple(ve.end)]), sorted(map(tuple, ends)))
         lb = back.ve_half_cell(scene, c)
         assert lb.e == ve.e and np.allclose(lb.start, ve.start) and lb.upface == ve.upface
-    with pytest.raises(Exception, match="not a VE cell"):
+    with pytest.raises(VisibilityError, match="not a VE cell"):
         sk.ve_half_cell(scene, int(np.flatnonzero(sk.one_kind == EEE)[0]))

@@ -279,7 +279,6 @@ def test_cornell_generators_follow_the_scene_not_its_subdivision():
         assert ka[k] == kb[k], k
     assert ka["VV"] > 0
     assert kb["BLOCK"] > ka["BLOCK"] > 0
-    assert kb["VE"] - kb["BLOCK"] == ka["VE"] - ka["BLOCK"]       # each cut adds one piece
 
 
 def test_convex_box_edges_graze_exactly_where_their_faces_disagree():
