@@ -33,6 +33,7 @@ import numpy as np
 
 from .generators import _unit, points_in_pieces, polygon_boxes
 from .skeleton import _Faces, _line_segment_closest, _touches
+from .workers import map_items, map_rows
 
 VE, EEE = 0, 1          # one_kind values, as VisibilitySkeleton.counts() names them
 
@@ -405,11 +406,12 @@ def build_one_cells(G, sk, scene, eps, progress=None):
     fam = bf[i0]
     P = 0.5 * (bs[i0] + bs[i0 + 1])
     valid = np.zeros(len(P), bool)
-    chunk = 100_000
-    for c0 in range(0, len(P), chunk):
-        sl = slice(c0, c0 + chunk)
+
+    def validity(sl):
+        """(rows, valid) of the intervals in slice sl."""
+        rows, vals = [], []
         for kind in (VE, EEE):
-            m = np.flatnonzero(fam_kind[fam[sl]] == kind) + c0
+            m = np.flatnonzero(fam_kind[fam[sl]] == kind) + sl.start
             if not len(m):
                 continue
             sup = fam_sup[fam[m]]
@@ -418,9 +420,14 @@ def build_one_cells(G, sk, scene, eps, progress=None):
             v = np.zeros(len(m), bool)
             if ok.any():
                 v[ok] = valid_lines(G, faces, supp[ok], o[ok], u[ok], eps, step)
+            rows.append(m), vals.append(v)
+        return rows, vals
+
+    chunk = 50_000
+    for rows, vals in map_items(validity, [slice(c0, c0 + chunk) for c0 in range(0, len(P), chunk)],
+                                done=lambda f: progress and progress(0.3 + 0.5 * f)):
+        for m, v in zip(rows, vals):
             valid[m] = v
-        if progress:
-            progress(0.3 + 0.5 * min(c0 + chunk, len(P)) / max(len(P), 1))
     if progress:
         progress(0.8)
     # ---------------- runs of valid intervals, joined across breakpoints that are not 0-cells
@@ -623,53 +630,62 @@ def ve_blocker_splits(G, sk, scene, faces, eps, step, max_steps=256):
     E = G.n_edges
     loops = _face_loops(scene)
     contacts = _face_contacts(scene, 10 * eps)
-    out_c, out_s = [], []
-    stopped = 0          # walks given up before the end of their cell (no face found past an exit)
     q_all = sk.one_support[ve, 0] - E
     e_all = sk.one_support[ve, 1]
     s0_all, s1_all = sk.one_s[ve, 0], sk.one_s[ve, 1]
     mid = 0.5 * (s0_all + s1_all)
-    for side in (0, 1):
-        for lim in (s0_all, s1_all):
-            act = np.flatnonzero(sk.one_blockers[ve, side] >= 0)
-            cur = mid[act].copy()
-            face = sk.one_blockers[ve[act], side].copy()
-            for _ in range(max_steps):
-                if not len(act):
-                    break
-                q, e = q_all[act], e_all[act]
-                x = _face_exits(G, scene, loops, contacts, q, e, face, side, cur, lim[act], eps)
-                go = np.isfinite(x)
-                act, cur, face, x, q, e = act[go], cur[go], face[go], x[go], q[go], e[go]
-                if not len(act):
-                    break
-                # the face past the exit: probe part of the way to the end of the cell, then
-                # closer while the face found there was entered after x (the golden fraction,
-                # so that a probe in an aligned scene does not land on the next event)
-                probe = x + _PROBE * (lim[act] - x)
-                nxt = np.full(len(act), -1, np.int64)
-                todo = np.arange(len(act))
-                for _ in range(30):
-                    if not len(todo):
+
+    def walks(rows):
+        """The cuts of cells ve[rows] and the walks that stopped (each cell is walked alone)."""
+        out_c, out_s = [], []
+        stopped = 0      # walks given up before the end of their cell (no face found past an exit)
+        for side in (0, 1):
+            for lim in (s0_all, s1_all):
+                act = rows[sk.one_blockers[ve[rows], side] >= 0]
+                cur = mid[act].copy()
+                face = sk.one_blockers[ve[act], side].copy()
+                for _ in range(max_steps):
+                    if not len(act):
                         break
-                    f = _end_face(G, faces, scene, q[todo], e[todo], probe[todo], side, eps, step)
-                    back = np.full(len(todo), np.nan)
-                    hit = f >= 0
-                    if hit.any():
-                        back[hit] = _face_exits(G, scene, loops, contacts, q[todo[hit]], e[todo[hit]],
-                                                f[hit], side, probe[todo[hit]], x[todo[hit]], eps)
-                    done = ~np.isfinite(back)
-                    nxt[todo[done]] = f[done]
-                    probe[todo[~done]] = x[todo[~done]] + _PROBE * (back[~done] - x[todo[~done]])
-                    todo = todo[~done]
-                # a cut where the face changes (the end may reach another face's piece that
-                # lies behind it, and stay)
-                change = (nxt >= 0) & (nxt != face)
-                out_c.append(ve[act[change]]), out_s.append(x[change])
-                keep = nxt >= 0
-                stopped += int((~keep).sum())
-                act, cur, face = act[keep], x[keep], nxt[keep]
-            stopped += len(act)
+                    q, e = q_all[act], e_all[act]
+                    x = _face_exits(G, scene, loops, contacts, q, e, face, side, cur, lim[act], eps)
+                    go = np.isfinite(x)
+                    act, cur, face, x, q, e = act[go], cur[go], face[go], x[go], q[go], e[go]
+                    if not len(act):
+                        break
+                    # the face past the exit: probe part of the way to the end of the cell, then
+                    # closer while the face found there was entered after x (the golden fraction,
+                    # so that a probe in an aligned scene does not land on the next event)
+                    probe = x + _PROBE * (lim[act] - x)
+                    nxt = np.full(len(act), -1, np.int64)
+                    todo = np.arange(len(act))
+                    for _ in range(30):
+                        if not len(todo):
+                            break
+                        f = _end_face(G, faces, scene, q[todo], e[todo], probe[todo], side, eps, step)
+                        back = np.full(len(todo), np.nan)
+                        hit = f >= 0
+                        if hit.any():
+                            back[hit] = _face_exits(G, scene, loops, contacts, q[todo[hit]], e[todo[hit]],
+                                                    f[hit], side, probe[todo[hit]], x[todo[hit]], eps)
+                        done = ~np.isfinite(back)
+                        nxt[todo[done]] = f[done]
+                        probe[todo[~done]] = x[todo[~done]] + _PROBE * (back[~done] - x[todo[~done]])
+                        todo = todo[~done]
+                    # a cut where the face changes (the end may reach another face's piece that
+                    # lies behind it, and stay)
+                    change = (nxt >= 0) & (nxt != face)
+                    out_c.append(ve[act[change]]), out_s.append(x[change])
+                    keep = nxt >= 0
+                    stopped += int((~keep).sum())
+                    act, cur, face = act[keep], x[keep], nxt[keep]
+                stopped += len(act)
+        return out_c, out_s, stopped
+
+    parts = map_rows(lambda sl: walks(np.arange(sl.start, sl.stop)), len(ve), min_rows=2048)
+    out_c = [x for p_ in parts for x in p_[0]]
+    out_s = [x for p_ in parts for x in p_[1]]
+    stopped = sum(p_[2] for p_ in parts)
     c = np.concatenate(out_c) if out_c else np.zeros(0, np.int64)
     s = np.concatenate(out_s) if out_s else np.zeros(0)
     if not len(c):

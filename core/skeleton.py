@@ -36,6 +36,7 @@ from .errors import Cancelled, VisibilityError
 from .generators import Generators, _dot, _norm, _unit, build_generators, inside_face_strictly
 from .plucker import lines_through_four_batch, plucker
 from .rays import RayOracle
+from .workers import map_items, map_rows
 
 #: E4, VEE, VV are the 0-cells found by the enumeration; FACE, END and CROSS the boundary
 #: 0-cells where a 1-cell ends without another generator (see core.one_cells); BLOCK where a
@@ -117,7 +118,14 @@ class _Faces:
 
     def first_crossing(self, o, u, t0, t1, eps, step, max_iter=48):
         """First confirmed face crossing of lines (o,u) with parameter in (t0, t1), walking in
-        the sign of t1 - t0 (t1 may be ±inf): (t, piece) with piece -1 where there is none."""
+        the sign of t1 - t0 (t1 may be ±inf): (t, piece, unresolved) with piece -1 where there
+        is none and unresolved where the walk gave up after ``max_iter`` unconfirmed hits. The
+        lines are split among threads (core.workers)."""
+        parts = map_rows(lambda sl: self._first_crossing_rows(o[sl], u[sl], t0[sl], t1[sl], eps, step, max_iter),
+                         len(o), min_rows=4096)
+        return parts[0] if len(parts) == 1 else tuple(np.concatenate(x) for x in zip(*parts))
+
+    def _first_crossing_rows(self, o, u, t0, t1, eps, step, max_iter):
         sc = self.scene
         M = len(o)
         sgn = np.sign(np.where(np.isfinite(t1), t1 - t0, np.where(t1 > 0, 1.0, -1.0)))
@@ -482,7 +490,7 @@ def _candidates_pruned(G, E, Qg, progress=None):
         on[0] = 0
         t = np.minimum(np.searchsorted(cv, ec), len(cv) - 1)
         erow = np.where(cv.take(t) == ec, t, 0)                # the edge's row of ``on``
-    for k0 in range(0, len(ia), 4096):
+    def pair_block(k0):
         a, d = ia[k0:k0 + 4096], id_[k0:k0 + 4096]
         planes = _tetra_planes(G, E[a], E[d])
         inner = edge_boxes.overlap(E[a], E[d])
@@ -499,8 +507,8 @@ def _candidates_pruned(G, E, Qg, progress=None):
         # pairs of inner edges (b < c) of the same (a, d), compatible with each other
         r, b, c = _group_pairs(pa, pm, len(a))
         ok = C[b, c]
-        if ok.any():
-            e4_rows.append(E[np.stack([a[r[ok]], b[ok], c[ok], d[r[ok]]], 1)])
+        e4 = E[np.stack([a[r[ok]], b[ok], c[ok], d[r[ok]]], 1)] if ok.any() else None
+        inner_vee = None
         if len(Qg):
             ok = point_boxes.overlap(E[a], E[d])
             ok &= ~(on.take(erow.take(a), 0) | on.take(erow.take(d), 0))
@@ -512,35 +520,45 @@ def _candidates_pruned(G, E, Qg, progress=None):
             keep = _meets_hull(G, E[a[pa]], E[d[pa]], off + Qg[pq], planes=planes, rows=pa)
             pa, pq = pa[keep], pq[keep]
             if len(pa):
-                inner_rows.append(np.stack([Qg[pq], E[a[pa]], E[d[pa]]], 1))
-        if progress:
-            progress(0.5 * (k0 + len(a)) / len(ia))
+                inner_vee = np.stack([Qg[pq], E[a[pa]], E[d[pa]]], 1)
+        return e4, inner_vee
+
+    for e4, inner_vee in map_items(pair_block, list(range(0, len(ia), 4096)),
+                                   done=lambda f: progress and progress(0.5 * f)):
+        if e4 is not None:
+            e4_rows.append(e4)
+        if inner_vee is not None:
+            inner_rows.append(inner_vee)
+
     # VEE with the point outermost: (q, e) compatible, inner edge in their hull (a triangle)
+    def point_rows(n_q):
+        q = Qg[n_q]
+        p = G.point_pos[q]
+        see = sees[n_q]
+        if G.point_convex[q] >= 0:
+            see = see & (G.edge_convex[E] != G.point_convex[q])
+        es = np.flatnonzero(see)
+        if len(es) < 2:
+            return None
+        # inner edge i, outer edge j
+        i, j = _may_meet_triangles(ea[es] - p, eb[es] - p, ea[es] - eb[es],
+                                   C.take(es, 0).take(es, 1), 2 * G.eps, slack)
+        i, j = es[i], es[j]
+        pq_ = np.repeat(p[None], len(i), 0)
+        # the hull of a point and a segment is a triangle (_meets_hull)
+        keep = _segment_meets_triangle(pq_, ea.take(j, 0), eb.take(j, 0), ea.take(i, 0),
+                                       eb.take(i, 0), 2.0 * G.eps)
+        i, j, pq_ = i[keep], j[keep], pq_[keep]
+        keep = _edge_direction_ok(G, E[i], pq_, pq_, ea.take(j, 0), eb.take(j, 0))
+        i, j = i[keep], j[keep]
+        return np.stack([np.full(len(i), q), E[i], E[j]], 1) if len(i) else None
+
     if len(Qg) and nE:
-        for n_q, q in enumerate(Qg):
-            if progress and n_q % 16 == 0:
-                progress(0.5 + 0.5 * n_q / len(Qg))
-            p = G.point_pos[q]
-            see = sees[n_q]
-            if G.point_convex[q] >= 0:
-                see = see & (G.edge_convex[E] != G.point_convex[q])
-            es = np.flatnonzero(see)
-            if len(es) < 2:
-                continue
-            # inner edge i, outer edge j
-            i, j = _may_meet_triangles(ea[es] - p, eb[es] - p, ea[es] - eb[es],
-                                       C.take(es, 0).take(es, 1), 2 * G.eps, slack)
-            i, j = es[i], es[j]
-            pq_ = np.repeat(p[None], len(i), 0)
-            # the hull of a point and a segment is a triangle (_meets_hull)
-            keep = _segment_meets_triangle(pq_, ea.take(j, 0), eb.take(j, 0), ea.take(i, 0),
-                                           eb.take(i, 0), 2.0 * G.eps)
-            i, j, pq_ = i[keep], j[keep], pq_[keep]
-            keep = _edge_direction_ok(G, E[i], pq_, pq_, ea.take(j, 0), eb.take(j, 0))
-            i, j = i[keep], j[keep]
-            if len(i):
-                vee_rows.append(np.stack([np.full(len(i), q), E[i], E[j]], 1))
-                vee_out.append(np.full(len(i), 2))          # outer: point and the edge in slot 2
+        for rows_ in map_items(point_rows, list(range(len(Qg))),
+                               done=lambda f: progress and progress(0.5 + 0.5 * f)):
+            if rows_ is not None:
+                vee_rows.append(rows_)
+                vee_out.append(np.full(len(rows_), 2))    # outer: point and the edge in slot 2
     vee_rows += inner_rows
     vee_out += [np.full(len(x), 12) for x in inner_rows]    # outer: the two edges
     e4 = np.concatenate(e4_rows) if e4_rows else np.zeros((0, 4), np.int64)
@@ -871,24 +889,54 @@ def _feature_clusters(G, eps, per=32):
     return out
 
 
-def _touches(G, o, u, eps, chunk=_CHUNK * 2, t_range=None):
-    """Every feature within ε of each line (edges inside their span, points anywhere), or,
-    with t_range (lo (M,), hi (M,)), those whose closest point on the line lies in [lo, hi]:
-    flat arrays (line, joint id, t along the line, grazed). Candidates come from the distance
-    of each feature's middle to the line, computed in dense blocks: the lines that pass a
-    group's bounding sphere (:func:`_feature_clusters`, within the range) against that group's
-    features; the exact test runs on those. The distances are expanded about the features'
-    middle, not the origin, so that a scene far from the origin loses no digits to them."""
-    E = G.n_edges
-    L, J, T = [], [], []
+def _touch_blocks(G, eps):
+    """The feature groups of :func:`_feature_clusters` as :func:`_touches_rows` uses them,
+    about the middle of the features' box: (that middle, group centers, their squared norms,
+    radii², radii, per group (members, (4,n) their middles with a row of ones, their squared
+    norms - radii²)) — cached on G."""
+    key = (eps,)
+    cached = getattr(G, "_touch_blocks", None)
+    if cached is not None and cached[0] == key:
+        return cached[1]
     center, cr2, ptr, members, X, R2 = _feature_clusters(G, eps)
     ref = 0.5 * (X.min(0) + X.max(0)) if len(X) else np.zeros(3)
     X = X - ref
     XX = _dot(X, X)
     center = center - ref
+    blocks = []
+    for k in range(len(center)):
+        fj = members[ptr[k]:ptr[k + 1]]
+        blocks.append((fj, np.ascontiguousarray(np.concatenate([X[fj].T, np.ones((1, len(fj)))])),
+                       XX[fj] - R2[fj]))
+    out = (ref, center, _dot(center, center), cr2, np.sqrt(cr2), blocks)
+    G._touch_blocks = (key, out)
+    return out
+
+
+def _touches(G, o, u, eps, chunk=_CHUNK * 2, t_range=None):
+    """Every feature within ε of each line (edges inside their span, points anywhere), or,
+    with t_range (lo (M,), hi (M,)), those whose closest point on the line lies in [lo, hi]:
+    flat arrays (line, joint id, t along the line, grazed), sorted by line, then t. The lines
+    are split among threads (core.workers); see :func:`_touches_rows`."""
+    def part(sl):
+        tr = None if t_range is None else (t_range[0][sl], t_range[1][sl])
+        L, J, T, Gz = _touches_rows(G, o[sl], u[sl], eps, chunk, tr)
+        return L + sl.start, J, T, Gz
+
+    parts = map_rows(part, len(o), min_rows=4096)
+    return parts[0] if len(parts) == 1 else tuple(np.concatenate(x) for x in zip(*parts))
+
+
+def _touches_rows(G, o, u, eps, chunk=_CHUNK * 2, t_range=None):
+    """:func:`_touches` on one thread's lines. Candidates come from the distance of each
+    feature's middle to the line, computed in dense blocks: the lines that pass a
+    group's bounding sphere (:func:`_feature_clusters`, within the range) against that group's
+    features; the exact test runs on those. The distances are expanded about the features'
+    middle, not the origin, so that a scene far from the origin loses no digits to them."""
+    E = G.n_edges
+    L, J, T = [], [], []
+    ref, center, CC, cr2, cr, blocks = _touch_blocks(G, eps)
     K = len(center)
-    CC = _dot(center, center)
-    cr = np.sqrt(cr2)
     step = max(1, chunk // max(K, 1))
     for s in range(0, len(o), step):
         oo, uu = o[s:s + step], u[s:s + step]
@@ -901,14 +949,20 @@ def _touches(G, o, u, eps, chunk=_CHUNK * 2, t_range=None):
         if t_range is not None:
             lo_, hi_ = t_range[0][s:s + step, None], t_range[1][s:s + step, None]
             hit &= (wu + cr[None] >= lo_) & (wu - cr[None] <= hi_)
+        # per line: (u, -o·u) gives (x - o)·u and (-2 o, o·o) gives |x - o|² - x·x, both
+        # against (x, 1) of the group's features
+        lu = np.concatenate([uu, -ou[:, None]], 1)
+        lo2 = np.concatenate([-2 * oc, oo2[:, None]], 1)
         I, J_ = [], []
         for k in np.flatnonzero(hit.any(0)):
             li = np.flatnonzero(hit[:, k])
-            fj = members[ptr[k]:ptr[k + 1]]
-            Xk = X[fj]
-            a = uu[li] @ Xk.T - ou[li, None]
-            b = XX[fj][None] - 2 * (oc[li] @ Xk.T) + oo2[li, None]
-            ii, jj = np.nonzero(b - a * a <= R2[fj][None])
+            fj, XT, cst = blocks[k]
+            a = lu[li] @ XT
+            b = lo2[li] @ XT
+            a *= a
+            b -= a
+            b += cst                                    # squared distance - radius²
+            ii, jj = np.nonzero(b <= 0)
             I.append(li[ii]), J_.append(fj[jj])
         if not I:
             continue
@@ -955,12 +1009,19 @@ def _pick_blocker(G, gid, walk_dir, scene):
     return int(faces[k])
 
 
-def _crossings_out(faces, scene, o, u, t_lo, t_hi, eps, step):
+def _far(scene, o):
+    """A line parameter beyond every vertex from every line's point o (a scene far from the
+    origin included): where a line that leaves the scene is cut."""
+    return 4.0 * scene.size + 2.0 * (_norm(o).max(initial=0.0) + _norm(scene.vertices).max(initial=0.0))
+
+
+def _crossings_out(faces, scene, o, u, t_lo, t_hi, eps, step, far=None):
     """The first confirmed face crossing beyond each end of the spans [t_lo, t_hi]: t (N,2)
-    (a far point where the line leaves the scene) and its face (N,2), -1 for none."""
+    (``far``, default :func:`_far`, where the line leaves the scene) and its face (N,2), -1
+    for none."""
     N = len(o)
-    # beyond every vertex from every line's foot point (a scene far from the origin included)
-    far = 4.0 * scene.size + 2.0 * (_norm(o).max(initial=0.0) + _norm(scene.vertices).max(initial=0.0))
+    if far is None:
+        far = _far(scene, o)
     t = np.zeros((N, 2))
     face = np.full((N, 2), -1, np.int64)
     for side, sgn in ((0, -1.0), (1, 1.0)):
@@ -976,9 +1037,25 @@ def maximal_segments(G, faces, scene, o, u, t_lo, t_hi, touches, eps, step, cros
     or feature they do not graze (its blocker; -1 and a far end when the line leaves the
     scene). touches: :func:`_touches` of the lines at least between the crossings, or None to
     compute them there; crossings: :func:`_crossings_out`, or None. Returns ends (N,2) along u,
-    blockers (N,2)."""
+    blockers (N,2). The lines are split among threads (core.workers)."""
+    far = _far(scene, o)
+
+    def part(sl):
+        cr = None if crossings is None else (crossings[0][sl], crossings[1][sl])
+        tc = None
+        if touches is not None:                   # sorted by line: each part's lines are a run
+            a, b = np.searchsorted(touches[0], [sl.start, sl.stop])
+            tc = (touches[0][a:b] - sl.start, *(x[a:b] for x in touches[1:]))
+        return _maximal_segments_rows(G, faces, scene, o[sl], u[sl], t_lo[sl], t_hi[sl], tc, eps, step,
+                                      cr, far)
+
+    parts = map_rows(part, len(o), min_rows=2048)
+    return parts[0] if len(parts) == 1 else tuple(np.concatenate(x) for x in zip(*parts))
+
+
+def _maximal_segments_rows(G, faces, scene, o, u, t_lo, t_hi, touches, eps, step, crossings, far):
     if crossings is None:
-        crossings = _crossings_out(faces, scene, o, u, t_lo, t_hi, eps, step)
+        crossings = _crossings_out(faces, scene, o, u, t_lo, t_hi, eps, step, far)
     tcs, bfaces = crossings
     if touches is None:
         touches = _touches(G, o, u, eps, t_range=(tcs[:, 0] - step, tcs[:, 1] + step))
@@ -1008,14 +1085,16 @@ def maximal_segments(G, faces, scene, o, u, t_lo, t_hi, touches, eps, step, cros
     return ends, blockers
 
 
-def _solve_and_graze(G, name, cand, outer_in, eps, method, report):
+def _solve_and_graze(G, name, cand, outer_in, eps, method):
     """Lines of one chunk of candidate sets, kept where they meet and graze every generator
     (and, for the pruned sets, where the assumed outer pair is the actual one). Returns
-    (S (N,4) joint ids, -1 padded; o; u; t (N,4) along the line; valid (N,4)) or None."""
+    ((S (N,4) joint ids, -1 padded; o; u; t (N,4) along the line; valid (N,4)) or None, counts
+    for the report)."""
     E = G.n_edges
+    counts = {"non_isolated_quadruples": 0, "rejected_meet_or_graze": 0}
     if name == "E4":
         rows, o, d, ndeg = _solve_e4(G, cand)
-        report["non_isolated_quadruples"] += ndeg
+        counts["non_isolated_quadruples"] = ndeg
         S = cand[rows]
         u = _unit(d)
         outer = np.full(len(rows), -1)
@@ -1033,7 +1112,7 @@ def _solve_and_graze(G, name, cand, outer_in, eps, method, report):
         o, u = p0[okv], _unit(dv[okv])
         outer = np.full(okv.sum(), -1)
     if not len(S):
-        return None
+        return None, counts
     S = S.astype(np.int64)
     # canonical point: closest to the origin
     o = o - (o * u).sum(1)[:, None] * u
@@ -1059,7 +1138,7 @@ def _solve_and_graze(G, name, cand, outer_in, eps, method, report):
             ok[i] &= np.linalg.norm(w - t[:, None] * u[i], axis=1) <= eps
             ok[i] &= G.point_tangent(g[i] - E, u[i])
             tparam[i, k] = t
-    report["rejected_meet_or_graze"] += int((~ok).sum())
+    counts["rejected_meet_or_graze"] = int((~ok).sum())
     if method == "pruned":
         # the outermost pair assumed by the pruned candidates must be the actual one
         kmax = np.argmax(np.where(valid, tparam, -np.inf), 1)
@@ -1071,7 +1150,7 @@ def _solve_and_graze(G, name, cand, outer_in, eps, method, report):
             ok &= (outer != 2) | ((pair[:, 0] == 0) & (pair[:, 1] == 2))
             ok &= (outer != 12) | ((pair[:, 0] == 1) & (pair[:, 1] == 2))
     keep = np.flatnonzero(ok)
-    return S[keep], o[keep], u[keep], tparam[keep], valid[keep]
+    return (S[keep], o[keep], u[keep], tparam[keep], valid[keep]), counts
 
 
 def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=None,
@@ -1124,19 +1203,20 @@ def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=N
     # ---------------- solve, meet, graze: in chunks, so memory stays bounded and cancel is heard
     report["non_isolated_quadruples"] = 0
     report["rejected_meet_or_graze"] = 0
+    jobs = [(name, c0, cand, out) for name, cand, out in (("E4", e4, None), ("VEE", vee, vout), ("VV", vv, None))
+            for c0 in range(0, len(cand), _CHUNK)]
+
+    def solve(job):
+        name, c0, cand, out = job
+        outs = out[c0:c0 + _CHUNK] if out is not None else None
+        return _solve_and_graze(G, name, cand[c0:c0 + _CHUNK], outs, eps, method)
+
     parts = []
-    jobs = [("E4", e4, None), ("VEE", vee, vout), ("VV", vv, None)]
-    total = max(sum(len(x) for _, x, _ in jobs), 1)
-    done = 0
-    for name, cand, out in jobs:
-        for c0 in range(0, len(cand), _CHUNK):
-            rows_ = cand[c0:c0 + _CHUNK]
-            outs = out[c0:c0 + _CHUNK] if out is not None else None
-            part = _solve_and_graze(G, name, rows_, outs, eps, method, report)
-            if part is not None:
-                parts.append(part)
-            done += len(rows_)
-            tick(0.35 + 0.15 * done / total)
+    for part, counts in map_items(solve, jobs, done=lambda f: tick(0.35 + 0.15 * f)):
+        if part is not None:
+            parts.append(part)
+        for k_, v_ in counts.items():
+            report[k_] += v_
     if parts:
         S, o, u, tparam, valid = (np.concatenate([p_[k] for p_ in parts]) for k in range(5))
     else:

@@ -1,0 +1,103 @@
+"""Row-parallel maps on a small thread pool, for the batched stages of the skeleton build.
+
+The stages that work on independent rows (candidate sets, lines) spend their time in numpy's
+array loops, LAPACK and embree, which all release the GIL, so threads run them side by side.
+Each part sees a contiguous slice of the rows and the parts are returned in order, so a
+parallel run gives exactly the arrays of a serial one. A map started inside a worker runs
+serially in that worker (no nested pools).
+
+The number of threads is the CPUs this process may use, or the environment variable
+``VISIBILITY_SKELETON_THREADS`` (1 = serial), read on each map.
+"""
+from __future__ import annotations
+
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+_local = threading.local()
+_ROW_SCALE = 1.0          # scales every min_rows; tests set 0 to split even tiny maps into parts
+_pool = None
+_pool_size = 0
+_lock = threading.Lock()
+
+
+def n_threads() -> int:
+    """Threads a map may use: ``VISIBILITY_SKELETON_THREADS`` if set (at least 1), else the
+    CPUs available to this process."""
+    env = os.environ.get("VISIBILITY_SKELETON_THREADS", "").strip()
+    if env:
+        try:
+            return max(1, int(env))
+        except ValueError:
+            raise ValueError(f"VISIBILITY_SKELETON_THREADS must be an integer, not {env!r}") from None
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def _executor(k: int) -> ThreadPoolExecutor:
+    global _pool, _pool_size
+    with _lock:
+        if _pool is None or _pool_size != k:
+            if _pool is not None:
+                _pool.shutdown(wait=False)
+            _pool = ThreadPoolExecutor(max_workers=k, thread_name_prefix="visibility-skeleton")
+            _pool_size = k
+        return _pool
+
+
+def _run(fn, sl):
+    _local.inside = True
+    try:
+        return fn(sl)
+    finally:
+        _local.inside = False
+
+
+def map_rows(fn, n: int, min_rows: int = 1024, per_thread: int = 4, done=None) -> list:
+    """``[fn(slice) for contiguous slices covering range(n)]``, in order.
+
+    Runs on up to :func:`n_threads` threads, in about ``per_thread`` parts each (rows can cost
+    unevenly), none smaller than ``min_rows``; serially when that leaves one part or when called
+    from inside a worker. ``done(fraction)`` is called on the calling thread as parts finish in
+    order (a progress tick; an exception it raises, e.g. a cancel, stops the parts not started
+    and is re-raised)."""
+    k = n_threads()
+    parts = min(k * per_thread, n // max(int(min_rows * _ROW_SCALE), 1))
+    if k <= 1 or parts <= 1 or getattr(_local, "inside", False):
+        out = [fn(slice(0, n))]
+        if done:
+            done(1.0)
+        return out
+    bounds = np.linspace(0, n, parts + 1).round().astype(np.int64)
+    pool = _executor(k)
+    futures = [pool.submit(_run, fn, slice(int(a), int(b))) for a, b in zip(bounds[:-1], bounds[1:])]
+    out = []
+    try:
+        for i, f in enumerate(futures):
+            out.append(f.result())
+            if done:
+                done((i + 1) / parts)
+    except BaseException:
+        for f in futures:
+            f.cancel()
+        for f in futures:          # let the running parts finish before the caller goes on
+            if not f.cancelled():
+                try:
+                    f.result()
+                except BaseException:
+                    pass
+        raise
+    return out
+
+
+def map_items(fn, items: list, done=None) -> list:
+    """``[fn(x) for x in items]`` in order, one item per task (items of similar cost, e.g.
+    chunks of candidates), with the same threads, nesting rule and ``done`` as :func:`map_rows`."""
+    res = map_rows(lambda sl: [fn(x) for x in items[sl]], len(items), min_rows=1, per_thread=1 << 30,
+                   done=done)
+    return [y for part in res for y in part]

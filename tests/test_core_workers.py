@@ -1,0 +1,92 @@
+"""The thread pool of the skeleton build (core.workers): a map is a serial loop split into parts,
+in order, and a build on several threads gives exactly the arrays of a serial build."""
+import threading
+
+import numpy as np
+import pytest
+
+import core
+from core import workers
+from core.skeleton import build_skeleton
+from oracles import cornell_box
+from test_core_skeleton import mixed, tilted_boxes
+
+CELL_ARRAYS = ("kind", "line_point", "line_dir", "segment", "blockers", "degenerate", "one_kind",
+               "one_support", "one_s", "one_ends", "one_orientation", "one_blockers")
+
+
+def test_map_rows_covers_the_rows_in_order_on_several_threads(monkeypatch):
+    monkeypatch.setenv("VISIBILITY_SKELETON_THREADS", "3")
+    seen = []
+
+    def part(sl):
+        seen.append(threading.current_thread().name)
+        return np.arange(sl.start, sl.stop)
+
+    parts = workers.map_rows(part, 10_000, min_rows=100)
+    assert len(parts) == 12                                  # 4 parts per thread
+    assert np.array_equal(np.concatenate(parts), np.arange(10_000))
+    assert all(name.startswith("visibility-skeleton") for name in seen)
+
+
+def test_small_maps_nested_maps_and_one_thread_run_serially(monkeypatch):
+    monkeypatch.setenv("VISIBILITY_SKELETON_THREADS", "2")
+    assert len(workers.map_rows(lambda sl: sl, 1000, min_rows=1024)) == 1
+    inner = workers.map_rows(lambda sl: len(workers.map_rows(lambda s2: s2, 10_000, min_rows=10)),
+                             10_000, min_rows=10)
+    assert inner == [1] * len(inner) and len(inner) == 8
+    monkeypatch.setenv("VISIBILITY_SKELETON_THREADS", "1")
+    assert workers.map_rows(lambda sl: (sl.start, sl.stop), 10_000, min_rows=1) == [(0, 10_000)]
+
+
+def test_errors_and_cancels_reach_the_caller(monkeypatch):
+    monkeypatch.setenv("VISIBILITY_SKELETON_THREADS", "2")
+
+    def part(sl):
+        if sl.start > 0:
+            raise ValueError("bad part")
+        return sl
+
+    with pytest.raises(ValueError, match="bad part"):
+        workers.map_rows(part, 10_000, min_rows=10)
+    ticks = []
+
+    def done(f):
+        ticks.append(f)
+        if f >= 0.5:
+            raise core.Cancelled("stop")
+
+    with pytest.raises(core.Cancelled):
+        workers.map_items(lambda x: x * x, list(range(10)), done=done)
+    assert ticks == [0.1, 0.2, 0.3, 0.4, 0.5]
+    assert workers.map_items(lambda x: x * x, list(range(10))) == [x * x for x in range(10)]
+
+
+def test_thread_count_from_the_environment(monkeypatch):
+    monkeypatch.setenv("VISIBILITY_SKELETON_THREADS", "0")
+    assert workers.n_threads() == 1
+    monkeypatch.setenv("VISIBILITY_SKELETON_THREADS", "two")
+    with pytest.raises(ValueError, match="VISIBILITY_SKELETON_THREADS"):
+        workers.n_threads()
+    monkeypatch.delenv("VISIBILITY_SKELETON_THREADS")
+    assert workers.n_threads() >= 1
+
+
+@pytest.mark.parametrize("make", [lambda: core.Scene.from_polygons(*cornell_box(3)[:2]),
+                                  lambda: tilted_boxes(6, 3), lambda: mixed(2)],
+                         ids=["cornell", "boxes-6", "mixed"])
+def test_threaded_build_is_the_serial_build(monkeypatch, make):
+    """Every map split into many small parts on 3 threads: the same cells, bit for bit."""
+    scene = make()
+    monkeypatch.setenv("VISIBILITY_SKELETON_THREADS", "1")
+    serial = build_skeleton(scene)
+    monkeypatch.setenv("VISIBILITY_SKELETON_THREADS", "3")
+    monkeypatch.setattr(workers, "_ROW_SCALE", 0.0)
+    ticks = []
+    threaded = build_skeleton(scene, progress=ticks.append)
+    assert ticks == sorted(ticks) and ticks[-1] == 1.0
+    for name in CELL_ARRAYS:
+        assert np.array_equal(getattr(serial, name), getattr(threaded, name)), name
+    assert [tuple(g) for g in serial.generators] == [tuple(g) for g in threaded.generators]
+    assert serial.counts() == threaded.counts()
+    assert serial.counts()["VE"] > 0
