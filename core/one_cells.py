@@ -16,11 +16,12 @@ or "CROSS" where a contact passes through a face of an interpenetrating object),
 every 1-cell has a 0-cell at each end: the skeleton is a graph.
 
 Validity is constant between consecutive breakpoints (they are every place where it can
-change), so one line in the middle of each interval decides it. A VE 1-cell is further cut
-where an end of its segments leaves its blocker face, across an edge of it or onto a face that
-meets it (:func:`ve_blocker_splits`; a "BLOCK" 0-cell), so that each VE cell lies between one
-pair of faces, as the paper's VE half-cells do (§4.1). EEE cells are not cut there; their
-``blockers`` are those of the cell's middle segment.
+change), so one line in the middle of each interval decides it. A 1-cell (VE or EEE) is
+further cut where an end of its segments leaves its blocker face, across an edge of it or onto
+a face that meets it (:func:`blocker_splits`; a "BLOCK" 0-cell), so that each 1-cell lies
+between one pair of faces, as the paper's VE half-cells do (§4.1). For VE the exit is where
+the plane through v and a boundary line meets e (linear in s); for EEE it is a root of a cubic
+in s (the family's line meeting a fourth line, :func:`_eee_face_exits`).
 
 EEE orientation (§4.2): ``orientation`` holds sgn(de2/de1) and sgn(de3/de1) by forward
 differences of the contact parameters at the middle of the cell.
@@ -31,7 +32,7 @@ from itertools import combinations
 
 import numpy as np
 
-from .generators import _unit, points_in_pieces, polygon_boxes
+from .generators import _dot, _norm, _unit, points_in_pieces, polygon_boxes
 from .skeleton import _Faces, _line_segment_closest, _touches
 from .workers import map_items, map_rows
 
@@ -598,6 +599,180 @@ def _face_exits(G, scene, loops, contacts, q, e, face, side, s_from, s_to, eps):
     return out
 
 
+def _det3(a, b, c):
+    return np.einsum("ij,ij->i", a, np.cross(b, c))
+
+
+def _cubic_roots_between(c, lo, hi, iters=64):
+    """Real roots of c[:,0] + c[:,1] s + c[:,2] s² + c[:,3] s³ strictly inside (lo, hi): (row,
+    s) flat arrays. The critical points cut (lo, hi) into monotonic pieces; a piece whose ends
+    differ in sign holds one root, found by the Illinois method (regula falsi that halves the
+    weight of an end kept twice), which keeps the bracket and stops when it is a few ulps wide.
+    A polynomial that vanishes identically has none listed."""
+    # critical points: roots of 3 c3 s² + 2 c2 s + c1 inside (lo, hi)
+    A, B, C = 3 * c[:, 3], 2 * c[:, 2], c[:, 1]
+    disc = B * B - 4 * A * C
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sq = np.sqrt(np.maximum(disc, 0.0))
+        q = -0.5 * (B + np.copysign(sq, B))
+        r1 = np.where(A != 0, q / A, np.where(B != 0, -C / B, np.nan))
+        r2 = np.where(q != 0, C / q, np.nan)
+    r1 = np.where(disc >= 0, r1, np.nan)
+    r2 = np.where((disc >= 0) & (A != 0), r2, np.nan)
+    inner = np.stack([r1, r2], 1)
+    inner = np.where((inner > lo[:, None]) & (inner < hi[:, None]), inner, np.nan)
+    knots = np.sort(np.column_stack([lo, inner, hi]), 1)            # NaN last
+    rows, roots = [], []
+    live = np.abs(c).max(1) > 0
+    for k in range(3):
+        a, b = knots[:, k], knots[:, k + 1]
+        r = np.flatnonzero(np.isfinite(a) & np.isfinite(b) & live)
+        if not len(r):
+            continue
+        cr = c[r]
+        f = lambda s_: ((cr[:, 3] * s_ + cr[:, 2]) * s_ + cr[:, 1]) * s_ + cr[:, 0]
+        a, b = a[r], b[r]
+        fa, fb = f(a), f(b)
+        m = np.sign(fa) * np.sign(fb) < 0
+        r, cr, a, b, fa, fb = r[m], cr[m], a[m], b[m], fa[m], fb[m]
+        side = np.zeros(len(r), np.int8)
+        root = np.full(len(r), np.nan)
+        act = np.ones(len(r), bool)           # each row stops on its own: batch-independent
+        for _ in range(iters):
+            x = (a * fb - b * fa) / (fb - fa)
+            x = np.where((x > a) & (x < b), x, 0.5 * (a + b))
+            fx = f(x)
+            left = np.sign(fx) == np.sign(fa)                     # the root is in (x, b)
+            la, ra = act & left, act & ~left
+            a, fa = np.where(la, x, a), np.where(la, fx, fa)
+            b, fb = np.where(ra, x, b), np.where(ra, fx, fb)
+            # Illinois: halve the weight of the end that stayed twice in a row
+            fb = np.where(la & (side == 1), 0.5 * fb, fb)
+            fa = np.where(ra & (side == -1), 0.5 * fa, fa)
+            side = np.where(la, 1, np.where(ra, -1, side)).astype(np.int8)
+            hit = act & (fx == 0)
+            root[hit] = x[hit]
+            conv = act & ~hit & ((b - a) <= 4e-16 * np.maximum(np.abs(a), np.abs(b)) + 1e-300)
+            root[conv] = 0.5 * (a[conv] + b[conv])
+            act &= ~(hit | conv)
+            if not act.any():
+                break
+        root[act] = 0.5 * (a[act] + b[act])
+        rows.append(r), roots.append(root)
+    if not rows:
+        return np.zeros(0, np.int64), np.zeros(0)
+    return np.concatenate(rows), np.concatenate(roots)
+
+
+def _eee_face_exits(G, scene, loops, contacts, sup, face, side, s_from, s_to, eps):
+    """:func:`_face_exits` for EEE families sup (M,3) edges: the line through e1(s) meeting
+    e2 and e3 meets a fourth line (a boundary edge of the face, or the line where the face's
+    plane meets the plane of a piece that meets it) where the planes through e1(s) and e2, e3
+    and that line share a line: det[n2(s), n3(s), n4(s)] = 0 with n_j(s) = (a_j − e1(s)) × d_j,
+    a cubic in s (solved by bisection). Kept where that meeting point lies on the edge (or in
+    the piece) and beyond the contacts on the ``side`` end."""
+    P, nv = loops
+    M = len(sup)
+    e1, e2, e3 = sup[:, 0], sup[:, 1], sup[:, 2]
+    a1, d1 = G.edge_a[e1], G.edge_b[e1] - G.edge_a[e1]
+    dirn = np.sign(s_to - s_from)
+    best = np.full(M, np.inf)
+    out = np.full(M, np.nan)
+    lo, hi = np.minimum(s_from, s_to), np.maximum(s_from, s_to)
+    # n2, n3 = c - s m
+    cm = []
+    for e in (e2, e3):
+        d = G.edge_b[e] - G.edge_a[e]
+        cm.append((np.cross(G.edge_a[e] - a1, d), np.cross(d1, d)))
+
+    def meets(rows, p, dl):
+        """Every root: (its input position, family row, s, meeting point, its parameter along
+        dl, ok)."""
+        (c2, m2), (c3, m3) = ((c_[rows], m_[rows]) for c_, m_ in cm)
+        cl, ml = np.cross(p - a1[rows], dl), np.cross(d1[rows], dl)
+        coef = np.stack([_det3(c2, c3, cl),
+                         -(_det3(m2, c3, cl) + _det3(c2, m3, cl) + _det3(c2, c3, ml)),
+                         _det3(m2, m3, cl) + _det3(m2, c3, ml) + _det3(c2, m3, ml),
+                         -_det3(m2, m3, ml)], 1)
+        pos, s_ = _cubic_roots_between(coef, lo[rows], hi[rows])
+        rows, p, dl = rows[pos], p[pos], dl[pos]
+        o, u, ok = _eee_lines(G, e1[rows], e2[rows], e3[rows], s_)
+        # the meeting point: closest point of the line (p, dl) to the family's line
+        w = p - o
+        b_, dd = _dot(u, dl), _dot(dl, dl)
+        den = dd - b_ * b_
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tau = (b_ * _dot(w, u) - _dot(w, dl)) / den
+        y = p + tau[:, None] * dl
+        ok &= np.isfinite(tau) & (np.abs(den) > 1e-12 * dd)
+        ok &= _norm(np.cross(y - o, u)) <= 10 * eps           # a root, not an artefact
+        # beyond the contacts on this side
+        ty = _dot(y - o, u)
+        tc = np.stack([np.zeros(len(o))] + [_line_segment_closest(o, u, G.edge_a[e[rows]], G.edge_b[e[rows]])[0]
+                                            for e in (e2, e3)], 1)
+        ok &= (ty < tc.min(1)) if side == 0 else (ty > tc.max(1))
+        return pos, rows, s_, y, tau, ok
+
+    def offer(rows, s_, ok):
+        ok = ok & ((s_ - s_from[rows]) * dirn[rows] > 1e-9) & ((s_to[rows] - s_) * dirn[rows] > 1e-9)
+        rows, s_ = rows[ok], s_[ok]
+        d = (s_ - s_from[rows]) * dirn[rows]
+        np.minimum.at(best, rows, d)
+        win = d <= best[rows]
+        out[rows[win]] = s_[win]
+
+    # the face's boundary edges
+    K = P.shape[1]
+    rows = np.repeat(np.arange(M), K)
+    k = np.tile(np.arange(K), M)
+    real = k < nv[face[rows]]
+    rows, k = rows[real], k[real]
+    p0 = P[face[rows], k]
+    p1 = P[face[rows], (k + 1) % nv[face[rows]]]
+    _, r, s_, _, tau, ok = meets(rows, p0, p1 - p0)
+    offer(r, s_, ok & (tau >= -1e-9) & (tau <= 1 + 1e-9))
+    # pieces of other faces that meet this one: the line where the two planes meet
+    cptr, cpieces = contacts
+    rows, kk = _expand(cptr, face)
+    if len(rows):
+        g = cpieces[kk]
+        fn, fo = scene.face_normals[face[rows]], scene.face_offsets[face[rows]]
+        gn, go = scene.piece_normals[g], scene.piece_offsets[g]
+        dl = np.cross(fn, gn)
+        dd = _dot(dl, dl)
+        good = dd > 1e-24
+        rows, g, fn, fo, gn, go, dl, dd = (x[good] for x in (rows, g, fn, fo, gn, go, dl, dd))
+        # the point of both planes nearest the origin
+        p = (np.cross(gn, dl) * fo[:, None] + np.cross(dl, fn) * go[:, None]) / dd[:, None]
+        pos, r, s_, y, _, ok = meets(rows, p, dl)
+        ok[ok] = points_in_pieces(scene, y[ok], g[pos][ok], 10 * eps)
+        offer(r, s_, ok)
+    return out
+
+
+def _face_exits_of(kind, G, scene, loops, contacts, sup, face, side, s_from, s_to, eps):
+    """:func:`_face_exits` (VE) or :func:`_eee_face_exits` (EEE) for families sup (M,3)."""
+    if kind == VE:
+        return _face_exits(G, scene, loops, contacts, sup[:, 0] - G.n_edges, sup[:, 1], face, side,
+                           s_from, s_to, eps)
+    return _eee_face_exits(G, scene, loops, contacts, sup, face, side, s_from, s_to, eps)
+
+
+def _end_face_of(kind, G, faces, scene, sup, s, side, eps, step):
+    """The face the family's line at s ends on at its ``side`` end (-1 for none): the first
+    confirmed crossing beyond its last contact (side 1) or before its first (side 0)."""
+    if kind == VE:
+        return _end_face(G, faces, scene, sup[:, 0] - G.n_edges, sup[:, 1], s, side, eps, step)
+    o, u, _ = _eee_lines(G, sup[:, 0], sup[:, 1], sup[:, 2], s)
+    tc = np.stack([np.zeros(len(o))] + [_line_segment_closest(o, u, G.edge_a[e], G.edge_b[e])[0]
+                                        for e in (sup[:, 1], sup[:, 2])], 1)
+    if side == 1:
+        tc, pc, _ = faces.first_crossing(o, u, tc.max(1), np.full(len(o), np.inf), eps, step)
+    else:
+        tc, pc, _ = faces.first_crossing(o, u, tc.min(1), np.full(len(o), -np.inf), eps, step)
+    return np.where(pc >= 0, scene.piece_face[np.maximum(pc, 0)], -1)
+
+
 def _end_face(G, faces, scene, q, e, s, side, eps, step):
     """The face the line through point q and e(s) ends on at its ``side`` end (-1 for none):
     the first confirmed crossing beyond e (side 1) or behind q (side 0)."""
@@ -613,44 +788,42 @@ def _end_face(G, faces, scene, q, e, s, side, eps, step):
 _PROBE = 0.5 * (3 - 5 ** 0.5)     # 0.382: where a probe between two parameters goes
 
 
-def ve_blocker_splits(G, sk, scene, faces, eps, step, max_steps=256):
-    """Where each VE 1-cell's blockers change: (cell, s) pairs, sorted, and the number of walks
-    that stopped before the end of their cell (no face found past an exit: one walk each on the
-    10-triangle test scene and on 240 random-box polygons, none on the other test scenes). Along a VE 1-cell the
-    segment's ends move continuously (a jump is a 0-cell: another generator is grazed), so an
-    end stays on its blocker face until it reaches the face's boundary or a piece of another
-    face that meets it (:func:`_face_exits`, solved exactly). Each end is walked from the
+def blocker_splits(G, sk, scene, faces, eps, step, kind=VE, max_steps=256):
+    """Where the blockers of each 1-cell of ``kind`` (VE or EEE) change: (cell, s) pairs,
+    sorted, and the number of walks that stopped before the end of their cell (no face found
+    past an exit). Along a 1-cell the segment's ends move continuously (a jump is a 0-cell:
+    another generator is grazed), so an end stays on its blocker face until it reaches the
+    face's boundary or a piece of another face that meets it (:func:`_face_exits` for VE,
+    :func:`_eee_face_exits` for EEE, solved exactly). Each end is walked from the
     cell's middle towards both ends of the cell. The face past an exit is the one the ray
     meets at a probe part of the way on; when that face was entered later than the exit, the
     probe moves closer (so a face crossed in between is not skipped). A cut is kept where the
     face changes."""
-    ve = np.flatnonzero(sk.one_kind == VE)
-    if not len(ve):
+    cells = np.flatnonzero(sk.one_kind == kind)
+    if not len(cells):
         return np.zeros(0, np.int64), np.zeros(0), 0
-    E = G.n_edges
     loops = _face_loops(scene)
     contacts = _face_contacts(scene, 10 * eps)
-    q_all = sk.one_support[ve, 0] - E
-    e_all = sk.one_support[ve, 1]
-    s0_all, s1_all = sk.one_s[ve, 0], sk.one_s[ve, 1]
+    sup_all = sk.one_support[cells]
+    s0_all, s1_all = sk.one_s[cells, 0], sk.one_s[cells, 1]
     mid = 0.5 * (s0_all + s1_all)
 
     def walks(rows):
-        """The cuts of cells ve[rows] and the walks that stopped (each cell is walked alone)."""
+        """The cuts of cells cells[rows] and the walks that stopped (each cell is walked alone)."""
         out_c, out_s = [], []
         stopped = 0      # walks given up before the end of their cell (no face found past an exit)
         for side in (0, 1):
             for lim in (s0_all, s1_all):
-                act = rows[sk.one_blockers[ve[rows], side] >= 0]
+                act = rows[sk.one_blockers[cells[rows], side] >= 0]
                 cur = mid[act].copy()
-                face = sk.one_blockers[ve[act], side].copy()
+                face = sk.one_blockers[cells[act], side].copy()
                 for _ in range(max_steps):
                     if not len(act):
                         break
-                    q, e = q_all[act], e_all[act]
-                    x = _face_exits(G, scene, loops, contacts, q, e, face, side, cur, lim[act], eps)
+                    sup = sup_all[act]
+                    x = _face_exits_of(kind, G, scene, loops, contacts, sup, face, side, cur, lim[act], eps)
                     go = np.isfinite(x)
-                    act, cur, face, x, q, e = act[go], cur[go], face[go], x[go], q[go], e[go]
+                    act, cur, face, x, sup = act[go], cur[go], face[go], x[go], sup[go]
                     if not len(act):
                         break
                     # the face past the exit: probe part of the way to the end of the cell, then
@@ -662,12 +835,12 @@ def ve_blocker_splits(G, sk, scene, faces, eps, step, max_steps=256):
                     for _ in range(30):
                         if not len(todo):
                             break
-                        f = _end_face(G, faces, scene, q[todo], e[todo], probe[todo], side, eps, step)
+                        f = _end_face_of(kind, G, faces, scene, sup[todo], probe[todo], side, eps, step)
                         back = np.full(len(todo), np.nan)
                         hit = f >= 0
                         if hit.any():
-                            back[hit] = _face_exits(G, scene, loops, contacts, q[todo[hit]], e[todo[hit]],
-                                                    f[hit], side, probe[todo[hit]], x[todo[hit]], eps)
+                            back[hit] = _face_exits_of(kind, G, scene, loops, contacts, sup[todo[hit]],
+                                                       f[hit], side, probe[todo[hit]], x[todo[hit]], eps)
                         done = ~np.isfinite(back)
                         nxt[todo[done]] = f[done]
                         probe[todo[~done]] = x[todo[~done]] + _PROBE * (back[~done] - x[todo[~done]])
@@ -675,14 +848,14 @@ def ve_blocker_splits(G, sk, scene, faces, eps, step, max_steps=256):
                     # a cut where the face changes (the end may reach another face's piece that
                     # lies behind it, and stay)
                     change = (nxt >= 0) & (nxt != face)
-                    out_c.append(ve[act[change]]), out_s.append(x[change])
+                    out_c.append(cells[act[change]]), out_s.append(x[change])
                     keep = nxt >= 0
                     stopped += int((~keep).sum())
                     act, cur, face = act[keep], x[keep], nxt[keep]
                 stopped += len(act)
         return out_c, out_s, stopped
 
-    parts = map_rows(lambda sl: walks(np.arange(sl.start, sl.stop)), len(ve), min_rows=2048)
+    parts = map_rows(lambda sl: walks(np.arange(sl.start, sl.stop)), len(cells), min_rows=2048)
     out_c = [x for p_ in parts for x in p_[0]]
     out_s = [x for p_ in parts for x in p_[1]]
     stopped = sum(p_[2] for p_ in parts)

@@ -1389,7 +1389,7 @@ def _add_one_cells(sk, G, faces, scene, eps, step, progress):
         sup = np.where((one["kind"] == 0)[:, None] & (np.arange(3)[None] == 2), -1, one["support"])
         lo, hi = _support_span(G, sup, o, u)
         _, sk.one_blockers = maximal_segments(G, faces, scene, o, u, lo, hi, None, eps, step)
-    _split_ve_at_blockers(sk, G, faces, scene, eps, step)
+    _split_at_blockers(sk, G, faces, scene, eps, step)
 
 
 def _append_zero_cells(sk, G, faces, scene, kinds, o, u, sup, eps, step):
@@ -1408,24 +1408,36 @@ def _append_zero_cells(sk, G, faces, scene, kinds, o, u, sup, eps, step):
     sk._gi = None
 
 
-def _split_ve_at_blockers(sk, G, faces, scene, eps, step):
-    """Cut the VE 1-cells where a blocker changes (core.one_cells.ve_blocker_splits), so that
-    each VE cell lies between one pair of faces (paper §4.1): the cuts become BLOCK 0-cells
+def _split_at_blockers(sk, G, faces, scene, eps, step):
+    """Cut the VE and EEE 1-cells where a blocker changes (core.one_cells.blocker_splits), so
+    that each 1-cell lies between one pair of faces (paper §4.1): the cuts become BLOCK 0-cells
     (the segment's end where it leaves its blocker face) and the pieces take their blockers
     from their middle segments."""
-    from .one_cells import VE, family_lines, ve_blocker_splits
+    from .one_cells import EEE, VE, blocker_splits, family_lines
 
-    sc, ss, stopped = ve_blocker_splits(G, sk, scene, faces, eps, step)
+    found = [blocker_splits(G, sk, scene, faces, eps, step, kind) for kind in (VE, EEE)]
+    sc = np.concatenate([f[0] for f in found])
+    ss = np.concatenate([f[1] for f in found])
+    order = np.lexsort((ss, sc))
+    sc, ss = sc[order], ss[order]
     sk.report["blocker_changes"] = int(len(sc))
-    sk.report["blocker_walks_stopped"] = int(stopped)
+    sk.report["blocker_walks_stopped"] = int(sum(f[2] for f in found))
     if not len(sc):
         return
     C, n0 = sk.n_one_cells, sk.n_zero_cells
+
+    def lines(kinds, sup, s_):
+        o, u = np.zeros((len(s_), 3)), np.zeros((len(s_), 3))
+        for kind in (VE, EEE):
+            m = kinds == kind
+            if m.any():
+                o[m], u[m], _ = family_lines(G, kind, sup[m], s_[m])
+        # a VE support is (point, edge, -1) for the 0-cells and the support span
+        return o, u, np.where((kinds == VE)[:, None] & (np.arange(3)[None] == 2), -1, sup)
+
     # the new 0-cells, in (cell, s) order
-    sup = sk.one_support[sc]
-    o, u, _ = family_lines(G, VE, sup, ss)
-    _append_zero_cells(sk, G, faces, scene, np.full(len(sc), KINDS.index("BLOCK")), o, u,
-                       np.column_stack([sup[:, :2], np.full(len(sc), -1)]), eps, step)
+    o, u, sup = lines(sk.one_kind[sc], sk.one_support[sc], ss)
+    _append_zero_cells(sk, G, faces, scene, np.full(len(sc), KINDS.index("BLOCK")), o, u, sup, eps, step)
     # the pieces of each 1-cell: its cuts in order, numbered from base[c]
     nsplit = np.bincount(sc, minlength=C)
     base = np.cumsum(nsplit) - nsplit
@@ -1441,9 +1453,7 @@ def _split_ve_at_blockers(sk, G, faces, scene, eps, step):
     blockers = sk.one_blockers[row].copy()
     cut = np.flatnonzero(nsplit[row] > 0)
     if len(cut):
-        sup_c = sk.one_support[row[cut]]
-        o, u, _ = family_lines(G, VE, sup_c, 0.5 * (s_lo[cut] + s_hi[cut]))
-        sup_c = np.column_stack([sup_c[:, :2], np.full(len(cut), -1)])
+        o, u, sup_c = lines(sk.one_kind[row[cut]], sk.one_support[row[cut]], 0.5 * (s_lo[cut] + s_hi[cut]))
         lo, hi = _support_span(G, sup_c, o, u)
         _, blockers[cut] = maximal_segments(G, faces, scene, o, u, lo, hi, None, eps, step)
     sk.one_kind, sk.one_support = sk.one_kind[row], sk.one_support[row]

@@ -166,18 +166,53 @@ def test_ve_cells_run_between_one_pair_of_blockers(built, name):
         assert np.array_equal(face, rec), (name, side, int((face != rec).sum()), len(rec))
 
 
+def eee_samples(sk, G, n_per=5, seed=3):
+    """Lines at random parameters inside every EEE 1-cell: (cell, o, u, t of the first and the
+    last contact along u)."""
+    rng = np.random.default_rng(seed)
+    eee = np.flatnonzero(sk.one_kind == EEE)
+    c = np.repeat(eee, n_per)
+    s0, s1 = sk.one_s[c, 0], sk.one_s[c, 1]
+    s = s0 + (s1 - s0) * rng.uniform(0.02, 0.98, len(c))
+    o, u, ok = family_lines(G, EEE, sk.one_support[c], s)
+    assert ok.all()
+    t = np.stack([_line_segment_closest(o, u, G.edge_a[e], G.edge_b[e])[0] for e in sk.one_support[c].T], 1)
+    return c, o, u, t.min(1), t.max(1)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_eee_cells_run_between_one_pair_of_blockers(built, name):
+    """Embree rays along lines inside every EEE 1-cell (5 per cell): before the first contact
+    and beyond the last, the face first hit is the cell's blocker on that side, on every ray.
+    Without the cuts at blocker changes (BLOCK 0-cells on EEE cells) this fails on three of the
+    five scenes."""
+    scene, sk, G = built[name]
+    c, o, u, t0, t1 = eee_samples(sk, G)
+    oracle = scene.ray_oracle()
+    h = 1e-4 * scene.size
+    for side, org, d in ((1, o + (t1 + h)[:, None] * u, u), (0, o + (t0 - h)[:, None] * u, -u)):
+        tri, _ = oracle.first_hit(org, d)
+        face = np.where(tri >= 0, oracle.tri_face[np.maximum(tri, 0)], -1)
+        rec = sk.one_blockers[c, side]
+        assert np.array_equal(face, rec), (name, side, int((face != rec).sum()), len(rec))
+
+
 @pytest.mark.parametrize("name", ["boxes-in-room", "cornell"])
 def test_block_zero_cells_cut_where_the_blocker_changes(built, name):
-    """Every BLOCK 0-cell ends two VE 1-cells of one family that meet there, with a different
-    blocker pair on each side; the subdivided walls of a room give such cuts."""
+    """Every BLOCK 0-cell ends two 1-cells of one family (VE or EEE) that meet there, with a
+    different blocker pair on each side; the subdivided walls of a room give such cuts on both
+    kinds."""
     _, sk, _ = built[name]
     block = np.flatnonzero(sk.kind == KINDS.index("BLOCK"))
     assert len(block) > 0
+    kinds = set()
     for i in block:
         cells = sk.one_cells_of(i)
-        assert len(cells) == 2 and (sk.one_kind[cells] == VE).all()
+        assert len(cells) == 2 and sk.one_kind[cells[0]] == sk.one_kind[cells[1]]
+        kinds.add(int(sk.one_kind[cells[0]]))
         assert (sk.one_support[cells[0]] == sk.one_support[cells[1]]).all()
         assert (sk.one_blockers[cells[0]] != sk.one_blockers[cells[1]]).any()
+    assert kinds == {VE, EEE}
 
 
 def test_ve_half_cells_and_their_opposites(built, tmp_path):
