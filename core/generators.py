@@ -48,6 +48,14 @@ def _unit(v):
     return v / np.where(n > 0, n, 1.0)
 
 
+def _cross1(a, b):
+    """np.cross of two 3-vectors without its per-call overhead (the same products and
+    differences, so the same result), for the per-edge and per-point loops."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def _perp(u):
     """A unit vector perpendicular to each u (…,3)."""
     a = np.where(np.abs(u[..., :1]) < 0.9, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))
@@ -398,7 +406,7 @@ def build_generators(scene, epsilon=None) -> Generators:
         w, n, u = rays_w[f], rays_n[f], eu[f]
         w = _unit(w - np.outer(w @ u, u))
         x = w[0]
-        y = np.cross(u, x)
+        y = _cross1(u, x)
         th = np.mod(np.arctan2(w @ y, w @ x), TWO_PI)
         order = np.argsort(th)
         ths = th[order]
@@ -407,8 +415,8 @@ def build_generators(scene, epsilon=None) -> Generators:
         ia, ib = order[k], order[(k + 1) % len(order)]
         # the empty sector runs ccw from ray ia to ray ib; solid when both faces turn their
         # backs to it
-        sa = n[ia] @ np.cross(u, w[ia])
-        sb = n[ib] @ np.cross(u, w[ib])
+        sa = n[ia] @ _cross1(u, w[ia])
+        sb = n[ib] @ _cross1(u, w[ib])
         solid = (sa < 0) and (sb > 0) if len(order) > 1 else False
         ex[f], ey[f], g0[f], gap[f] = x, y, ths[k], gaps[k]
         egen[f] = (gaps[k] > np.pi + tau) and not solid
@@ -466,13 +474,17 @@ def build_generators(scene, epsilon=None) -> Generators:
     closed = np.zeros(Q, bool)
     qgen = np.zeros(Q, bool)
     point_faces = []
+    # points at the end of a generator edge (edge_p holds ids in keepq's numbering, -1 none)
+    gen_end = np.zeros(int(max(edge_p.max(initial=-1), keepq.max(initial=-1))) + 2, bool)
+    gen_end[edge_p[egen].ravel()] = True
+    gen_end[-1] = False
     for i, ss in enumerate(sectors):
         point_faces.append(np.array(sorted({s[3] for s in ss}), np.int64))
         if not ss:
             continue
         for k, (a, b, n, f, ra, rb) in enumerate(ss):
             sa[i, k], sb[i, k], sn[i, k], sv[i, k] = a, b, n, True
-            ang = np.arctan2(np.cross(a, b) @ n, a @ b) % TWO_PI
+            ang = np.arctan2(_cross1(a, b) @ n, a @ b) % TWO_PI
             ppn[i] += ang * n
         ids = {}
         count_a, count_b = {}, {}
@@ -488,14 +500,14 @@ def build_generators(scene, epsilon=None) -> Generators:
         closed[i] = (not contact[i]) and all(count_a.get(r, 0) == 1 and count_b.get(r, 0) == 1 for r in ids)
         # a full disk of sectors in one plane means every line through the point crosses it
         normals = np.array([s[2] for s in ss])
-        angs = np.array([np.arctan2(np.cross(s[0], s[1]) @ s[2], s[0] @ s[1]) % TWO_PI for s in ss])
+        angs = np.array([np.arctan2(_cross1(s[0], s[1]) @ s[2], s[0] @ s[1]) % TWO_PI for s in ss])
         full = False
         for n in normals:
             same = np.abs(normals @ n) > 1 - 1e-9
             if angs[same].sum() >= TWO_PI - 1e-6:
                 full = True
                 break
-        incident_gen = any(egen[f] for f in np.flatnonzero((edge_p == keepq[i]).any(1)))
+        incident_gen = bool(gen_end[keepq[i]])
         qgen[i] = not pierced[i] and not full and (incident_gen or not closed[i])
     rpn = _unit(rpn)
     ppn = _unit(ppn)

@@ -855,7 +855,7 @@ def blocker_splits(G, sk, scene, faces, eps, step, kind=VE, max_steps=256):
                 stopped += len(act)
         return out_c, out_s, stopped
 
-    parts = map_rows(lambda sl: walks(np.arange(sl.start, sl.stop)), len(cells), min_rows=2048)
+    parts = map_rows(lambda sl: walks(np.arange(sl.start, sl.stop)), len(cells), min_rows=2048, per_thread=1)
     out_c = [x for p_ in parts for x in p_[0]]
     out_s = [x for p_ in parts for x in p_[1]]
     stopped = sum(p_[2] for p_ in parts)

@@ -1366,10 +1366,24 @@ def _support_span(G, sup, o, u):
     return np.nanmin(t, 1), np.nanmax(t, 1)
 
 
+def _cell_lines(G, kinds, sup, s):
+    """Lines (o, u) of 1-cells of ``kinds`` (VE 0, EEE 1) with support ``sup`` (M,3) at family
+    parameters s, and the support with the VE padding slot -1 (for 0-cells on those lines and
+    for :func:`_support_span`)."""
+    from .one_cells import EEE, VE, family_lines
+
+    o, u = np.zeros((len(s), 3)), np.zeros((len(s), 3))
+    for kind in (VE, EEE):
+        m = kinds == kind
+        if m.any():
+            o[m], u[m], _ = family_lines(G, kind, sup[m], s[m])
+    return o, u, np.where((kinds == VE)[:, None] & (np.arange(3)[None] == 2), -1, sup)
+
+
 def _add_one_cells(sk, G, faces, scene, eps, step, progress):
     """Walk the families between the 0-cells (core.one_cells), append the boundary 0-cells
     where 1-cells end without a grazing 0-cell, and store the 1-cells."""
-    from .one_cells import build_one_cells, family_lines
+    from .one_cells import build_one_cells
 
     one, new = build_one_cells(G, sk, scene, eps, progress=progress)
     if len(new["kind"]):
@@ -1380,13 +1394,7 @@ def _add_one_cells(sk, G, faces, scene, eps, step, progress):
     sk.one_ends, sk.one_orientation = one["ends"], one["orientation"]
     sk.one_blockers = np.full((C, 2), -1, np.int64)
     if C:
-        o, u = np.zeros((C, 3)), np.zeros((C, 3))
-        smid = one["s"].mean(1)
-        for kind in (0, 1):
-            m = one["kind"] == kind
-            if m.any():
-                o[m], u[m], _ = family_lines(G, kind, one["support"][m], smid[m])
-        sup = np.where((one["kind"] == 0)[:, None] & (np.arange(3)[None] == 2), -1, one["support"])
+        o, u, sup = _cell_lines(G, one["kind"], one["support"], one["s"].mean(1))
         lo, hi = _support_span(G, sup, o, u)
         _, sk.one_blockers = maximal_segments(G, faces, scene, o, u, lo, hi, None, eps, step)
     _split_at_blockers(sk, G, faces, scene, eps, step)
@@ -1413,7 +1421,7 @@ def _split_at_blockers(sk, G, faces, scene, eps, step):
     that each 1-cell lies between one pair of faces (paper §4.1): the cuts become BLOCK 0-cells
     (the segment's end where it leaves its blocker face) and the pieces take their blockers
     from their middle segments."""
-    from .one_cells import EEE, VE, blocker_splits, family_lines
+    from .one_cells import EEE, VE, blocker_splits
 
     found = [blocker_splits(G, sk, scene, faces, eps, step, kind) for kind in (VE, EEE)]
     sc = np.concatenate([f[0] for f in found])
@@ -1425,18 +1433,8 @@ def _split_at_blockers(sk, G, faces, scene, eps, step):
     if not len(sc):
         return
     C, n0 = sk.n_one_cells, sk.n_zero_cells
-
-    def lines(kinds, sup, s_):
-        o, u = np.zeros((len(s_), 3)), np.zeros((len(s_), 3))
-        for kind in (VE, EEE):
-            m = kinds == kind
-            if m.any():
-                o[m], u[m], _ = family_lines(G, kind, sup[m], s_[m])
-        # a VE support is (point, edge, -1) for the 0-cells and the support span
-        return o, u, np.where((kinds == VE)[:, None] & (np.arange(3)[None] == 2), -1, sup)
-
     # the new 0-cells, in (cell, s) order
-    o, u, sup = lines(sk.one_kind[sc], sk.one_support[sc], ss)
+    o, u, sup = _cell_lines(G, sk.one_kind[sc], sk.one_support[sc], ss)
     _append_zero_cells(sk, G, faces, scene, np.full(len(sc), KINDS.index("BLOCK")), o, u, sup, eps, step)
     # the pieces of each 1-cell: its cuts in order, numbered from base[c]
     nsplit = np.bincount(sc, minlength=C)
@@ -1453,7 +1451,7 @@ def _split_at_blockers(sk, G, faces, scene, eps, step):
     blockers = sk.one_blockers[row].copy()
     cut = np.flatnonzero(nsplit[row] > 0)
     if len(cut):
-        o, u, sup_c = lines(sk.one_kind[row[cut]], sk.one_support[row[cut]], 0.5 * (s_lo[cut] + s_hi[cut]))
+        o, u, sup_c = _cell_lines(G, sk.one_kind[row[cut]], sk.one_support[row[cut]], 0.5 * (s_lo[cut] + s_hi[cut]))
         lo, hi = _support_span(G, sup_c, o, u)
         _, blockers[cut] = maximal_segments(G, faces, scene, o, u, lo, hi, None, eps, step)
     sk.one_kind, sk.one_support = sk.one_kind[row], sk.one_support[row]

@@ -58,7 +58,7 @@ def _run(fn, sl):
         _local.inside = False
 
 
-def map_rows(fn, n: int, min_rows: int = 1024, per_thread: int = 4, done=None) -> list:
+def map_rows(fn, n: int, min_rows: int = 1024, per_thread: int = 2, done=None) -> list:
     """``[fn(slice) for contiguous slices covering range(n)]``, in order.
 
     Runs on up to :func:`n_threads` threads, in about ``per_thread`` parts each (rows can cost

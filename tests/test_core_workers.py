@@ -24,7 +24,7 @@ def test_map_rows_covers_the_rows_in_order_on_several_threads(monkeypatch):
         return np.arange(sl.start, sl.stop)
 
     parts = workers.map_rows(part, 10_000, min_rows=100)
-    assert len(parts) == 12                                  # 4 parts per thread
+    assert len(parts) == 6                                   # 2 parts per thread
     assert np.array_equal(np.concatenate(parts), np.arange(10_000))
     assert all(name.startswith("visibility-skeleton") for name in seen)
 
@@ -34,7 +34,7 @@ def test_small_maps_nested_maps_and_one_thread_run_serially(monkeypatch):
     assert len(workers.map_rows(lambda sl: sl, 1000, min_rows=1024)) == 1
     inner = workers.map_rows(lambda sl: len(workers.map_rows(lambda s2: s2, 10_000, min_rows=10)),
                              10_000, min_rows=10)
-    assert inner == [1] * len(inner) and len(inner) == 8
+    assert inner == [1] * len(inner) and len(inner) == 4
     monkeypatch.setenv("VISIBILITY_SKELETON_THREADS", "1")
     assert workers.map_rows(lambda sl: (sl.start, sl.stop), 10_000, min_rows=1) == [(0, 10_000)]
 
