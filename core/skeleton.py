@@ -379,7 +379,7 @@ def _segment_meets_triangle(p, q0, q1, m0, m1, eps):
     return ~ok | coplanar | (~apart & inside)
 
 
-def _may_meet_triangles(u0, u1, d, C, eps, slack, tile=64):
+def _may_meet_triangles(u0, u1, d, C, eps, slack, tile=256):
     """Index pairs (i, j), row-major, among those with C[i, j], of segment i and triangle j that
     :func:`_segment_meets_triangle` (p, q0, q1, m0, m1, eps) can keep, for M segments that are
     also the far sides of M triangles with the shared corner p: u0, u1 (M,3) their ends relative
