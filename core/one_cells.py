@@ -529,6 +529,43 @@ def _face_contacts(scene, tol):
     return _csr(f[order], len(P)), p[order]
 
 
+class _NearestExit:
+    """Per row, the nearest offered parameter strictly between s_from and s_to (NaN for none),
+    as the face exits collect them."""
+
+    def __init__(self, s_from, s_to):
+        self.s_from, self.s_to = s_from, s_to
+        self.dirn = np.sign(s_to - s_from)
+        self.best = np.full(len(s_from), np.inf)
+        self.out = np.full(len(s_from), np.nan)
+
+    def offer(self, rows, s, ok):
+        dirn = self.dirn[rows]
+        ok = ok & ((s - self.s_from[rows]) * dirn > 1e-9) & ((self.s_to[rows] - s) * dirn > 1e-9)
+        rows, s = rows[ok], s[ok]
+        d = (s - self.s_from[rows]) * self.dirn[rows]
+        np.minimum.at(self.best, rows, d)
+        win = d <= self.best[rows]
+        self.out[rows[win]] = s[win]
+
+
+def _face_sides(loops, face):
+    """The boundary edges of each row's face: (row, start corner, end corner) flat."""
+    P, nv = loops
+    K = P.shape[1]
+    rows = np.repeat(np.arange(len(face)), K)
+    k = np.tile(np.arange(K), len(face))
+    real = k < nv[face[rows]]
+    rows, k = rows[real], k[real]
+    return rows, P[face[rows], k], P[face[rows], (k + 1) % nv[face[rows]]]
+
+
+def _eee_contact_t(G, o, u, sup):
+    """(M,3) t along EEE lines (o on e1, direction u) of their contacts with e1, e2, e3."""
+    return np.stack([np.zeros(len(o))] + [_line_segment_closest(o, u, G.edge_a[e], G.edge_b[e])[0]
+                                          for e in (sup[:, 1], sup[:, 2])], 1)
+
+
 def _face_exits(G, scene, loops, contacts, q, e, face, side, s_from, s_to, eps):
     """For VE families (point q, edge e) and blocker ``face`` at the ``side`` end (0: behind q,
     1: beyond e), the nearest s strictly between s_from and s_to where the end of the line
@@ -536,21 +573,9 @@ def _face_exits(G, scene, loops, contacts, q, e, face, side, s_from, s_to, eps):
     reaches the face's boundary (the ray meets the line of a boundary edge at a point of that
     edge), or a piece of another face that meets this one (the end on the face's plane reaches
     the piece's plane at a point of the piece)."""
-    P, nv = loops
     v = G.point_pos[q]
     a, b = G.edge_a[e], G.edge_b[e]
-    M = len(q)
-    dirn = np.sign(s_to - s_from)
-    best = np.full(M, np.inf)
-    out = np.full(M, np.nan)
-
-    def offer(rows, s, ok):
-        ok = ok & ((s - s_from[rows]) * dirn[rows] > 1e-9) & ((s_to[rows] - s) * dirn[rows] > 1e-9)
-        rows, s = rows[ok], s[ok]
-        d = (s - s_from[rows]) * dirn[rows]
-        np.minimum.at(best, rows, d)
-        win = d <= best[rows]
-        out[rows[win]] = s[win]
+    nearest = _NearestExit(s_from, s_to)
 
     def end_on_face(rows, s):
         """Where the line through q and e(s) meets the face's plane: (lam, point)."""
@@ -564,12 +589,7 @@ def _face_exits(G, scene, loops, contacts, q, e, face, side, s_from, s_to, eps):
         return (lam < 0) if side == 0 else (lam > 1)
 
     # the face's boundary edges
-    K = P.shape[1]
-    rows = np.repeat(np.arange(M), K)
-    k = np.tile(np.arange(K), M)
-    p0 = P[face[rows], k]
-    p1 = P[face[rows], (k + 1) % np.maximum(nv[face[rows]], 1)]
-    real = k < nv[face[rows]]
+    rows, p0, p1 = _face_sides(loops, face)
     n = np.cross(p0 - v[rows], p1 - v[rows])               # plane through q and the edge
     den = (n * (b[rows] - a[rows])).sum(1)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -577,7 +597,7 @@ def _face_exits(G, scene, loops, contacts, q, e, face, side, s_from, s_to, eps):
         lam, y = end_on_face(rows, s)
         d = p1 - p0
         tau = ((y - p0) * d).sum(1) / (d * d).sum(1)
-    offer(rows, s, real & np.isfinite(s) & on_side(lam) & (tau >= -1e-9) & (tau <= 1 + 1e-9))
+    nearest.offer(rows, s, np.isfinite(s) & on_side(lam) & (tau >= -1e-9) & (tau <= 1 + 1e-9))
     # pieces of other faces that meet this one
     cptr, cpieces = contacts
     rows, kk = _expand(cptr, face)
@@ -595,8 +615,8 @@ def _face_exits(G, scene, loops, contacts, q, e, face, side, s_from, s_to, eps):
             lam, y = end_on_face(rows, s)
         ok = np.isfinite(s) & on_side(lam) & np.isfinite(y).all(1)
         ok[ok] = points_in_pieces(scene, y[ok], g[ok], 10 * eps)
-        offer(rows, s, ok)
-    return out
+        nearest.offer(rows, s, ok)
+    return nearest.out
 
 
 def _det3(a, b, c):
@@ -669,15 +689,11 @@ def _eee_face_exits(G, scene, loops, contacts, sup, face, side, s_from, s_to, ep
     e2 and e3 meets a fourth line (a boundary edge of the face, or the line where the face's
     plane meets the plane of a piece that meets it) where the planes through e1(s) and e2, e3
     and that line share a line: det[n2(s), n3(s), n4(s)] = 0 with n_j(s) = (a_j − e1(s)) × d_j,
-    a cubic in s (solved by bisection). Kept where that meeting point lies on the edge (or in
-    the piece) and beyond the contacts on the ``side`` end."""
-    P, nv = loops
-    M = len(sup)
+    a cubic in s (:func:`_cubic_roots_between`). Kept where that meeting point lies on the
+    edge (or in the piece) and beyond the contacts on the ``side`` end."""
     e1, e2, e3 = sup[:, 0], sup[:, 1], sup[:, 2]
     a1, d1 = G.edge_a[e1], G.edge_b[e1] - G.edge_a[e1]
-    dirn = np.sign(s_to - s_from)
-    best = np.full(M, np.inf)
-    out = np.full(M, np.nan)
+    nearest = _NearestExit(s_from, s_to)
     lo, hi = np.minimum(s_from, s_to), np.maximum(s_from, s_to)
     # n2, n3 = c - s m
     cm = []
@@ -708,29 +724,14 @@ def _eee_face_exits(G, scene, loops, contacts, sup, face, side, s_from, s_to, ep
         ok &= _norm(np.cross(y - o, u)) <= 10 * eps           # a root, not an artefact
         # beyond the contacts on this side
         ty = _dot(y - o, u)
-        tc = np.stack([np.zeros(len(o))] + [_line_segment_closest(o, u, G.edge_a[e[rows]], G.edge_b[e[rows]])[0]
-                                            for e in (e2, e3)], 1)
+        tc = _eee_contact_t(G, o, u, sup[rows])
         ok &= (ty < tc.min(1)) if side == 0 else (ty > tc.max(1))
         return pos, rows, s_, y, tau, ok
 
-    def offer(rows, s_, ok):
-        ok = ok & ((s_ - s_from[rows]) * dirn[rows] > 1e-9) & ((s_to[rows] - s_) * dirn[rows] > 1e-9)
-        rows, s_ = rows[ok], s_[ok]
-        d = (s_ - s_from[rows]) * dirn[rows]
-        np.minimum.at(best, rows, d)
-        win = d <= best[rows]
-        out[rows[win]] = s_[win]
-
     # the face's boundary edges
-    K = P.shape[1]
-    rows = np.repeat(np.arange(M), K)
-    k = np.tile(np.arange(K), M)
-    real = k < nv[face[rows]]
-    rows, k = rows[real], k[real]
-    p0 = P[face[rows], k]
-    p1 = P[face[rows], (k + 1) % nv[face[rows]]]
+    rows, p0, p1 = _face_sides(loops, face)
     _, r, s_, _, tau, ok = meets(rows, p0, p1 - p0)
-    offer(r, s_, ok & (tau >= -1e-9) & (tau <= 1 + 1e-9))
+    nearest.offer(r, s_, ok & (tau >= -1e-9) & (tau <= 1 + 1e-9))
     # pieces of other faces that meet this one: the line where the two planes meet
     cptr, cpieces = contacts
     rows, kk = _expand(cptr, face)
@@ -746,8 +747,8 @@ def _eee_face_exits(G, scene, loops, contacts, sup, face, side, s_from, s_to, ep
         p = (np.cross(gn, dl) * fo[:, None] + np.cross(dl, fn) * go[:, None]) / dd[:, None]
         pos, r, s_, y, _, ok = meets(rows, p, dl)
         ok[ok] = points_in_pieces(scene, y[ok], g[pos][ok], 10 * eps)
-        offer(r, s_, ok)
-    return out
+        nearest.offer(r, s_, ok)
+    return nearest.out
 
 
 def _face_exits_of(kind, G, scene, loops, contacts, sup, face, side, s_from, s_to, eps):
@@ -764,8 +765,7 @@ def _end_face_of(kind, G, faces, scene, sup, s, side, eps, step):
     if kind == VE:
         return _end_face(G, faces, scene, sup[:, 0] - G.n_edges, sup[:, 1], s, side, eps, step)
     o, u, _ = _eee_lines(G, sup[:, 0], sup[:, 1], sup[:, 2], s)
-    tc = np.stack([np.zeros(len(o))] + [_line_segment_closest(o, u, G.edge_a[e], G.edge_b[e])[0]
-                                        for e in (sup[:, 1], sup[:, 2])], 1)
+    tc = _eee_contact_t(G, o, u, sup)
     if side == 1:
         tc, pc, _ = faces.first_crossing(o, u, tc.max(1), np.full(len(o), np.inf), eps, step)
     else:

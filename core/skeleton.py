@@ -843,8 +843,6 @@ class VisibilitySkeleton:
 
 
 def _attach_joint_ids(G: Generators, eps: float) -> None:
-    E = G.n_edges
-
     seg_a = np.concatenate([G.edge_a, G.point_pos])
     seg_b = np.concatenate([G.edge_b, G.point_pos])
 
@@ -865,7 +863,7 @@ def _feature_clusters(G, eps, per=32):
     cached = getattr(G, "_clusters", None)
     if cached is not None and cached[0] == key:
         return cached[1]
-    E, Q = G.n_edges, G.n_points
+    Q = G.n_points
     X = np.concatenate([0.5 * (G.edge_a + G.edge_b), G.point_pos])
     rad = np.concatenate([0.5 * G.edge_len, np.zeros(Q)]) + 2 * eps
     lo, hi = X.min(0), X.max(0)

@@ -254,7 +254,6 @@ def test_a_line_through_five_edges_is_one_degenerate_cell():
         F.append([3 * k, 3 * k + 1, 3 * k + 2])
     scene = core.Scene.from_polygons(np.array(V), F)
     sk = build_skeleton(scene)
-    G = build_generators(scene)
     crossing = [i for i in range(sk.n_zero_cells) if abs(abs(sk.line_dir[i] @ u) - 1) < 1e-9
                 and np.linalg.norm(np.cross(sk.line_point[i] - o, u)) < 1e-9]
     assert len(crossing) == 1
