@@ -539,9 +539,13 @@ class _NearestExit:
         self.best = np.full(len(s_from), np.inf)
         self.out = np.full(len(s_from), np.nan)
 
-    def offer(self, rows, s, ok):
+    def between(self, rows, s):
+        """Where s lies strictly between the row's s_from and s_to (NaN does not)."""
         dirn = self.dirn[rows]
-        ok = ok & ((s - self.s_from[rows]) * dirn > 1e-9) & ((self.s_to[rows] - s) * dirn > 1e-9)
+        return ((s - self.s_from[rows]) * dirn > 1e-9) & ((self.s_to[rows] - s) * dirn > 1e-9)
+
+    def offer(self, rows, s, ok):
+        ok = ok & self.between(rows, s)
         rows, s = rows[ok], s[ok]
         d = (s - self.s_from[rows]) * self.dirn[rows]
         np.minimum.at(self.best, rows, d)
@@ -613,14 +617,10 @@ def _face_exits(G, scene, loops, contacts, q, e, face, side, s_from, s_to, eps):
         with np.errstate(divide="ignore", invalid="ignore"):
             s = np.where(np.abs(den) > 1e-300, num / den, np.nan)
             lam, y = end_on_face(rows, s)
-        ok = np.isfinite(s) & on_side(lam) & np.isfinite(y).all(1)
+        ok = np.isfinite(s) & on_side(lam) & np.isfinite(y).all(1) & nearest.between(rows, s)
         ok[ok] = points_in_pieces(scene, y[ok], g[ok], 10 * eps)
         nearest.offer(rows, s, ok)
     return nearest.out
-
-
-def _det3(a, b, c):
-    return np.einsum("ij,ij->i", a, np.cross(b, c))
 
 
 def _cubic_roots_between(c, lo, hi, iters=64):
@@ -706,10 +706,12 @@ def _eee_face_exits(G, scene, loops, contacts, sup, face, side, s_from, s_to, ep
         dl, ok)."""
         (c2, m2), (c3, m3) = ((c_[rows], m_[rows]) for c_, m_ in cm)
         cl, ml = np.cross(p - a1[rows], dl), np.cross(d1[rows], dl)
-        coef = np.stack([_det3(c2, c3, cl),
-                         -(_det3(m2, c3, cl) + _det3(c2, m3, cl) + _det3(c2, c3, ml)),
-                         _det3(m2, m3, cl) + _det3(m2, c3, ml) + _det3(c2, m3, ml),
-                         -_det3(m2, m3, ml)], 1)
+        # det[c2 - s m2, c3 - s m3, cl - s ml], each term a·(b × c)
+        x1, x2, x3, x4 = np.cross(c3, cl), np.cross(m3, cl), np.cross(c3, ml), np.cross(m3, ml)
+        coef = np.stack([_dot(c2, x1),
+                         -(_dot(m2, x1) + _dot(c2, x2) + _dot(c2, x3)),
+                         _dot(m2, x2) + _dot(m2, x3) + _dot(c2, x4),
+                         -_dot(m2, x4)], 1)
         pos, s_ = _cubic_roots_between(coef, lo[rows], hi[rows])
         rows, p, dl = rows[pos], p[pos], dl[pos]
         o, u, ok = _eee_lines(G, e1[rows], e2[rows], e3[rows], s_)
@@ -746,6 +748,7 @@ def _eee_face_exits(G, scene, loops, contacts, sup, face, side, s_from, s_to, ep
         # the point of both planes nearest the origin
         p = (np.cross(gn, dl) * fo[:, None] + np.cross(dl, fn) * go[:, None]) / dd[:, None]
         pos, r, s_, y, _, ok = meets(rows, p, dl)
+        ok &= nearest.between(r, s_)
         ok[ok] = points_in_pieces(scene, y[ok], g[pos][ok], 10 * eps)
         nearest.offer(r, s_, ok)
     return nearest.out
