@@ -801,7 +801,10 @@ def blocker_splits(G, sk, scene, faces, eps, step, kind=VE, max_steps=256):
     cell's middle towards both ends of the cell. The face past an exit is the one the ray
     meets at a probe part of the way on; when that face was entered later than the exit, the
     probe moves closer (so a face crossed in between is not skipped). A cut is kept where the
-    face changes."""
+    face changes. A walk stops where no face is found past an exit; the ones examined (on the
+    10-triangle test scene and at 240 random-box polygons, one each) lie within 3e-6 in s of
+    the cell's end 0-cell, where the end jumps and the exit's closed form and the 0-cell's
+    parameter differ by more than the 1e-9 margin."""
     cells = np.flatnonzero(sk.one_kind == kind)
     if not len(cells):
         return np.zeros(0, np.int64), np.zeros(0), 0
