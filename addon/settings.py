@@ -54,8 +54,8 @@ class SkeletonCounts(bpy.types.PropertyGroup):
                                                     "off its edge at a vertex that is no generator")
     cross: IntProperty(name="CROSS", min=0, description="Boundary 0-cells: a 1-cell's contact "
                                                         "passes through a face (objects interpenetrate)")
-    block: IntProperty(name="BLOCK", min=0, description="0-cells where a VE 1-cell is cut: an end of "
-                                                        "its segments leaves its blocker face")
+    block: IntProperty(name="BLOCK", min=0, description="0-cells where a VE or EEE 1-cell is cut: an "
+                                                        "end of its segments leaves its blocker face")
     ve: IntProperty(name="VE", min=0, description="1-cells through a vertex grazing an edge")
     eee: IntProperty(name="EEE", min=0, description="1-cells grazing three edges")
     polygons: IntProperty(name="Polygons", min=0, description="Faces of the scene it was built from")

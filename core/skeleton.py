@@ -40,7 +40,7 @@ from .workers import map_items, map_rows
 
 #: E4, VEE, VV are the 0-cells found by the enumeration; FACE, END and CROSS the boundary
 #: 0-cells where a 1-cell ends without another generator (see core.one_cells); BLOCK where a
-#: VE 1-cell is cut because an end of its segments leaves its blocker face (across an edge of
+#: VE or EEE 1-cell is cut because an end of its segments leaves its blocker face (across an edge of
 #: it, or onto a face that meets it)
 KINDS = ("E4", "VEE", "VV", "FACE", "END", "CROSS", "BLOCK")
 _CHUNK = 200_000
