@@ -764,27 +764,21 @@ def _face_exits_of(kind, G, scene, loops, contacts, sup, face, side, s_from, s_t
 
 def _end_face_of(kind, G, faces, scene, sup, s, side, eps, step):
     """The face the family's line at s ends on at its ``side`` end (-1 for none): the first
-    confirmed crossing beyond its last contact (side 1) or before its first (side 0)."""
+    confirmed crossing beyond its last contact (side 1) or before its first (side 0). A VE
+    line runs from its vertex (t = 0) through e."""
     if kind == VE:
-        return _end_face(G, faces, scene, sup[:, 0] - G.n_edges, sup[:, 1], s, side, eps, step)
-    o, u, _ = _eee_lines(G, sup[:, 0], sup[:, 1], sup[:, 2], s)
-    tc = _eee_contact_t(G, o, u, sup)
-    if side == 1:
-        tc, pc, _ = faces.first_crossing(o, u, tc.max(1), np.full(len(o), np.inf), eps, step)
+        q, e = sup[:, 0] - G.n_edges, sup[:, 1]
+        o, u = _ve_lines(G, q, e, s)
+        t_hi = ((G.edge_a[e] + s[:, None] * (G.edge_b[e] - G.edge_a[e]) - o) * u).sum(1)
+        t_lo = np.zeros(len(o))
     else:
-        tc, pc, _ = faces.first_crossing(o, u, tc.min(1), np.full(len(o), -np.inf), eps, step)
-    return np.where(pc >= 0, scene.piece_face[np.maximum(pc, 0)], -1)
-
-
-def _end_face(G, faces, scene, q, e, s, side, eps, step):
-    """The face the line through point q and e(s) ends on at its ``side`` end (-1 for none):
-    the first confirmed crossing beyond e (side 1) or behind q (side 0)."""
-    o, u = _ve_lines(G, q, e, s)
+        o, u, _ = _eee_lines(G, sup[:, 0], sup[:, 1], sup[:, 2], s)
+        tc = _eee_contact_t(G, o, u, sup)
+        t_lo, t_hi = tc.min(1), tc.max(1)
     if side == 1:
-        t0 = ((G.edge_a[e] + s[:, None] * (G.edge_b[e] - G.edge_a[e]) - o) * u).sum(1)
-        tc, pc, _ = faces.first_crossing(o, u, t0, np.full(len(o), np.inf), eps, step)
+        _, pc, _ = faces.first_crossing(o, u, t_hi, np.full(len(o), np.inf), eps, step)
     else:
-        tc, pc, _ = faces.first_crossing(o, u, np.zeros(len(o)), np.full(len(o), -np.inf), eps, step)
+        _, pc, _ = faces.first_crossing(o, u, t_lo, np.full(len(o), -np.inf), eps, step)
     return np.where(pc >= 0, scene.piece_face[np.maximum(pc, 0)], -1)
 
 
