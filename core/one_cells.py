@@ -564,6 +564,16 @@ def _face_sides(loops, face):
     return rows, P[face[rows], k], P[face[rows], (k + 1) % nv[face[rows]]]
 
 
+def _contact_planes(scene, contacts, face):
+    """The pieces of other faces that meet each row's face (:func:`_face_contacts`), flat:
+    (row, piece, the face's normal and offset, the piece's normal and offset)."""
+    cptr, cpieces = contacts
+    rows, kk = _expand(cptr, face)
+    g = cpieces[kk]
+    return (rows, g, scene.face_normals[face[rows]], scene.face_offsets[face[rows]],
+            scene.piece_normals[g], scene.piece_offsets[g])
+
+
 def _eee_contact_t(G, o, u, sup):
     """(M,3) t along EEE lines (o on e1, direction u) of their contacts with e1, e2, e3."""
     return np.stack([np.zeros(len(o))] + [_line_segment_closest(o, u, G.edge_a[e], G.edge_b[e])[0]
@@ -603,12 +613,8 @@ def _face_exits(G, scene, loops, contacts, q, e, face, side, s_from, s_to, eps):
         tau = ((y - p0) * d).sum(1) / (d * d).sum(1)
     nearest.offer(rows, s, np.isfinite(s) & on_side(lam) & (tau >= -1e-9) & (tau <= 1 + 1e-9))
     # pieces of other faces that meet this one
-    cptr, cpieces = contacts
-    rows, kk = _expand(cptr, face)
+    rows, g, fn, fo, gn, go = _contact_planes(scene, contacts, face)
     if len(rows):
-        g = cpieces[kk]
-        fn, fo = scene.face_normals[face[rows]], scene.face_offsets[face[rows]]
-        gn, go = scene.piece_normals[g], scene.piece_offsets[g]
         vv = v[rows]
         w0, dd = a[rows] - vv, b[rows] - a[rows]
         cF, cg = fo - (fn * vv).sum(1), go - (gn * vv).sum(1)
@@ -735,12 +741,8 @@ def _eee_face_exits(G, scene, loops, contacts, sup, face, side, s_from, s_to, ep
     _, r, s_, _, tau, ok = meets(rows, p0, p1 - p0)
     nearest.offer(r, s_, ok & (tau >= -1e-9) & (tau <= 1 + 1e-9))
     # pieces of other faces that meet this one: the line where the two planes meet
-    cptr, cpieces = contacts
-    rows, kk = _expand(cptr, face)
+    rows, g, fn, fo, gn, go = _contact_planes(scene, contacts, face)
     if len(rows):
-        g = cpieces[kk]
-        fn, fo = scene.face_normals[face[rows]], scene.face_offsets[face[rows]]
-        gn, go = scene.piece_normals[g], scene.piece_offsets[g]
         dl = np.cross(fn, gn)
         dd = _dot(dl, dl)
         good = dd > 1e-24

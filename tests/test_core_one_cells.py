@@ -137,14 +137,20 @@ def test_boundary_zero_cells_say_why_a_one_cell_ends(built):
     assert sk.counts()["CROSS"] > 0
 
 
-def ve_samples(sk, G, n_per=5, seed=2):
-    """Lines at random parameters inside every VE 1-cell: (cell, q, u, contact point on e)."""
+def kind_samples(sk, G, kind, n_per, seed):
+    """Lines at random parameters inside every 1-cell of ``kind``: (cell, s, o, u)."""
     rng = np.random.default_rng(seed)
-    ve = np.flatnonzero(sk.one_kind == VE)
-    c = np.repeat(ve, n_per)
+    c = np.repeat(np.flatnonzero(sk.one_kind == kind), n_per)
     s0, s1 = sk.one_s[c, 0], sk.one_s[c, 1]
     s = s0 + (s1 - s0) * rng.uniform(0.02, 0.98, len(c))
-    o, u, _ = family_lines(G, VE, sk.one_support[c], s)
+    o, u, ok = family_lines(G, kind, sk.one_support[c], s)
+    assert ok.all()
+    return c, s, o, u
+
+
+def ve_samples(sk, G, n_per=5, seed=2):
+    """Lines at random parameters inside every VE 1-cell: (cell, q, u, contact point on e)."""
+    c, s, o, u = kind_samples(sk, G, VE, n_per, seed)
     e = sk.one_support[c, 1]
     x = G.edge_a[e] + s[:, None] * (G.edge_b[e] - G.edge_a[e])
     return c, o, u, x
@@ -169,13 +175,7 @@ def test_ve_cells_run_between_one_pair_of_blockers(built, name):
 def eee_samples(sk, G, n_per=5, seed=3):
     """Lines at random parameters inside every EEE 1-cell: (cell, o, u, t of the first and the
     last contact along u)."""
-    rng = np.random.default_rng(seed)
-    eee = np.flatnonzero(sk.one_kind == EEE)
-    c = np.repeat(eee, n_per)
-    s0, s1 = sk.one_s[c, 0], sk.one_s[c, 1]
-    s = s0 + (s1 - s0) * rng.uniform(0.02, 0.98, len(c))
-    o, u, ok = family_lines(G, EEE, sk.one_support[c], s)
-    assert ok.all()
+    c, _, o, u = kind_samples(sk, G, EEE, n_per, seed)
     t = np.stack([_line_segment_closest(o, u, G.edge_a[e], G.edge_b[e])[0] for e in sk.one_support[c].T], 1)
     return c, o, u, t.min(1), t.max(1)
 
