@@ -1,8 +1,9 @@
 """Tangency at vertices of convex solids: the cone test (face normals only) agrees with the
-general star test (projected sectors and the nearest-feature solid test) it stands in for."""
+general star test (projected sectors and the nearest-feature solid test) it stands in for;
+the loops' single-vector cross product is numpy's."""
 import numpy as np
 
-from core.generators import _unit, build_generators
+from core.generators import _cross1, _unit, build_generators
 from test_core_skeleton import SCENES
 
 
@@ -26,3 +27,13 @@ def test_convex_vertex_tangency_equals_the_general_star_test():
         assert 0.05 < fast.mean() < 0.95
         checked += len(qq)
     assert checked > 100_000
+
+
+def test_single_vector_cross_product_is_numpys_bit_for_bit():
+    """The per-edge and per-point loops use _cross1 in place of np.cross: the same bits, over
+    coordinates from 1e-8 to 1e8."""
+    rng = np.random.default_rng(1)
+    a = rng.normal(size=(20_000, 3)) * 10.0 ** rng.uniform(-8, 8, (20_000, 1))
+    b = rng.normal(size=(20_000, 3))
+    ref = np.cross(a, b)
+    assert all(np.array_equal(_cross1(x, y), r) for x, y, r in zip(a, b, ref))

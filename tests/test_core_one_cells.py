@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from core.generators import build_generators
-from core.one_cells import EEE, VE, contact_params, family_lines
+from core.one_cells import EEE, VE, _cubic_roots_between, contact_params, family_lines
 from core.errors import VisibilityError
 from core.skeleton import KINDS, _line_segment_closest
 from test_core_skeleton import SCENES, inside_boxes
@@ -242,3 +242,27 @@ def test_ve_half_cells_and_their_opposites(built, tmp_path):
         assert lb.e == ve.e and np.allclose(lb.start, ve.start) and lb.upface == ve.upface
     with pytest.raises(VisibilityError, match="not a VE cell"):
         sk.ve_half_cell(scene, int(np.flatnonzero(sk.one_kind == EEE)[0]))
+
+
+def test_cubic_roots_between_finds_every_root_row_by_row():
+    """The EEE exits' cubic solver: on 20,000 random cubics with roots in (-1, 2), every root in
+    (0, 1) is found within 1e-10 and nothing else is listed; a row solved alone gives the same
+    bits as in the batch (a walk's result must not depend on the rows beside it)."""
+    rng = np.random.default_rng(4)
+    n = 20_000
+    r = rng.uniform(-1, 2, (n, 3))
+    k = rng.normal(size=n)
+    c = np.stack([-k * r.prod(1), k * (r[:, 0] * r[:, 1] + r[:, 0] * r[:, 2] + r[:, 1] * r[:, 2]),
+                  -k * r.sum(1), k], 1)
+    lo, hi = np.zeros(n), np.ones(n)
+    rows, s = _cubic_roots_between(c, lo, hi)
+    inside = (r > 0) & (r < 1)
+    assert np.array_equal(np.bincount(rows, minlength=n), inside.sum(1))
+    err = np.abs(s[:, None] - r[rows]).min(1)
+    assert err.max() < 1e-10
+    for i in range(0, n, 997):
+        ri, si = _cubic_roots_between(c[i:i + 1], lo[i:i + 1], hi[i:i + 1])
+        assert np.array_equal(si, s[rows == i])
+    # a polynomial that vanishes identically, and one with no root inside, list none
+    rows, _ = _cubic_roots_between(np.array([[0.0, 0, 0, 0], [1.0, 0, 1, 0]]), np.zeros(2), np.ones(2))
+    assert len(rows) == 0
