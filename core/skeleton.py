@@ -490,6 +490,7 @@ def _candidates_pruned(G, E, Qg, progress=None):
         on[0] = 0
         t = np.minimum(np.searchsorted(cv, ec), len(cv) - 1)
         erow = np.where(cv.take(t) == ec, t, 0)                # the edge's row of ``on``
+
     def pair_block(k0):
         a, d = ia[k0:k0 + 4096], id_[k0:k0 + 4096]
         planes = _tetra_planes(G, E[a], E[d])
@@ -615,7 +616,7 @@ class VisibilitySkeleton:
     point, edge, -1); ``one_s`` (C,2) the family parameter at the two ends, along the VE edge or
     the first EEE edge; ``one_ends`` (C,2) the 0-cells there; ``one_orientation`` (C,2) the EEE
     signs sgn(de2/de1), sgn(de3/de1); ``one_blockers`` (C,2) the faces behind and beyond
-    (constant along a VE cell). :meth:`ve_half_cell` gives a VE cell as the paper's half-cell."""
+    (constant along each 1-cell). :meth:`ve_half_cell` gives a VE cell as the paper's half-cell."""
 
     kind: np.ndarray
     generators: list
@@ -646,7 +647,7 @@ class VisibilitySkeleton:
 
     def counts(self) -> dict:
         """Number of cells by kind: 0-cells E4, VEE, VV (and how many of them are degenerate),
-        the boundary 0-cells FACE, END, CROSS, the BLOCK cuts of VE cells, and the 1-cells VE
+        the boundary 0-cells FACE, END, CROSS, the BLOCK cuts of 1-cells, and the 1-cells VE
         and EEE."""
         out = {k: int((self.kind == i).sum()) for i, k in enumerate(KINDS)}
         out["degenerate"] = int(self.degenerate.sum())
@@ -854,19 +855,22 @@ def _attach_joint_ids(G: Generators, eps: float) -> None:
     G.eps = eps
 
 
-def _feature_clusters(G, eps, per=32):
+def _touch_blocks(G, eps, per=32):
     """Features (edges, then points, as joint ids) grouped by a grid over their middles, about
-    ``per`` to a group, each group with a bounding sphere grown by 2ε: (center (K,3), radius²
-    (K,), row pointers (K+1,), members, the features' middles (E+Q,3), their radii² grown by
-    2ε) — cached on G."""
+    ``per`` to a group, each group with a bounding sphere of its features' spheres (middle,
+    half-length + 2ε), as :func:`_touches_rows` uses them, about the middle ``ref`` of the
+    features' box: (ref, group centers (K,3), their squared norms, radii², radii, per group
+    (members, (4,n) their middles with a row of ones, their squared norms − radii²)). Cached on
+    G (``G._touch_blocks``; :func:`_move` clears it)."""
     key = (eps, per)
-    cached = getattr(G, "_clusters", None)
+    cached = getattr(G, "_touch_blocks", None)
     if cached is not None and cached[0] == key:
         return cached[1]
-    Q = G.n_points
     X = np.concatenate([0.5 * (G.edge_a + G.edge_b), G.point_pos])
-    rad = np.concatenate([0.5 * G.edge_len, np.zeros(Q)]) + 2 * eps
-    lo, hi = X.min(0), X.max(0)
+    rad = np.concatenate([0.5 * G.edge_len, np.zeros(G.n_points)]) + 2 * eps
+    ref = 0.5 * (X.min(0) + X.max(0)) if len(X) else np.zeros(3)
+    X = X - ref
+    lo, hi = X.min(0, initial=0.0), X.max(0, initial=0.0)
     n = max(1, int(round((len(X) / per) ** (1 / 3))))
     cell = np.minimum(((X - lo) / np.maximum(hi - lo, 1e-300) * n).astype(np.int64), n - 1)
     cid = (cell[:, 0] * n + cell[:, 1]) * n + cell[:, 2]
@@ -882,31 +886,13 @@ def _feature_clusters(G, eps, per=32):
     center = 0.5 * (cmin + cmax)
     r = np.zeros(K)
     np.maximum.at(r, grp, np.linalg.norm(X[order] - center[grp], axis=1) + rad[order])
-    out = (center, r * r, ptr, order, X, rad * rad)
-    G._clusters = (key, out)
-    return out
-
-
-def _touch_blocks(G, eps):
-    """The feature groups of :func:`_feature_clusters` as :func:`_touches_rows` uses them,
-    about the middle of the features' box: (that middle, group centers, their squared norms,
-    radii², radii, per group (members, (4,n) their middles with a row of ones, their squared
-    norms - radii²)) — cached on G."""
-    key = (eps,)
-    cached = getattr(G, "_touch_blocks", None)
-    if cached is not None and cached[0] == key:
-        return cached[1]
-    center, cr2, ptr, members, X, R2 = _feature_clusters(G, eps)
-    ref = 0.5 * (X.min(0) + X.max(0)) if len(X) else np.zeros(3)
-    X = X - ref
     XX = _dot(X, X)
-    center = center - ref
     blocks = []
-    for k in range(len(center)):
-        fj = members[ptr[k]:ptr[k + 1]]
+    for k in range(K):
+        fj = order[ptr[k]:ptr[k + 1]]
         blocks.append((fj, np.ascontiguousarray(np.concatenate([X[fj].T, np.ones((1, len(fj)))])),
-                       XX[fj] - R2[fj]))
-    out = (ref, center, _dot(center, center), cr2, np.sqrt(cr2), blocks)
+                       XX[fj] - rad[fj] ** 2))
+    out = (ref, center, _dot(center, center), r * r, r, blocks)
     G._touch_blocks = (key, out)
     return out
 
@@ -928,7 +914,7 @@ def _touches(G, o, u, eps, chunk=_CHUNK * 2, t_range=None):
 def _touches_rows(G, o, u, eps, chunk=_CHUNK * 2, t_range=None):
     """:func:`_touches` on one thread's lines. Candidates come from the distance of each
     feature's middle to the line, computed in dense blocks: the lines that pass a
-    group's bounding sphere (:func:`_feature_clusters`, within the range) against that group's
+    group's bounding sphere (:func:`_touch_blocks`, within the range) against that group's
     features; the exact test runs on those. The distances are expanded about the features'
     middle, not the origin, so that a scene far from the origin loses no digits to them."""
     E = G.n_edges
@@ -1345,7 +1331,7 @@ def _move(sk, c):
     G = sk._generators
     if G is not None:
         G.edge_a, G.edge_b, G.point_pos = G.edge_a + c, G.edge_b + c, G.point_pos + c
-        G._clusters = None
+        G._touch_blocks = None
         _attach_joint_ids(G, G.eps)
     sk.report["moved_by"] = [float(x) for x in c]
 
