@@ -57,3 +57,13 @@ def test_the_skeleton_does_not_depend_on_where_the_scene_is(name):
             far = np.abs(ends_a) > 3 * scene.size           # segments leaving the scene end anywhere
             assert np.allclose(ends_a[~far], ends_b[~far], atol=1e-6 * scene.size)
     assert grazing.sum() > 10
+    # the generators handed back were moved with the cells: the feature touches of the moved
+    # skeleton's own lines, from its generators, are those of freshly built ones (a cache of
+    # the build's centered positions must not survive the move)
+    from core.generators import build_generators
+    from core.skeleton import _touches
+    G = b._generators
+    fresh = build_generators(moved, G.eps)
+    got = _touches(G, b.line_point, b.line_dir, G.eps)
+    ref = _touches(fresh, b.line_point, b.line_dir, G.eps)
+    assert all(np.array_equal(x, y) for x, y in zip(got, ref)) and len(got[0]) > 0
