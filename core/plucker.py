@@ -88,6 +88,43 @@ def meet_parameter(line, p, q):
     return np.where(ok, (b * ee - dd) / np.where(ok, den, 1.0), 0.0)
 
 
+def _null_space_qr(A, sure_ratio=1e-4):
+    """Orthonormal bases (F, G) (N,6) of the null spaces of the 4x6 systems A (N,4,6), from a
+    Householder QR of A^T with column pivoting, and ``sure`` (N,): where the last pivot is
+    above ``sure_ratio`` times the first. There the rank is 4 beyond doubt (a pivoted R's last
+    diagonal bounds the smallest singular value from below, to within a factor 0.18 in 4
+    columns) and the basis is as accurate as the SVD's; elsewhere the caller decides."""
+    N = len(A)
+    B = np.ascontiguousarray(np.transpose(A, (0, 2, 1)))          # (N,6,4): a column per line
+    reflect = []
+    diag = np.zeros((N, 4))
+    for k in range(4):
+        rest = B[:, k:, k:]
+        p = k + np.argmax(np.einsum("nij,nij->nj", rest, rest), 1)
+        sw = np.flatnonzero(p != k)
+        if len(sw):
+            ck, cp = B[sw, :, k].copy(), B[sw, :, p[sw]].copy()
+            B[sw, :, k], B[sw, :, p[sw]] = cp, ck
+        x = B[:, k:, k]
+        alpha = -np.where(x[:, 0] >= 0, 1.0, -1.0) * np.sqrt(np.einsum("ni,ni->n", x, x))
+        v = x.copy()
+        v[:, 0] -= alpha
+        vn = np.sqrt(np.einsum("ni,ni->n", v, v))
+        v /= np.where(vn > 0, vn, 1.0)[:, None]
+        B[:, k:, k:] -= 2.0 * v[:, :, None] * np.einsum("ni,nij->nj", v, B[:, k:, k:])[:, None, :]
+        reflect.append(v)
+        diag[:, k] = np.abs(alpha)
+    basis = []
+    for j in (4, 5):                 # Q e_j = H_0 H_1 H_2 H_3 e_j
+        y = np.zeros((N, 6))
+        y[:, j] = 1.0
+        for k in (3, 2, 1, 0):
+            v = reflect[k]
+            y[:, k:] -= 2.0 * np.einsum("ni,ni->n", v, y[:, k:])[:, None] * v
+        basis.append(y)
+    return basis[0], basis[1], diag[:, 3] > sure_ratio * diag[:, 0]
+
+
 def lines_through_four_batch(lines, rel_tol=1e-10):
     """Vectorized :func:`lines_through_four` over quadruples (N,4,6).
 
@@ -102,11 +139,15 @@ def lines_through_four_batch(lines, rel_tol=1e-10):
         return X, ok, np.zeros(0, bool)
     A = np.concatenate([L[..., 3:], L[..., :3]], axis=2)
     A = A / np.abs(A).reshape(N, -1).max(1)[:, None, None]
-    # the null space of a 4x6 system: the last two rows of the full Vt
-    _, s, Vt = np.linalg.svd(A, full_matrices=True)
-    rank = (s[:, :4] > rel_tol * s[:, :1]).sum(1)
-    degenerate = rank < 4
-    F, G = Vt[:, 4], Vt[:, 5]
+    # the null space of a 4x6 system: pivoted QR where it is certainly of rank 4, else the
+    # last two rows of the full SVD's Vt
+    F, G, sure = _null_space_qr(A)
+    degenerate = np.zeros(N, bool)
+    doubt = np.flatnonzero(~sure)
+    if len(doubt):
+        _, s, Vt = np.linalg.svd(A[doubt], full_matrices=True)
+        degenerate[doubt] = (s[:, :4] > rel_tol * s[:, :1]).sum(1) < 4
+        F[doubt], G[doubt] = Vt[:, 4], Vt[:, 5]
     q = lambda P, Q: (P[:, :3] * Q[:, 3:]).sum(1)
     c2, c1, c0 = q(F, F), q(F, G) + q(G, F), q(G, G)
     lin = np.abs(c2) <= rel_tol * np.maximum(np.maximum(np.abs(c1), np.abs(c0)), 1e-300)

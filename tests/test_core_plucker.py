@@ -2,7 +2,7 @@
 line built to meet four lines is among the transversals."""
 import numpy as np
 
-from core.plucker import lines_through_four, meet_parameter, plucker, side
+from core.plucker import _null_space_qr, lines_through_four, lines_through_four_batch, meet_parameter, plucker, side
 
 
 def random_transversal_case(rng):
@@ -60,3 +60,43 @@ def test_four_lines_of_one_ruling_have_no_finite_count_but_skew_lines_can_have_n
     rng = np.random.default_rng(2)
     counts = [len(lines_through_four(plucker(rng.normal(size=(4, 3)), rng.normal(size=(4, 3))))) for _ in range(300)]
     assert set(counts) <= {0, 2} and 0 in counts and 2 in counts
+
+
+def test_the_pivoted_qr_null_space_is_the_svds_and_doubts_every_rank_deficient_system():
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(4000, 4, 6))
+    # a quarter of rank 3 (a row a combination of two others, up to 1e-13), a quarter
+    # ill-conditioned (a row within 1e-6 of such a combination)
+    w = rng.normal(size=(4000, 2))
+    comb = w[:, :1] * A[:, 0] + w[:, 1:] * A[:, 1]
+    A[:1000, 3] = comb[:1000] + 1e-13 * rng.normal(size=(1000, 6))
+    A[1000:2000, 3] = comb[1000:2000] + 1e-6 * rng.normal(size=(1000, 6))
+    F, G, sure = _null_space_qr(A.copy())
+    assert not sure[:1000].any()
+    assert sure[2000:].all()
+    _, s, Vt = np.linalg.svd(A, full_matrices=True)
+    # wherever it is sure, the SVD agrees the rank is 4, and the bases span one plane
+    assert (s[sure, 3] > 1e-10 * s[sure, 0]).all()
+    B = np.stack([F, G], 1)[sure]
+    assert np.abs(np.einsum("nij,naj->nia", A[sure], B)).max() < 1e-13
+    assert np.abs(np.einsum("naj,nbj->nab", B, B) - np.eye(2)).max() < 1e-14
+    overlap = np.einsum("naj,nbj->nab", B, Vt[sure, 4:])
+    assert np.abs(np.abs(np.linalg.det(overlap)) - 1).max() < 1e-9
+
+
+def test_the_batch_finds_the_transversals_one_quadruple_at_a_time_finds():
+    rng = np.random.default_rng(4)
+    quads = [random_transversal_case(rng)[1] for _ in range(300)]
+    quads += [plucker(rng.normal(size=(4, 3)), rng.normal(size=(4, 3))) for _ in range(300)]
+    c = rng.normal(size=3)
+    quads.append(np.array([plucker(c, c + rng.normal(size=3)) for _ in range(4)]))   # degenerate
+    X, ok, degenerate = lines_through_four_batch(np.array(quads))
+    for q, x, k, d in zip(quads, X, ok, degenerate):
+        one = lines_through_four(q)
+        assert d == (one is None)
+        if one is None:
+            continue
+        got = list(x[k])
+        assert len(got) == len(one)
+        assert all(any(same_line(a, b) for b in got) for a in one)
+    assert degenerate[-1] and not degenerate[:-1].any()
