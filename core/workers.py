@@ -7,7 +7,9 @@ parallel run gives exactly the arrays of a serial one. A map started inside a wo
 serially in that worker (no nested pools).
 
 The number of threads is the CPUs this process may use, or the environment variable
-``VISIBILITY_SKELETON_THREADS`` (1 = serial), read on each map.
+``VISIBILITY_SKELETON_THREADS`` (1 = serial), read on each map. While parts run side by side,
+numpy's OpenBLAS (when it can be found) is held to one thread of its own, so that its spinning
+helpers do not take the cores from the parts.
 """
 from __future__ import annotations
 
@@ -50,6 +52,73 @@ def _executor(k: int) -> ThreadPoolExecutor:
         return _pool
 
 
+_blas = False             # numpy's OpenBLAS (set, get) thread-count functions, None if not found
+_blas_users = 0
+_blas_saved = 0
+
+
+def _openblas():
+    """numpy's OpenBLAS thread-count functions (set, get), or None where they cannot be found
+    (another BLAS, another platform): the libraries this process has loaded first, then the
+    folders numpy's wheels put it in."""
+    global _blas
+    if _blas is not False:
+        return _blas
+    _blas = None
+    try:
+        import ctypes
+        import glob
+        paths = []
+        try:
+            with open("/proc/self/maps") as f:
+                paths = sorted({ln.split()[-1] for ln in f if "openblas" in ln and "/" in ln})
+        except OSError:
+            pass
+        here = os.path.dirname(np.__file__)
+        for pat in ("../numpy.libs/*openblas*", ".dylibs/*openblas*", ".libs/*openblas*",
+                    "../scipy_openblas*/lib/*openblas*"):
+            paths += sorted(glob.glob(os.path.join(here, pat)))
+        for path in paths:
+            try:
+                lib = ctypes.CDLL(path)
+            except OSError:
+                continue
+            for pre in ("openblas_", "scipy_openblas_"):
+                for suf in ("64_", "", "_64"):
+                    s = getattr(lib, f"{pre}set_num_threads{suf}", None)
+                    g = getattr(lib, f"{pre}get_num_threads{suf}", None)
+                    if s is not None and g is not None:
+                        s.argtypes, s.restype, g.restype = [ctypes.c_int], None, ctypes.c_int
+                        _blas = (s, g)
+                        return _blas
+    except Exception:                # never let the search stop a build
+        _blas = None
+    return _blas
+
+
+def _blas_enter():
+    global _blas_users, _blas_saved
+    fns = _openblas()
+    if fns is None:
+        return
+    with _lock:
+        if _blas_users == 0:
+            _blas_saved = fns[1]()
+            fns[0](1)
+        _blas_users += 1
+
+
+def _blas_exit():
+    global _blas_users
+    fns = _openblas()
+    if fns is None:
+        return
+    with _lock:
+        _blas_users -= 1
+        if _blas_users == 0 and _blas_saved > 1:
+            fns[0](_blas_saved)
+
+
 def _run(fn, sl):
     _local.inside = True
     try:
@@ -75,6 +144,14 @@ def map_rows(fn, n: int, min_rows: int = 1024, per_thread: int = 2, done=None) -
         return out
     bounds = np.linspace(0, n, parts + 1).round().astype(np.int64)
     pool = _executor(k)
+    _blas_enter()
+    try:
+        return _gather(pool, fn, bounds, parts, done)
+    finally:
+        _blas_exit()
+
+
+def _gather(pool, fn, bounds, parts, done):
     futures = [pool.submit(_run, fn, slice(int(a), int(b))) for a, b in zip(bounds[:-1], bounds[1:])]
     out = []
     try:

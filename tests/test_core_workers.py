@@ -62,6 +62,29 @@ def test_errors_and_cancels_reach_the_caller(monkeypatch):
     assert workers.map_items(lambda x: x * x, list(range(10))) == [x * x for x in range(10)]
 
 
+def test_openblas_runs_on_one_thread_while_parts_run_and_gets_its_threads_back(monkeypatch):
+    fns = workers._openblas()
+    if fns is None:
+        pytest.skip("numpy's OpenBLAS is not found in this process (another BLAS)")
+    set_threads, get_threads = fns
+    monkeypatch.setenv("VISIBILITY_SKELETON_THREADS", "2")
+    before = get_threads()
+    set_threads(2)
+    try:
+        if get_threads() != 2:
+            pytest.skip("this OpenBLAS runs on one thread only")
+        inside = workers.map_rows(lambda sl: get_threads(), 10_000, min_rows=10)
+        assert inside == [1] * 4
+        assert get_threads() == 2
+        with pytest.raises(ZeroDivisionError):                 # restored after an error, too
+            workers.map_rows(lambda sl: 1 / 0, 10_000, min_rows=10)
+        assert get_threads() == 2
+        monkeypatch.setenv("VISIBILITY_SKELETON_THREADS", "1")  # a serial map leaves it alone
+        assert workers.map_rows(lambda sl: get_threads(), 10_000, min_rows=10) == [2]
+    finally:
+        set_threads(before)
+
+
 def test_thread_count_from_the_environment(monkeypatch):
     monkeypatch.setenv("VISIBILITY_SKELETON_THREADS", "0")
     assert workers.n_threads() == 1
