@@ -59,8 +59,9 @@ _blas_saved = 0
 
 def _openblas():
     """numpy's OpenBLAS thread-count functions (set, get), or None where they cannot be found
-    (another BLAS, another platform): the libraries this process has loaded first, then the
-    folders numpy's wheels put it in."""
+    (another BLAS, another platform): among the libraries this process has loaded where it can
+    list them (Linux), else in the folders numpy's wheels put it in (opening a library numpy
+    has loaded gives numpy's own)."""
     global _blas
     if _blas is not False:
         return _blas
@@ -68,16 +69,13 @@ def _openblas():
     try:
         import ctypes
         import glob
-        paths = []
         try:
             with open("/proc/self/maps") as f:
                 paths = sorted({ln.split()[-1] for ln in f if "openblas" in ln and "/" in ln})
         except OSError:
-            pass
-        here = os.path.dirname(np.__file__)
-        for pat in ("../numpy.libs/*openblas*", ".dylibs/*openblas*", ".libs/*openblas*",
-                    "../scipy_openblas*/lib/*openblas*"):
-            paths += sorted(glob.glob(os.path.join(here, pat)))
+            here = os.path.dirname(np.__file__)
+            paths = [p for pat in ("../numpy.libs/*openblas*", ".dylibs/*openblas*", ".libs/*openblas*")
+                     for p in sorted(glob.glob(os.path.join(here, pat)))]
         for path in paths:
             try:
                 lib = ctypes.CDLL(path)
