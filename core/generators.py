@@ -226,9 +226,22 @@ class Generators:
 
     def _tangent_star(self, q, d):
         """Any point: no face plane through the line, the projected sectors leave a gap, and
-        (closed star) neither direction enters the solid (nearest-feature test)."""
+        (closed star) neither direction enters the solid (nearest-feature test). Rows are
+        taken by their point's number of sectors, so each works on its own sectors only (the
+        sectors are packed first; the padding never counts)."""
+        if getattr(self, "_sec_count", None) is None:
+            self._sec_count = self.sec_valid.sum(1)
+        kq = self._sec_count[q]
+        out = np.zeros(len(q), bool)
+        for k in np.unique(kq):
+            r = np.flatnonzero(kq == k)
+            out[r] = self._tangent_star_k(q[r], d[r], max(int(k), 1))
+        return out
+
+    def _tangent_star_k(self, q, d, k):
+        """:meth:`_tangent_star` for points with at most k sectors."""
         tau = self.tau
-        a, b, n, valid = self.sec_a[q], self.sec_b[q], self.sec_n[q], self.sec_valid[q]
+        a, b, n, valid = self.sec_a[q, :k], self.sec_b[q, :k], self.sec_n[q, :k], self.sec_valid[q, :k]
         nd = (n * d[:, None]).sum(2)
         ok = self.point_generator[q] & ~np.any(valid & (np.abs(nd) <= tau), axis=1)
         # projected sectors must leave a gap (otherwise the line pierces the surface here)
@@ -245,14 +258,17 @@ class Generators:
         covered = np.any(rel < span[:, None, :], axis=2)
         gap = np.any(valid & ~covered, axis=1)
         ok &= gap
-        closed = self.point_closed[q]
-        if closed.any():
-            ok &= ~(closed & (self._enters_solid(q, d) | self._enters_solid(q, -d)))
+        # the solid test only where the line is still a candidate
+        m = np.flatnonzero(ok & self.point_closed[q])
+        if len(m):
+            ok[m] = ~(self._enters_solid(q[m], d[m], k) | self._enters_solid(q[m], -d[m], k))
         return ok
 
-    def _enters_solid(self, q, d):
-        """(M,) bool: p + d is behind the star of closed point q (nearest-feature test)."""
-        a, b, n, valid = self.sec_a[q], self.sec_b[q], self.sec_n[q], self.sec_valid[q]
+    def _enters_solid(self, q, d, k=None):
+        """(M,) bool: p + d is behind the star of closed point q (nearest-feature test); k:
+        the points have at most k sectors (None: any number)."""
+        s = slice(None) if k is None else slice(0, k)
+        a, b, n, valid = self.sec_a[q, s], self.sec_b[q, s], self.sec_n[q, s], self.sec_valid[q, s]
         nd = (n * d[:, None]).sum(2)
         dp = d[:, None] - nd[..., None] * n
         # dp within the sector (ccw from a to b around n)?

@@ -1,10 +1,14 @@
 """Tangency at vertices of convex solids: the cone test (face normals only) agrees with the
 general star test (projected sectors and the nearest-feature solid test) it stands in for;
-the loops' single-vector cross product is numpy's."""
+the star test taken by sector count is the star test on every sector slot; the loops'
+single-vector cross product is numpy's."""
 import numpy as np
+import trimesh
 
+import core
 from core.generators import _cross1, _unit, build_generators
-from test_core_skeleton import SCENES
+from oracles import merge
+from test_core_skeleton import SCENES, l_block
 
 
 def test_convex_vertex_tangency_equals_the_general_star_test():
@@ -37,3 +41,30 @@ def test_single_vector_cross_product_is_numpys_bit_for_bit():
     b = rng.normal(size=(20_000, 3))
     ref = np.cross(a, b)
     assert all(np.array_equal(_cross1(x, y), r) for x, y, r in zip(a, b, ref))
+
+
+def test_star_test_by_sector_count_is_the_star_test_on_every_slot():
+    """Non-convex closed stars of 3 to 6 sectors (a bumpy icosphere, an L-prism): taking the
+    rows by their point's sector count gives the bits of the test over every padded sector
+    slot, and so does the solid test on a point's own sectors."""
+    rng = np.random.default_rng(5)
+    ico = trimesh.creation.icosphere(subdivisions=1)
+    V = ico.vertices * rng.uniform(0.7, 1.3, (len(ico.vertices), 1)) + [4.0, 0, 0]
+    Vl, Fl, _ = l_block()
+    G = build_generators(core.Scene.from_polygons(*merge((V, ico.faces.tolist()), (Vl, Fl)), lights=[]))
+    q = np.flatnonzero(G.point_convex < 0)
+    counts = G.sec_valid[q].sum(1)
+    assert len(np.unique(counts)) >= 3 and G.sec_valid.shape[1] > counts.min()
+    qq = np.repeat(q, 2000)
+    d = _unit(rng.normal(size=(len(qq), 3)))
+    n = G.sec_n[qq, 0]
+    near = rng.uniform(size=len(qq)) < 0.3                 # close to a face plane
+    d[near] = _unit(d[near] - (d[near] * n[near]).sum(1)[:, None] * n[near]
+                    + rng.normal(scale=1e-3, size=(near.sum(), 3)))
+    K = G.sec_valid.shape[1]
+    fast = G._tangent_star(qq, d)
+    assert np.array_equal(fast, G._tangent_star_k(qq, d, K))
+    for s in (d, -d):
+        assert np.array_equal(G._enters_solid(qq, s, K), G._enters_solid(qq, s))
+    # where the sectors alone keep the line, the solid test decides: both outcomes occur
+    assert 0.02 < fast.mean() < 0.98
