@@ -1103,7 +1103,7 @@ def _solve_and_graze(G, name, cand, outer_in, eps, method):
     valid = S >= 0
     tparam = np.zeros(S.shape)
     ok = np.ones(len(S), bool)
-    for k in range(4):
+    for k in range(4):                     # the line meets every generator
         g = S[:, k]
         m = valid[:, k]
         ise = m & (g < E)
@@ -1113,15 +1113,22 @@ def _solve_and_graze(G, name, cand, outer_in, eps, method):
             t, sp, dist = _line_segment_closest(o[i], u[i], G.edge_a[g[i]], G.edge_b[g[i]])
             L = G.edge_len[g[i]]
             ok[i] &= (dist <= eps) & (sp * L > eps) & ((1 - sp) * L > eps)
-            ok[i] &= G.edge_tangent(g[i], u[i])
             tparam[i, k] = t
         if isp.any():
             i = np.flatnonzero(isp)
             w = G.point_pos[g[i] - E] - o[i]
             t = (w * u[i]).sum(1)
             ok[i] &= np.linalg.norm(w - t[:, None] * u[i], axis=1) <= eps
-            ok[i] &= G.point_tangent(g[i] - E, u[i])
             tparam[i, k] = t
+    for k in range(4):                     # and grazes each (tested where it meets them all)
+        g = S[:, k]
+        m = valid[:, k] & ok
+        i = np.flatnonzero(m & (g < E))
+        if len(i):
+            ok[i] &= G.edge_tangent(g[i], u[i])
+        i = np.flatnonzero(m & (g >= E))
+        if len(i):
+            ok[i] &= G.point_tangent(g[i] - E, u[i])
     counts["rejected_meet_or_graze"] = int((~ok).sum())
     if method == "pruned":
         # the outermost pair assumed by the pruned candidates must be the actual one
