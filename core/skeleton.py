@@ -195,10 +195,12 @@ def _edge_direction_ok(G: Generators, e, p0, p1, q0, q1):
     feature edge e. Those directions form the cone over the parallelogram q − p; its corners,
     seen across e, span an arc of line angles that must meet e's grazing arc."""
     ex, ey = G.edge_x[e], G.edge_y[e]
-    corners = [q0 - p0, q0 - p1, q1 - p0, q1 - p1]
+    # a point (p0 is p1) has two corners; the first corner's angle to itself is 0
+    corners = [q0 - p0, q1 - p0] if p0 is p1 else [q0 - p0, q0 - p1, q1 - p0, q1 - p1]
     c = [np.stack([(v * ex).sum(1), (v * ey).sum(1)], 1) for v in corners]
     th0 = np.arctan2(c[0][:, 1], c[0][:, 0])
-    rel = np.stack([np.arctan2(c[0][:, 0] * ck[:, 1] - c[0][:, 1] * ck[:, 0], (c[0] * ck).sum(1)) for ck in c], 1)
+    rel = np.stack([np.zeros(len(th0))] + [np.arctan2(c[0][:, 0] * ck[:, 1] - c[0][:, 1] * ck[:, 0], (c[0] * ck).sum(1))
+                                           for ck in c[1:]], 1)
     lo, hi = rel.min(1), rel.max(1)
     tiny = np.stack([np.linalg.norm(ck, axis=1) for ck in c], 1).min(1) < 1e-12 * G.edge_len[e]
     s = np.mod(th0 + lo - G.edge_gap0[e], np.pi)
@@ -260,6 +262,17 @@ def _set_bits(sets):
     return row, (byte - row * sets.shape[1]) * 8 + (bit & 7)
 
 
+def _blocks_of_rows(block, n, step, width=None):
+    """The rows 0..n-1 of a boolean table, ``block(r0, b)`` giving rows r0..r0+b-1 (b <= step),
+    computed in blocks of ``step`` rows, the blocks split among threads (core.workers)."""
+    def part(sl):
+        rows = [block(r0, min(step, sl.stop - r0)) for r0 in range(sl.start, sl.stop, step)]
+        return np.concatenate(rows) if rows else np.zeros((0, width if width is not None else n), bool)
+
+    parts = map_rows(part, n, min_rows=step)
+    return np.concatenate(parts) if parts else np.zeros((0, width if width is not None else n), bool)
+
+
 def _edge_compat(G, E, rows=1 << 17):
     """(E,E) bool over generator edges E: each can be tangent to a line that reaches the other
     (False on the diagonal). Computed in blocks of about ``rows`` edge pairs."""
@@ -268,11 +281,12 @@ def _edge_compat(G, E, rows=1 << 17):
     if n < 2:
         return C
     ea, eb = G.edge_a[E], G.edge_b[E]
-    step = max(1, rows // n)
-    for r0 in range(0, n, step):
-        b = min(step, n - r0)
-        C[r0:r0 + b] = _edge_sees_segment(G, np.repeat(E[r0:r0 + b], n), np.tile(ea, (b, 1)),
-                                          np.tile(eb, (b, 1))).reshape(b, n)
+
+    def block(r0, b):
+        return _edge_sees_segment(G, np.repeat(E[r0:r0 + b], n), np.tile(ea, (b, 1)),
+                                  np.tile(eb, (b, 1))).reshape(b, n)
+
+    C[:] = _blocks_of_rows(block, n, max(1, rows // n))
     np.fill_diagonal(C, False)
     cc = G.edge_convex[E]
     same = (cc[:, None] == cc[None, :]) & (cc[:, None] >= 0)
@@ -472,11 +486,8 @@ def _candidates_pruned(G, E, Qg, progress=None):
                         np.abs(P).max(initial=0.0))
     eaT, ebT, PT = ea.T.copy(), eb.T.copy(), P.T.copy()
     # sees[q, e]: point Qg[q] lies in edge E[e]'s tangent wedge
-    sees = np.zeros((len(Qg), nE), bool)
-    step = max(1, (1 << 17) // max(nE, 1))
-    for q0 in range(0, len(Qg), step):
-        b = min(step, len(Qg) - q0)
-        sees[q0:q0 + b] = _edge_wedge_ok(G, np.tile(E, b), np.repeat(P[q0:q0 + b], nE, 0)).reshape(b, nE)
+    sees = _blocks_of_rows(lambda q0, b: _edge_wedge_ok(G, np.tile(E, b), np.repeat(P[q0:q0 + b], nE, 0)).reshape(b, nE),
+                           len(Qg), max(1, (1 << 17) // max(nE, 1)), nE)
     # for each compatible pair (a, d): E4 with inner edges in their hull, compatible with both;
     # VEE with a point inside their hull, not on the convex component of either
     ia, id_ = np.nonzero(np.triu(C, 1))
