@@ -1295,7 +1295,7 @@ def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=N
     report["rejected_underdetermined"] = int((~fixed[cells]).sum())
     cells = cells[fixed[cells]]
     starts = np.cumsum(cnt) - cnt
-    gl = [Jg[starts[i]:starts[i] + cnt[i]].astype(np.int64) for i in cells]
+    gl = _rows_of(Jg.astype(np.int64), starts[cells], cnt[cells])
     npnt = np.bincount(Lg, weights=(Jg >= E), minlength=N).astype(np.int64)[cells]
     kinds = np.minimum(npnt, 2)
     degen = (cnt[cells] - npnt) + 2 * npnt > 4
@@ -1354,6 +1354,12 @@ def _move(sk, c):
     sk.report["moved_by"] = [float(x) for x in c]
 
 
+def _rows_of(flat, starts, counts):
+    """[flat[s:s + c] for each start s and count c]: slices of one array (a list is what the
+    0-cells' generators are), made from plain ints."""
+    return [flat[a:b] for a, b in zip(starts.tolist(), (starts + counts).tolist())]
+
+
 def _support_span(G, sup, o, u):
     """(t_lo, t_hi): the outer contacts of lines (o,u) with their support generators (M,k)."""
     E = G.n_edges
@@ -1409,7 +1415,9 @@ def _append_zero_cells(sk, G, faces, scene, kinds, o, u, sup, eps, step):
     lo, hi = _support_span(G, sup, o, u)
     ends, blk = maximal_segments(G, faces, scene, o, u, lo, hi, None, eps, step)
     sk.kind = np.concatenate([sk.kind, np.asarray(kinds, np.int64)]).astype(np.int64)
-    sk.generators = sk.generators + [g[g >= 0].copy() for g in sup]
+    has = sup >= 0
+    sk.generators = sk.generators + _rows_of(sup[has].astype(np.int64), np.cumsum(has.sum(1)) - has.sum(1),
+                                             has.sum(1))
     sk.line_point = np.concatenate([sk.line_point, o])
     sk.line_dir = np.concatenate([sk.line_dir, u])
     sk.segment = np.concatenate([sk.segment, np.stack([o + ends[:, :1] * u, o + ends[:, 1:] * u], 1)])
