@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .halfedge import union_labels
+from .workers import map_blocks
 
 TWO_PI = 2.0 * np.pi
 
@@ -110,22 +111,22 @@ def inside_face_strictly(scene, x, pieces, tol):
 def _in_plane_pairs(scene, x, tol, chunk=2_000_000):
     """Pairs (i, piece) with point x[i] in the closed convex piece (within tol)."""
     P = len(scene.piece_face)
-    step = max(1, chunk // max(P, 1))
-    I, J = [], []
-    for s in range(0, len(x), step):
-        d = x[s:s + step] @ scene.piece_normals.T - scene.piece_offsets[None]
-        i, j = np.nonzero(np.abs(d) <= tol)
-        I.append(i + s)
-        J.append(j)
-    I = np.concatenate(I) if I else np.zeros(0, np.int64)
-    J = np.concatenate(J) if J else np.zeros(0, np.int64)
-    # a flat subdivided wall puts every point of it in the plane of every piece: boxes first
     lo, hi = polygon_boxes(scene.piece_verts, scene.piece_nv)
     lo, hi = lo - tol, hi + tol
-    inbox = np.all((x[I] >= lo[J]) & (x[I] <= hi[J]), axis=1)
-    I, J = I[inbox], J[inbox]
-    keep = points_in_pieces(scene, x[I], J, tol) if len(I) else np.zeros(0, bool)
-    return I[keep], J[keep]
+
+    def block(s, b):
+        d = x[s:s + b] @ scene.piece_normals.T - scene.piece_offsets[None]
+        I, J = np.nonzero(np.abs(d) <= tol)
+        I += s
+        # a flat subdivided wall puts every point of it in the plane of every piece: boxes first
+        inbox = np.all((x[I] >= lo[J]) & (x[I] <= hi[J]), axis=1)
+        I, J = I[inbox], J[inbox]
+        keep = points_in_pieces(scene, x[I], J, tol) if len(I) else np.zeros(0, bool)
+        return I[keep], J[keep]
+
+    got = map_blocks(block, len(x), max(1, chunk // max(P, 1)))
+    z = np.zeros(0, np.int64)
+    return (np.concatenate([a for a, _ in got]) if got else z, np.concatenate([b for _, b in got]) if got else z)
 
 
 @dataclass

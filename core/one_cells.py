@@ -34,7 +34,7 @@ import numpy as np
 
 from .generators import _dot, _norm, _unit, points_in_pieces, polygon_boxes
 from .skeleton import _Faces, _line_segment_closest, _touches
-from .workers import map_items, map_rows
+from .workers import map_blocks, map_items, map_rows
 
 VE, EEE = 0, 1          # one_kind values, as VisibilitySkeleton.counts() names them
 
@@ -504,10 +504,10 @@ def _face_contacts(scene, tol):
     pv, pnv = scene.piece_verts, scene.piece_nv
     preal = np.arange(pv.shape[1])[None] < pnv[:, None]
     plo, phi = polygon_boxes(pv, pnv)
-    Fi, Pi = [], []
     step = max(1, 4_000_000 // max(len(pv), 1))
-    for f0 in range(0, len(P), step):
-        sl = slice(f0, f0 + step)
+
+    def block(f0, b):
+        sl = slice(f0, f0 + b)
         ov = np.all((plo[None] <= fhi[sl, None]) & (phi[None] >= flo[sl, None]), axis=2)
         f, p = np.nonzero(ov)
         f += f0
@@ -523,8 +523,12 @@ def _face_contacts(scene, tol):
                 & (np.nanmin(df, 1) <= tol) & (np.nanmax(df, 1) >= -tol))
         # coplanar pieces take over only across the face's own boundary (handled there)
         meet &= np.abs((scene.face_normals[f] * scene.piece_normals[p]).sum(1)) < 1 - 1e-12
-        Fi.append(f[meet]), Pi.append(p[meet])
-    f, p = np.concatenate(Fi), np.concatenate(Pi)
+        return f[meet], p[meet]
+
+    got = map_blocks(block, len(P), step)
+    z = np.zeros(0, np.int64)
+    f = np.concatenate([g[0] for g in got]) if got else z
+    p = np.concatenate([g[1] for g in got]) if got else z
     order = np.lexsort((p, f))
     return _csr(f[order], len(P)), p[order]
 

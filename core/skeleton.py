@@ -36,7 +36,7 @@ from .errors import Cancelled, VisibilityError
 from .generators import Generators, _dot, _norm, _unit, build_generators, inside_face_strictly
 from .plucker import lines_through_four_batch, plucker
 from .rays import RayOracle
-from .workers import map_items, map_rows
+from .workers import map_blocks, map_items, map_rows
 
 #: E4, VEE, VV are the 0-cells found by the enumeration; FACE, END and CROSS the boundary
 #: 0-cells where a 1-cell ends without another generator (see core.one_cells); BLOCK where a
@@ -263,14 +263,10 @@ def _set_bits(sets):
 
 
 def _blocks_of_rows(block, n, step, width=None):
-    """The rows 0..n-1 of a boolean table, ``block(r0, b)`` giving rows r0..r0+b-1 (b <= step),
-    computed in blocks of ``step`` rows, the blocks split among threads (core.workers)."""
-    def part(sl):
-        rows = [block(r0, min(step, sl.stop - r0)) for r0 in range(sl.start, sl.stop, step)]
-        return np.concatenate(rows) if rows else np.zeros((0, width if width is not None else n), bool)
-
-    parts = map_rows(part, n, min_rows=step)
-    return np.concatenate(parts) if parts else np.zeros((0, width if width is not None else n), bool)
+    """The rows 0..n-1 of a boolean table, ``block(r0, b)`` giving rows r0..r0+b-1, computed
+    in blocks of ``step`` rows on threads (core.workers.map_blocks)."""
+    rows = map_blocks(block, n, step)
+    return np.concatenate(rows) if rows else np.zeros((0, width if width is not None else n), bool)
 
 
 def _edge_compat(G, E, rows=1 << 17):

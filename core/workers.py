@@ -170,6 +170,18 @@ def _gather(pool, fn, bounds, parts, done):
     return out
 
 
+def map_blocks(block, n: int, step: int, done=None) -> list:
+    """``[block(r0, b) for r0 in range(0, n, step)]`` (b = rows in that block, at most
+    ``step``), in order: blocks of rows bounded in memory, split among threads as
+    :func:`map_rows` splits rows."""
+    step = max(int(step), 1)
+
+    def part(sl):                  # blocks sl of the n / step: the same blocks on any threads
+        return [block(k * step, min(step, n - k * step)) for k in range(sl.start, sl.stop)]
+
+    return [y for p in map_rows(part, -(-n // step), min_rows=1, done=done) for y in p]
+
+
 def map_items(fn, items: list, done=None) -> list:
     """``[fn(x) for x in items]`` in order, one item per task (items of similar cost, e.g.
     chunks of candidates), with the same threads, nesting rule and ``done`` as :func:`map_rows`."""

@@ -29,6 +29,21 @@ def test_map_rows_covers_the_rows_in_order_on_several_threads(monkeypatch):
     assert all(name.startswith("visibility-skeleton") for name in seen)
 
 
+def test_map_blocks_gives_every_block_in_order(monkeypatch):
+    monkeypatch.setenv("VISIBILITY_SKELETON_THREADS", "3")
+    names = set()
+
+    def block(r0, b):
+        names.add(threading.current_thread().name)
+        return (r0, b)
+
+    got = workers.map_blocks(block, 10_007, 100)
+    assert got == [(r0, min(100, 10_007 - r0)) for r0 in range(0, 10_007, 100)]
+    assert any(n.startswith("visibility-skeleton") for n in names)
+    assert workers.map_blocks(block, 0, 100) == []
+    assert workers.map_blocks(block, 50, 100) == [(0, 50)]
+
+
 def test_small_maps_nested_maps_and_one_thread_run_serially(monkeypatch):
     monkeypatch.setenv("VISIBILITY_SKELETON_THREADS", "2")
     assert len(workers.map_rows(lambda sl: sl, 1000, min_rows=1024)) == 1
