@@ -126,7 +126,9 @@ def _in_plane_pairs(scene, x, tol, chunk=2_000_000):
 
     got = map_blocks(block, len(x), max(1, chunk // max(P, 1)))
     z = np.zeros(0, np.int64)
-    return (np.concatenate([a for a, _ in got]) if got else z, np.concatenate([b for _, b in got]) if got else z)
+    if not got:
+        return z, z
+    return np.concatenate([a for a, _ in got]), np.concatenate([b for _, b in got])
 
 
 @dataclass

@@ -199,8 +199,8 @@ def _edge_direction_ok(G: Generators, e, p0, p1, q0, q1):
     corners = [q0 - p0, q1 - p0] if p0 is p1 else [q0 - p0, q0 - p1, q1 - p0, q1 - p1]
     c = [np.stack([(v * ex).sum(1), (v * ey).sum(1)], 1) for v in corners]
     th0 = np.arctan2(c[0][:, 1], c[0][:, 0])
-    rel = np.stack([np.zeros(len(th0))] + [np.arctan2(c[0][:, 0] * ck[:, 1] - c[0][:, 1] * ck[:, 0], (c[0] * ck).sum(1))
-                                           for ck in c[1:]], 1)
+    turn = [np.arctan2(c[0][:, 0] * ck[:, 1] - c[0][:, 1] * ck[:, 0], (c[0] * ck).sum(1)) for ck in c[1:]]
+    rel = np.stack([np.zeros(len(th0))] + turn, 1)
     lo, hi = rel.min(1), rel.max(1)
     tiny = np.stack([np.linalg.norm(ck, axis=1) for ck in c], 1).min(1) < 1e-12 * G.edge_len[e]
     s = np.mod(th0 + lo - G.edge_gap0[e], np.pi)
@@ -482,8 +482,10 @@ def _candidates_pruned(G, E, Qg, progress=None):
                         np.abs(P).max(initial=0.0))
     eaT, ebT, PT = ea.T.copy(), eb.T.copy(), P.T.copy()
     # sees[q, e]: point Qg[q] lies in edge E[e]'s tangent wedge
-    sees = _blocks_of_rows(lambda q0, b: _edge_wedge_ok(G, np.tile(E, b), np.repeat(P[q0:q0 + b], nE, 0)).reshape(b, nE),
-                           len(Qg), max(1, (1 << 17) // max(nE, 1)), nE)
+    def wedge_rows(q0, b):
+        return _edge_wedge_ok(G, np.tile(E, b), np.repeat(P[q0:q0 + b], nE, 0)).reshape(b, nE)
+
+    sees = _blocks_of_rows(wedge_rows, len(Qg), max(1, (1 << 17) // max(nE, 1)), nE)
     # for each compatible pair (a, d): E4 with inner edges in their hull, compatible with both;
     # VEE with a point inside their hull, not on the convex component of either
     ia, id_ = np.nonzero(np.triu(C, 1))
