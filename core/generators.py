@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .halfedge import union_labels
-from .workers import map_blocks
+from .workers import join_columns, map_blocks
 
 TWO_PI = 2.0 * np.pi
 
@@ -124,11 +124,8 @@ def _in_plane_pairs(scene, x, tol, chunk=2_000_000):
         keep = points_in_pieces(scene, x[I], J, tol) if len(I) else np.zeros(0, bool)
         return I[keep], J[keep]
 
-    got = map_blocks(block, len(x), max(1, chunk // max(P, 1)))
     z = np.zeros(0, np.int64)
-    if not got:
-        return z, z
-    return np.concatenate([a for a, _ in got]), np.concatenate([b for _, b in got])
+    return join_columns(map_blocks(block, len(x), max(1, chunk // max(P, 1))), (z, z))
 
 
 @dataclass

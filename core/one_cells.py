@@ -34,7 +34,7 @@ import numpy as np
 
 from .generators import _dot, _norm, _unit, points_in_pieces, polygon_boxes
 from .skeleton import _Faces, _line_segment_closest, _touches
-from .workers import map_blocks, map_items, map_rows
+from .workers import join_columns, map_blocks, map_items, map_rows
 
 VE, EEE = 0, 1          # one_kind values, as VisibilitySkeleton.counts() names them
 
@@ -525,10 +525,8 @@ def _face_contacts(scene, tol):
         meet &= np.abs((scene.face_normals[f] * scene.piece_normals[p]).sum(1)) < 1 - 1e-12
         return f[meet], p[meet]
 
-    got = map_blocks(block, len(P), step)
     z = np.zeros(0, np.int64)
-    f = np.concatenate([g[0] for g in got]) if got else z
-    p = np.concatenate([g[1] for g in got]) if got else z
+    f, p = join_columns(map_blocks(block, len(P), step), (z, z))
     order = np.lexsort((p, f))
     return _csr(f[order], len(P)), p[order]
 

@@ -36,7 +36,7 @@ from .errors import Cancelled, VisibilityError
 from .generators import Generators, _dot, _norm, _unit, build_generators, inside_face_strictly
 from .plucker import lines_through_four_batch, plucker
 from .rays import RayOracle
-from .workers import map_blocks, map_items, map_rows
+from .workers import join_columns, map_blocks, map_items, map_rows
 
 #: E4, VEE, VV are the 0-cells found by the enumeration; FACE, END and CROSS the boundary
 #: 0-cells where a 1-cell ends without another generator (see core.one_cells); BLOCK where a
@@ -123,7 +123,7 @@ class _Faces:
         lines are split among threads (core.workers)."""
         parts = map_rows(lambda sl: self._first_crossing_rows(o[sl], u[sl], t0[sl], t1[sl], eps, step, max_iter),
                          len(o), min_rows=4096)
-        return parts[0] if len(parts) == 1 else tuple(np.concatenate(x) for x in zip(*parts))
+        return join_columns(parts)
 
     def _first_crossing_rows(self, o, u, t0, t1, eps, step, max_iter):
         sc = self.scene
@@ -917,7 +917,7 @@ def _touches(G, o, u, eps, chunk=_CHUNK * 2, t_range=None):
         return L + sl.start, J, T, Gz
 
     parts = map_rows(part, len(o), min_rows=4096)
-    return parts[0] if len(parts) == 1 else tuple(np.concatenate(x) for x in zip(*parts))
+    return join_columns(parts)
 
 
 def _touches_rows(G, o, u, eps, chunk=_CHUNK * 2, t_range=None):
@@ -1043,7 +1043,7 @@ def maximal_segments(G, faces, scene, o, u, t_lo, t_hi, touches, eps, step, cros
                                       cr, far)
 
     parts = map_rows(part, len(o), min_rows=2048)
-    return parts[0] if len(parts) == 1 else tuple(np.concatenate(x) for x in zip(*parts))
+    return join_columns(parts)
 
 
 def _maximal_segments_rows(G, faces, scene, o, u, t_lo, t_hi, touches, eps, step, crossings, far):
@@ -1414,8 +1414,8 @@ def _append_zero_cells(sk, G, faces, scene, kinds, o, u, sup, eps, step):
     ends, blk = maximal_segments(G, faces, scene, o, u, lo, hi, None, eps, step)
     sk.kind = np.concatenate([sk.kind, np.asarray(kinds, np.int64)]).astype(np.int64)
     has = sup >= 0
-    sk.generators = sk.generators + _rows_of(sup[has].astype(np.int64), np.cumsum(has.sum(1)) - has.sum(1),
-                                             has.sum(1))
+    nh = has.sum(1)
+    sk.generators = sk.generators + _rows_of(sup[has].astype(np.int64), np.cumsum(nh) - nh, nh)
     sk.line_point = np.concatenate([sk.line_point, o])
     sk.line_dir = np.concatenate([sk.line_dir, u])
     sk.segment = np.concatenate([sk.segment, np.stack([o + ends[:, :1] * u, o + ends[:, 1:] * u], 1)])

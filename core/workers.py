@@ -182,6 +182,16 @@ def map_blocks(block, n: int, step: int, done=None) -> list:
     return [y for p in map_rows(part, -(-n // step), min_rows=1, done=done) for y in p]
 
 
+def join_columns(parts: list, empty=None):
+    """Parts that are each a tuple of arrays (the same columns), joined column by column in
+    order: a map's parts put back into one result; ``empty`` when there are no parts."""
+    if not parts:
+        return empty
+    if len(parts) == 1:
+        return parts[0]
+    return tuple(np.concatenate(x) for x in zip(*parts))
+
+
 def map_items(fn, items: list, done=None) -> list:
     """``[fn(x) for x in items]`` in order, one item per task (items of similar cost, e.g.
     chunks of candidates), with the same threads, nesting rule and ``done`` as :func:`map_rows`."""

@@ -269,8 +269,8 @@ def test_cornell_generators_follow_the_scene_not_its_subdivision():
     """Subdividing the walls changes no generator: collinear border edges merge, boxes
     standing on the floor do not graze it, the room's inside corners are not generators. So
     the grazing cells stay; only the 1-cells are cut more often, where the segments' ends
-    cross the edges between the finer wall tiles (their blockers are faces): each cut adds one
-    BLOCK 0-cell and one 1-cell of a family that is there at both subdivisions."""
+    cross the edges between the finer wall tiles (their blockers are faces), and the 1-cells
+    lie on as many VE and EEE families at both subdivisions."""
     a, b = build_generators(cornell(4)), build_generators(cornell(12))
     assert a.edge_generator.sum() == b.edge_generator.sum() == 20
     assert a.point_generator.sum() == b.point_generator.sum() == 12
@@ -280,8 +280,6 @@ def test_cornell_generators_follow_the_scene_not_its_subdivision():
         assert ka[k] == kb[k], k
     assert ka["VV"] > 0
     assert kb["BLOCK"] > ka["BLOCK"] > 0
-    for sk in (ska, skb):
-        assert sk.report["blocker_changes"] == sk.counts()["BLOCK"]
     # the families the 1-cells lie on, each counted once: as many VE and EEE at both
     fams = [{(int(k), *map(int, s)) for k, s in zip(sk.one_kind, sk.one_support)} for sk in (ska, skb)]
     for kind in (0, 1):

@@ -42,6 +42,11 @@ def test_map_blocks_gives_every_block_in_order(monkeypatch):
     assert any(n.startswith("visibility-skeleton") for n in names)
     assert workers.map_blocks(block, 0, 100) == []
     assert workers.map_blocks(block, 50, 100) == [(0, 50)]
+    # parts of (rows, values) joined column by column, in order
+    parts = workers.map_blocks(lambda r0, b: (np.arange(r0, r0 + b), np.full(b, r0)), 1050, 100)
+    rows, firsts = workers.join_columns(parts)
+    assert np.array_equal(rows, np.arange(1050)) and np.array_equal(firsts, rows // 100 * 100)
+    assert workers.join_columns([], "none") == "none"
 
 
 def test_small_maps_nested_maps_and_one_thread_run_serially(monkeypatch):
