@@ -25,6 +25,11 @@ def clip_halfspace(verts: np.ndarray, nv: np.ndarray, n: np.ndarray, d: np.ndarr
     idx = np.arange(V)
     valid = idx[None, :] < nv[:, None]
     s = np.einsum("nvd,nd->nv", verts, n) + d[:, None]
+    # a vertex within rounding of the plane is on it: signs of noise there would count one
+    # crossing too many at a near-duplicate vertex (a by-product of earlier clips) and give
+    # more vertices than the V+1 slots hold
+    scale = np.linalg.norm(n, axis=1) * np.abs(np.where(valid[..., None], verts, 0.0)).max((1, 2)) + np.abs(d)
+    s = np.where(np.abs(s) <= 64 * np.finfo(float).eps * scale[:, None], 0.0, s)
     nxt = (idx[None, :] + 1) % np.maximum(nv, 1)[:, None]
     s_next = np.take_along_axis(s, nxt, axis=1)
     v_next = np.take_along_axis(verts, nxt[:, :, None], axis=1)

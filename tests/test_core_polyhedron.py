@@ -163,3 +163,49 @@ def test_a_hair_of_motion_does_not_change_v_p_in_a_degenerate_configuration():
         assert moved.open_chains == []
     assert np.array(P, np.float32).astype(float) @ [1, 1, 1] != P @ [1, 1, 1]  # float32 moves it
     assert shape(visibility_polyhedron(scene, np.array(P, np.float32).astype(float))) == ref
+
+
+def test_clip_at_a_near_duplicate_vertex_stays_in_its_slots():
+    """A clipped polygon can carry two vertices a rounding apart (a by-product of an earlier
+    clip; this one came from a random-box vertex's shafts). Signs of noise at them counted one
+    crossing too many, and the result had more vertices than its V+1 slots (an IndexError in
+    the next clip). Vertices within rounding of the plane are on it: the polygon, wholly on the
+    kept side, comes back whole."""
+    from core.clip import clip_halfspace
+    V = np.array([[3.771774445354673, -0.13441580755819163, 0.05524624376001383],
+                  [3.0793509142396687, 0.49697153901280955, 0.01825390253046999],
+                  [3.1939640331488732, 0.5916782382331893, -0.510617975639196],
+                  [3.886387564263878, -0.03970910833781205, -0.4736256344096521],
+                  [3.7717744453546733, -0.13441580755819194, 0.05524624376001319]])
+    n = np.array([-0.5513175006325111, -0.5003686701813037, -0.2090799075677221])
+    out, nv = clip_halfspace(V[None], np.array([5]), n[None], np.array([2.023738680822083]))
+    assert nv[0] <= 6
+    def area(P):
+        return 0.5 * np.linalg.norm(sum(np.cross(P[i], P[(i + 1) % len(P)]) for i in range(len(P))))
+    assert abs(area(out[0, :nv[0]]) - area(V)) <= 1e-12 * area(V)
+    # and a plane through the middle still cuts it: two crossings, one side kept
+    c = V.mean(0)
+    m = np.cross(V[1] - V[0], V[2] - V[0])
+    w = np.cross(m, V[2] - V[1])
+    out, nv = clip_halfspace(V[None], np.array([5]), w[None], np.array([-w @ c]))
+    assert 3 <= nv[0] <= 6
+    assert 0.2 * area(V) < area(out[0, :nv[0]]) < 0.8 * area(V)
+
+
+def test_vertex_of_interpenetrating_boxes_builds():
+    """The random-box vertex whose shafts produced that polygon: its V-cells build, every
+    chain closes, and they agree with embree."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from bench_skeleton import random_boxes
+    from core.vertex_cells import vertex_polyhedron
+    from test_core_vertex_cells import directions, embree_faces
+    scene = random_boxes(20)
+    p = scene.vertices[26]
+    vp = vertex_polyhedron(scene, p)
+    assert not vp.open_chains
+    d = directions(20_000, 7)
+    free = vp.is_free(d)
+    ref = embree_faces(scene, p, d[free], vp.own_faces)
+    assert np.mean(vp.face_at(d[free]) == ref) >= 0.9999
