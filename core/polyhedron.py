@@ -305,7 +305,8 @@ class VisibilityPolyhedron:
         pairs = np.unique(np.stack([up, down], 1), axis=0) if len(down) else np.zeros((0, 2), np.int64)
         for upf, f in pairs:
             idx = np.flatnonzero((down == f) & (up == upf))
-            loops, open_ = _form_loops(a2[idx], b2[idx])
+            ext = float(np.ptp(np.concatenate([a2[idx], b2[idx]]), axis=0).max())
+            loops, open_ = _form_loops(a2[idx], b2[idx], gap=float(coincidence_tolerance(ext, self.scene.epsilon)))
             self.open_chains.extend(int(idx[i]) for c in open_ for i in c)
             if not loops:
                 continue
@@ -553,13 +554,22 @@ def _winding(loop2):
     return int(np.round(ang.sum() / (2 * np.pi)))
 
 
-def _form_loops(a, b):
+def _form_loops(a, b, gap=0.0):
     """FormLoops: chain pieces (a_i -> b_i) by matching each end to a start.
 
     Returns (loops, open_chains) as lists of index lists. Where several pieces start at the
     point where one ends (a degenerate 0-cell), the next one is the first clockwise from the
     reverse of the incoming direction, which keeps the region on the left; ties fall back to
-    the lowest index, so the map from incoming to outgoing pieces is a bijection (§5.2)."""
+    the lowest index, so the map from incoming to outgoing pieces is a bijection (§5.2).
+
+    gap: the coincidence tolerance the pieces were made with (ε in their plane). Within it,
+    the union's rules take one of two near-coincident edges for both, or leave out an
+    occluder thinner than it, so a corner where two pieces meet can come out twice, once on
+    each: each copy within ``gap`` of the other piece's line, and up to gap / sin θ apart
+    along the pieces when they meet at an angle θ (an occluder's edge where it pierces the
+    blocker face meets the piercing line at a shallow angle). An end left without a start is
+    joined to a start left without an end when each lies within ``gap`` of the other's line
+    and they are at most 100 gaps apart (θ above about 0.6°), closest pairs first."""
     n = len(a)
     if n == 0:
         return [], []
@@ -586,6 +596,22 @@ def _form_loops(a, b):
             js = js[np.lexsort((js, cw))]
         nxt[i] = js[0]
         taken[js[0]] = True
+    if gap > 0:
+        ends, starts = np.flatnonzero(nxt < 0), np.flatnonzero(~taken)
+        if len(ends) and len(starts):
+            Dg = D[np.ix_(ends, starts)]
+            di = din / np.maximum(np.linalg.norm(din, axis=1), 1e-300)[:, None]
+            w = a[starts][None, :, :] - b[ends][:, None, :]                 # end -> start
+            off = lambda d_: np.abs(w[..., 0] * d_[..., 1] - w[..., 1] * d_[..., 0])
+            near = (off(di[ends][:, None, :]) <= gap) & (off(di[starts][None, :, :]) <= gap)
+            Dg = np.where(near & (Dg <= 100 * gap), Dg, np.inf)
+            for k in np.argsort(Dg, axis=None, kind="stable"):
+                i, j = divmod(int(k), len(starts))
+                if not np.isfinite(Dg[i, j]):
+                    break
+                if nxt[ends[i]] < 0 and not taken[starts[j]]:
+                    nxt[ends[i]] = starts[j]
+                    taken[starts[j]] = True
     seen = np.zeros(n, bool)
     loops, open_ = [], []
     for s in range(n):

@@ -159,3 +159,54 @@ def test_ve_half_cells_of_the_skeleton_bound_the_vcells_of_their_vertex():
             assert (back == np.array(want_up)[:, None]).all(), q
             checked += len(cells)
         assert checked > 50, checked
+
+
+def test_form_loops_joins_a_corner_split_within_the_coincidence_tolerance():
+    """A corner that the union's ε rules put twice (once on each of the two pieces that meet
+    there) is joined when each copy lies within the gap of the other piece's line: a small
+    offset, and a larger one along two pieces that meet at a shallow angle. A copy farther
+    than the gap from the other piece's line stays open, as does everything without a gap."""
+    from core.polyhedron import _form_loops
+    g = 1e-3
+    sq = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+
+    def square(moved_end):
+        a = sq.copy()
+        b = np.roll(sq, -1, 0)
+        b[0] = moved_end                      # piece 0 ends near (1, 0), where piece 1 starts
+        return a, b
+
+    a, b = square([1 - 0.5 * g, 0.0])
+    assert _form_loops(a, b)[1] and not _form_loops(a, b, gap=g)[1]
+    a, b = square([1 + 0.3 * g, 0.4 * g])     # off both lines by less than the gap
+    assert not _form_loops(a, b, gap=g)[1]
+    a, b = square([1 - 2 * g, 0.0])           # 2 gaps along piece 0: 2 gaps off piece 1's line
+    assert _form_loops(a, b, gap=g)[1]
+    # a shallow corner: piece 0 runs into X at 5 degrees to piece 1 and overshoots it by 8
+    # gaps along itself, which leaves its end within the gap of piece 1's line
+    d0 = np.array([np.cos(np.radians(5.0)), np.sin(np.radians(5.0))])
+    X, R, Y = np.zeros(2), np.array([1.0, 0.0]), -d0
+    a = np.array([Y, X, R])
+    b = np.array([X + 8 * g * d0, R, Y])
+    assert 0.5 * g < (X + 8 * g * d0)[1] <= g
+    assert _form_loops(a, b)[1] and not _form_loops(a, b, gap=g)[1]
+
+
+@pytest.mark.parametrize("v", [70, 143, 156, 158])
+def test_vertices_of_interpenetrating_boxes_close_and_agree_with_ray_casting(v):
+    """Vertices of interpenetrating random boxes where occluders pierce the blocker faces: each
+    had chains left open by a corner the coincidence rules put twice (1.1 to 4.6 ε apart),
+    and at one of them a quarter of the free directions named no face. Every chain closes
+    now, and the faces agree with embree."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from bench_skeleton import random_boxes
+    scene = random_boxes(20)
+    p = scene.vertices[v]
+    vp = vertex_polyhedron(scene, p)
+    assert not vp.open_chains
+    d = directions(20_000, 3)
+    free = vp.is_free(d)
+    ref = embree_faces(scene, p, d[free], vp.own_faces)
+    assert np.mean(vp.face_at(d[free]) == ref) >= 0.9999
