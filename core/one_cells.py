@@ -787,6 +787,7 @@ def _end_face_of(kind, G, faces, scene, sup, s, side, eps, step):
 
 
 _PROBE = 0.5 * (3 - 5 ** 0.5)     # 0.382: where a probe between two parameters goes
+_NEAR = 1e-6                      # a face exit this close (in s) to a walk's start is at it
 
 
 def blocker_splits(G, sk, scene, faces, eps, step, kind=VE, max_steps=256):
@@ -812,43 +813,62 @@ def blocker_splits(G, sk, scene, faces, eps, step, kind=VE, max_steps=256):
     s0_all, s1_all = sk.one_s[cells, 0], sk.one_s[cells, 1]
     mid = 0.5 * (s0_all + s1_all)
 
+    def past(act, x, face, lim, side):
+        """The face the ``side`` end is on just past exits x (towards lim) of cells cells[act]
+        (-1 where none is found): probe part of the way to the end of the cell, then closer
+        while the face found there was entered after x (the golden fraction, so that a probe
+        in an aligned scene does not land on the next event)."""
+        sup = sup_all[act]
+        probe = x + _PROBE * (lim[act] - x)
+        nxt = np.full(len(act), -1, np.int64)
+        todo = np.arange(len(act))
+        for _ in range(30):
+            if not len(todo):
+                break
+            f = _end_face_of(kind, G, faces, scene, sup[todo], probe[todo], side, eps, step)
+            back = np.full(len(todo), np.nan)
+            hit = f >= 0
+            if hit.any():
+                back[hit] = _face_exits_of(kind, G, scene, loops, contacts, sup[todo[hit]],
+                                           f[hit], side, probe[todo[hit]], x[todo[hit]], eps)
+            done = ~np.isfinite(back)
+            nxt[todo[done]] = f[done]
+            probe[todo[~done]] = x[todo[~done]] + _PROBE * (back[~done] - x[todo[~done]])
+            todo = todo[~done]
+        return nxt
+
     def walks(rows):
         """The cuts of cells cells[rows] and the walks that stopped (each cell is walked alone)."""
         out_c, out_s = [], []
         stopped = 0      # walks given up before the end of their cell (no face found past an exit)
         for side in (0, 1):
-            for lim in (s0_all, s1_all):
-                act = rows[sk.one_blockers[cells[rows], side] >= 0]
-                cur = mid[act].copy()
-                face = sk.one_blockers[cells[act], side].copy()
+            base = rows[sk.one_blockers[cells[rows], side] >= 0]
+            if not len(base):
+                continue
+            face0 = sk.one_blockers[cells[base], side]
+            # the first exit each way from the middle: where one lies within _NEAR of it, the
+            # middle's end is on the rim of its face (within ε: the middle line's face is
+            # either one), and the walk the other way starts past that exit instead
+            first = [_face_exits_of(kind, G, scene, loops, contacts, sup_all[base], face0, side, mid[base],
+                                    lim[base], eps) for lim in (s0_all, s1_all)]
+            for k, lim in enumerate((s0_all, s1_all)):
+                act, cur, face, x = base, mid[base].copy(), face0.copy(), first[k].copy()
+                rim = np.flatnonzero(np.abs(first[1 - k] - mid[base]) <= _NEAR)
+                if len(rim):
+                    xr = first[1 - k][rim]
+                    nxt = past(act[rim], xr, face[rim], lim, side)
+                    change = (nxt >= 0) & (nxt != face[rim])
+                    out_c.append(cells[act[rim][change]]), out_s.append(xr[change])
+                    r = rim[change]
+                    cur[r], face[r] = xr[change], nxt[change]
+                    x[r] = _face_exits_of(kind, G, scene, loops, contacts, sup_all[act[r]], face[r], side,
+                                          cur[r], lim[act[r]], eps)
                 for _ in range(max_steps):
-                    if not len(act):
-                        break
-                    sup = sup_all[act]
-                    x = _face_exits_of(kind, G, scene, loops, contacts, sup, face, side, cur, lim[act], eps)
                     go = np.isfinite(x)
-                    act, cur, face, x, sup = act[go], cur[go], face[go], x[go], sup[go]
+                    act, cur, face, x = act[go], cur[go], face[go], x[go]
                     if not len(act):
                         break
-                    # the face past the exit: probe part of the way to the end of the cell, then
-                    # closer while the face found there was entered after x (the golden fraction,
-                    # so that a probe in an aligned scene does not land on the next event)
-                    probe = x + _PROBE * (lim[act] - x)
-                    nxt = np.full(len(act), -1, np.int64)
-                    todo = np.arange(len(act))
-                    for _ in range(30):
-                        if not len(todo):
-                            break
-                        f = _end_face_of(kind, G, faces, scene, sup[todo], probe[todo], side, eps, step)
-                        back = np.full(len(todo), np.nan)
-                        hit = f >= 0
-                        if hit.any():
-                            back[hit] = _face_exits_of(kind, G, scene, loops, contacts, sup[todo[hit]],
-                                                       f[hit], side, probe[todo[hit]], x[todo[hit]], eps)
-                        done = ~np.isfinite(back)
-                        nxt[todo[done]] = f[done]
-                        probe[todo[~done]] = x[todo[~done]] + _PROBE * (back[~done] - x[todo[~done]])
-                        todo = todo[~done]
+                    nxt = past(act, x, face, lim, side)
                     # a cut where the face changes (the end may reach another face's piece that
                     # lies behind it, and stay)
                     change = (nxt >= 0) & (nxt != face)
@@ -856,6 +876,10 @@ def blocker_splits(G, sk, scene, faces, eps, step, kind=VE, max_steps=256):
                     keep = nxt >= 0
                     stopped += int((~keep).sum())
                     act, cur, face = act[keep], x[keep], nxt[keep]
+                    if not len(act) or _ == max_steps - 1:
+                        break
+                    x = _face_exits_of(kind, G, scene, loops, contacts, sup_all[act], face, side, cur,
+                                       lim[act], eps)
                 stopped += len(act)
         return out_c, out_s, stopped
 

@@ -75,6 +75,90 @@ def monte_carlo_direct(scene, points, normals, samples=512, replicates=8, seed=1
     return mean, sem, resolution * len(scene.lights) / (samples * replicates)
 
 
+def brute_first_hit(scene, o, u, t_min, chunk=2048):
+    """Float64 brute-force ray casting, sharing nothing with core but the scene's polygons:
+    for each ray (o, u) the first face whose closed (convex) polygon it crosses at t > t_min
+    (M,), against every face. Returns (face (M,), t (M,)): -1 and inf where nothing is hit.
+    A ray through a face's boundary hits it (within 1e-12 of the scene's size)."""
+    F = scene.n_faces
+    K = max(len(f) for f in scene.faces)
+    V = np.zeros((F, K, 3))
+    Vn = np.zeros((F, K, 3))
+    for i, f in enumerate(scene.faces):
+        P = scene.vertices[f]
+        V[i, :len(f)], V[i, len(f):] = P, P[-1]
+        Vn[i, :len(f)], Vn[i, len(f):] = np.roll(P, -1, 0), P[-1]
+    n, off = scene.face_normals, scene.face_offsets
+    inward = np.cross(n[:, None, :], Vn - V)             # in-plane edge normals, into the face
+    L = np.linalg.norm(inward, axis=2, keepdims=True)
+    inward = np.where(L > 0, inward / np.where(L > 0, L, 1.0), 0.0)
+    base = np.einsum("fkd,fkd->fk", V, inward)
+    face, t_hit = np.full(len(o), -1, np.int64), np.full(len(o), np.inf)
+    for s in range(0, len(o), chunk):
+        oo, uu, tm = o[s:s + chunk], u[s:s + chunk], np.asarray(t_min)[s:s + chunk]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (off[None] - oo @ n.T) / (uu @ n.T)
+        ok = np.isfinite(t) & (t > tm[:, None])
+        x = oo[:, None, :] + np.where(ok, t, 0.0)[..., None] * uu[:, None, :]
+        inside = (np.einsum("mfd,fkd->mfk", x, inward) - base[None]).min(2) >= -1e-12 * scene.size
+        t = np.where(ok & inside, t, np.inf)
+        j = t.argmin(1)
+        tj = t[np.arange(len(oo)), j]
+        face[s:s + chunk] = np.where(np.isfinite(tj), j, -1)
+        t_hit[s:s + chunk] = tj
+    return face, t_hit
+
+
+def face_crossing(scene, f, o, u):
+    """Where rays (o, u) cross the planes of faces f (M,): t (M,), and how far inside each
+    face's polygon that point lies (M,; negative outside, the distance to its nearest edge
+    line; -inf for f = -1 or a ray parallel to the plane)."""
+    t = np.full(len(o), np.inf)
+    inside = np.full(len(o), -np.inf)
+    for i in np.flatnonzero(np.asarray(f) >= 0):
+        n, P = scene.face_normals[f[i]], scene.vertices[scene.faces[f[i]]]
+        den = n @ u[i]
+        if den == 0:
+            continue
+        t[i] = (scene.face_offsets[f[i]] - n @ o[i]) / den
+        x = o[i] + t[i] * u[i]
+        e = np.roll(P, -1, 0) - P
+        inward = np.cross(n, e) / np.linalg.norm(e, axis=1)[:, None]
+        inside[i] = ((x - P) * inward).sum(1).min()
+    return t, inside
+
+
+def nearest_edge_distance(scene, o, u, t0, t1, skip_within=0.0):
+    """Distance from each ray piece o + t u, t in [t0, t1] (M,), to the nearest edge of any
+    face (float64, brute force over every edge): where it is within a few ε, the ε-thickened
+    model counts the edge as touched and an exact ray caster does not. Edges that pass within
+    ``skip_within`` of the ray's origin o (the contact it starts from) are left out."""
+    E = np.array(sorted({tuple(sorted((int(f[k]), int(f[(k + 1) % len(f)])))) for f in scene.faces
+                         for k in range(len(f))}))
+    A, B = scene.vertices[E[:, 0]], scene.vertices[E[:, 1]]
+    out = np.full(len(o), np.inf)
+    far = 4.0 * scene.size + 2.0 * np.abs(o).max(initial=0.0)
+    for i in range(len(o)):
+        lo, hi = float(t0[i]), float(min(t1[i], far))
+        P0, P1 = o[i] + lo * u[i], o[i] + hi * u[i]
+        d1, d2, r = P1 - P0, B - A, P0 - A
+        a, e, f = d1 @ d1, (d2 * d2).sum(1), r @ d1
+        c, b = (d2 * r).sum(1), d2 @ d1
+        den = a * e - b * b
+        # closest points of two segments (Ericson, Real-Time Collision Detection, 5.1.9)
+        s = np.clip(np.where(den > 1e-300, (b * c - f * e) / np.where(den > 1e-300, den, 1.0), 0.0), 0, 1)
+        t = (b * s + c) / np.maximum(e, 1e-300)
+        s = np.where(t < 0, np.clip(-f / a, 0, 1), np.where(t > 1, np.clip((b - f) / a, 0, 1), s))
+        t = np.clip(t, 0, 1)
+        dist = np.linalg.norm(P0 + s[:, None] * d1 - (A + t[:, None] * d2), axis=1)
+        if skip_within > 0:
+            w = o[i] - A
+            k = np.clip((w * d2).sum(1) / np.maximum(e, 1e-300), 0, 1)
+            dist = np.where(np.linalg.norm(w - k[:, None] * d2, axis=1) <= skip_within, np.inf, dist)
+        out[i] = dist.min(initial=np.inf)
+    return out
+
+
 def box(center, size, rot_z=0.0):
     """Closed axis-box (8 vertices, 6 outward quads), rotated about Z."""
     cx, cy, cz = center

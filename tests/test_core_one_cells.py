@@ -266,3 +266,101 @@ def test_cubic_roots_between_finds_every_root_row_by_row():
     # a polynomial that vanishes identically, and one with no root inside, list none
     rows, _ = _cubic_roots_between(np.array([[0.0, 0, 0, 0], [1.0, 0, 1, 0]]), np.zeros(2), np.ones(2))
     assert len(rows) == 0
+
+
+@pytest.fixture(scope="module")
+def interpenetrating():
+    """20 random boxes at the benchmark's density (bench_skeleton.random_boxes(20)): boxes
+    pierce each other, so edges end inside faces and faces cross at their contacts."""
+    import sys
+    from pathlib import Path
+    from core.skeleton import build_skeleton
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from bench_skeleton import random_boxes
+    scene = random_boxes(20)
+    return scene, build_skeleton(scene), build_generators(scene)
+
+
+def test_blockers_agree_with_brute_force_float64_ray_casting(interpenetrating):
+    """Where embree's float32 cannot decide (lines nearly in a face's plane, faces crossing a
+    few 1e-4 from a contact: the embree tests above mis-hit there on these scenes), a float64
+    ray caster over every face can. From the outer contacts of every 0-cell, and of lines
+    inside every 1-cell (5 per cell), the first face hit each way is the recorded blocker,
+    and a 0-cell's spans between its contacts are free. Where they differ, the ray passes
+    within 2 ε of an edge before the exact hit: the ε-thickened model touches that edge (and
+    ends the segment there, or lets it pass a face's rim) and the exact geometry does not.
+    Every disagreement must be of that kind (at 120 polygons 9 rays of 231,529 differ; at 240,
+    103 of 980,911)."""
+    from oracles import brute_first_hit, face_crossing, nearest_edge_distance
+    from test_core_skeleton import generator_params
+    scene, sk, G = interpenetrating
+    eps = scene.epsilon
+    # a line passes within ε of its contacts, not through them: a face of a contact's own
+    # generator can be crossed a little before or after it. Within 10 ε (the construction's
+    # step) a crossing is the contact itself
+    tiny = 10 * eps
+    O, D, want, span = [], [], [], []
+    for i in np.flatnonzero(sk.kind < 3):
+        o, u = sk.line_point[i], sk.line_dir[i]
+        ts = sorted(t for t, _, _ in generator_params(G, sk, i))
+        O += [o + ts[-1] * u, o + ts[0] * u]
+        D += [u, -u]
+        want += [sk.blockers[i, 1], sk.blockers[i, 0]]
+        span += [np.inf, np.inf]
+        for a, b in zip(ts[:-1], ts[1:]):
+            O.append(o + a * u), D.append(u), want.append(-2), span.append(b - a)
+    c, q, u, x = ve_samples(sk, G)
+    for side, org, d in ((1, x, u), (0, q, -u)):
+        O += list(org)
+        D += list(d)
+        want += list(sk.one_blockers[c, side])
+        span += [np.inf] * len(c)
+    c, o, u, t0, t1 = eee_samples(sk, G)
+    for side, org, d in ((1, o + t1[:, None] * u, u), (0, o + t0[:, None] * u, -u)):
+        O += list(org)
+        D += list(d)
+        want += list(sk.one_blockers[c, side])
+        span += [np.inf] * len(c)
+    O, D, want, span = np.array(O), np.array(D), np.array(want), np.array(span)
+    assert len(O) > 200_000
+    face, t = brute_first_hit(scene, O, D, np.full(len(O), tiny))
+    free = want == -2
+    bad = np.flatnonzero(np.where(free, t < span - tiny, face != want))
+    print(f"rays disagreeing with float64 ray casting: {len(bad)} of {len(O)}")
+    assert len(bad) <= 1e-3 * len(O)
+    # (the edges of the contact itself left out: at a shallow angle they stay near the ray)
+    near = nearest_edge_distance(scene, O[bad], D[bad], np.full(len(bad), tiny),
+                                 np.minimum(t[bad], span[bad]) + tiny, skip_within=2 * eps)
+    # or a face is crossed within 2 steps of the contact, the exact hit or the recorded
+    # blocker (which the caster, starting a step out, does not see): the construction resolves
+    # the crossings at a contact (its CROSS 0-cells) to within a step
+    t_rec, inside_rec = face_crossing(scene, want[bad], O[bad], D[bad])
+    close = (t[bad] <= 2 * tiny) | ((t_rec > 0) & (t_rec <= 2 * tiny) & (inside_rec >= -2 * eps))
+    assert np.all((near <= 2 * eps) | close), (near / eps, t[bad] / eps)
+
+
+def test_a_walk_that_starts_on_its_face_rim_still_cuts():
+    """At 240 random-box polygons one EEE cell's middle line ends within ε of the edge between
+    two faces of a box: the middle's face (139) is where the end is on the s0 side of that
+    edge, not past it. Walked from the middle towards s1, face 139 had no exit ahead (its exit
+    was 3e-7 behind), so the cell kept 139 over two later blocker changes (to 141, then 128).
+    Along the family the pieces' back blockers now follow a float64 brute-force ray caster."""
+    import sys
+    from pathlib import Path
+    from core.skeleton import _cell_lines, _support_span, build_skeleton
+    from oracles import brute_first_hit
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from bench_skeleton import random_boxes
+    scene = random_boxes(40)
+    sk = build_skeleton(scene)
+    G = sk._generators
+    cells = np.flatnonzero((sk.one_kind == EEE) & (np.sort(sk.one_support, 1) == [165, 186, 222]).all(1))
+    cells = cells[np.argsort(sk.one_s[cells, 0])]
+    assert len(cells) >= 3                     # cut at least twice
+    s = np.concatenate([np.linspace(a, b, 12)[1:-1] for a, b in sk.one_s[cells]])
+    owner = np.repeat(cells, 10)
+    o, u, sup = _cell_lines(G, np.full(len(s), EEE), sk.one_support[owner], s)
+    lo, _ = _support_span(G, sup, o, u)
+    face, _ = brute_first_hit(scene, o + lo[:, None] * u, -u, np.full(len(s), 10 * scene.epsilon))
+    assert {139, 141, 128} <= set(face.tolist())
+    assert np.array_equal(face, sk.one_blockers[owner, 0])
