@@ -15,12 +15,15 @@ position, so the generators are not the raw mesh edges:
 
 Around a feature edge the faces are half-planes ("rays" in the plane across the edge), each with
 its normal. A line through the edge grazes it when every ray lies strictly on one side of the
-line and the empty side is not solid (the back of the two faces that bound it). This one rule
-makes convex silhouette edges generators, boundary edges of open meshes generators from both
-sides, and flat and concave edges never generators (a room's corners seen from inside end
+line and the empty side is not solid (the back of the two faces that bound it, when they belong
+to a closed mesh). This one rule makes convex silhouette edges generators, boundary edges of
+open meshes generators from both sides, the edges of an open surface generators from the side
+where they are ridges (behind it is free space too: a head open at the eyes), and flat edges
+and the concave edges of closed meshes never generators (a room's corners seen from inside end
 segments instead). Around a point the faces are angular sectors; a line through it grazes it
 when the sectors, projected along the line, leave a gap, the line lies in no sector's plane and,
-for a closed star, neither direction enters the solid (nearest-feature pseudonormal test).
+for a closed star, the line does not cross the surface there (nearest-feature pseudonormal
+test): on a closed mesh neither direction goes behind the star, on an open one both or neither.
 """
 from __future__ import annotations
 
@@ -165,6 +168,7 @@ class Generators:
     ray_valid: np.ndarray
     point_pn: np.ndarray         # (Q,3) angle-weighted vertex pseudonormal
     point_closed: np.ndarray
+    point_solid: np.ndarray      # (Q,) closed star of a closed component: a solid behind it
     point_generator: np.ndarray
     vertex_point: np.ndarray
     edge_convex: np.ndarray      # (E,) convex closed component of the edge, -1 for none
@@ -226,7 +230,8 @@ class Generators:
 
     def _tangent_star(self, q, d):
         """Any point: no face plane through the line, the projected sectors leave a gap, and
-        (closed star) neither direction enters the solid (nearest-feature test). Rows are
+        (closed star) the line does not cross the surface there: neither direction behind the
+        star of a closed mesh, both or neither behind an open one's (nearest-feature test). Rows are
         taken by their point's number of sectors, so each works on its own sectors only (the
         sectors are packed first; the padding never counts)."""
         if getattr(self, "_sec_count", None) is None:
@@ -261,7 +266,10 @@ class Generators:
         # the solid test only where the line is still a candidate
         m = np.flatnonzero(ok & self.point_closed[q])
         if len(m):
-            ok[m] = ~(self._enters_solid(q[m], d[m], k) | self._enters_solid(q[m], -d[m], k))
+            fwd, back = self._enters_solid(q[m], d[m], k), self._enters_solid(q[m], -d[m], k)
+            # behind a closed solid's star neither way may go; behind an open surface's star
+            # (free space there too) both ways or neither: the line does not cross the surface
+            ok[m] = np.where(self.point_solid[q[m]], ~(fwd | back), fwd == back)
         return ok
 
     def _enters_solid(self, q, d, k=None):
@@ -418,6 +426,11 @@ def build_generators(scene, epsilon=None) -> Generators:
     g0 = np.zeros(E)
     gap = np.zeros(E)
     egen = np.zeros(E, bool)
+    # connected components of faces (through shared mesh edges), closed or open: only a closed
+    # one has a solid behind its faces; both sides of an open one (a sheet, a head open at the
+    # eyes and the neck) are free space
+    fcomp, closed_comp = mesh.components(scene.n_faces)
+    edge_solid = np.array([bool(closed_comp[fcomp[fs]].all()) if len(fs) else False for fs in edge_faces])
     for f in range(E):
         w, n, u = rays_w[f], rays_n[f], eu[f]
         w = _unit(w - np.outer(w @ u, u))
@@ -430,10 +443,11 @@ def build_generators(scene, epsilon=None) -> Generators:
         k = int(np.argmax(gaps))
         ia, ib = order[k], order[(k + 1) % len(order)]
         # the empty sector runs ccw from ray ia to ray ib; solid when both faces turn their
-        # backs to it
+        # backs to it and a closed solid lies there (behind an open surface is free space,
+        # where the edge is a ridge seen from behind)
         sa = n[ia] @ _cross1(u, w[ia])
         sb = n[ib] @ _cross1(u, w[ib])
-        solid = (sa < 0) and (sb > 0) if len(order) > 1 else False
+        solid = (sa < 0) and (sb > 0) and edge_solid[f] if len(order) > 1 else False
         ex[f], ey[f], g0[f], gap[f] = x, y, ths[k], gaps[k]
         egen[f] = (gaps[k] > np.pi + tau) and not solid
 
@@ -527,10 +541,10 @@ def build_generators(scene, epsilon=None) -> Generators:
         qgen[i] = not pierced[i] and not full and (incident_gen or not closed[i])
     rpn = _unit(rpn)
     ppn = _unit(ppn)
+    psolid = closed & np.array([bool(closed_comp[fcomp[pf]].all()) if len(pf) else False for pf in point_faces])
     # connected components of faces (through shared mesh edges); a closed component whose
     # edges are all convex generators is a convex polyhedron: a line that is not in one of its
     # face planes grazes it at most once, so two of its generators never share a 0-cell
-    fcomp, closed_comp = mesh.components(scene.n_faces)
     ecomp = np.array([fcomp[mesh.left[hs[0]]] for hs in edge_halfedges], np.int64)
     convex_comp = closed_comp.copy()
     np.logical_and.at(convex_comp, ecomp, egen & np.array([len(hs) == 2 for hs in edge_halfedges]))
@@ -556,4 +570,5 @@ def build_generators(scene, epsilon=None) -> Generators:
         point_pos=P[keepq], point_vertices=[np.array(p, np.int64) for p in pverts],
         point_faces=point_faces, sec_a=sa, sec_b=sb, sec_n=sn, sec_valid=sv,
         ray_dir=rd, ray_pn=rpn, ray_valid=rv, point_pn=ppn, point_closed=closed,
+        point_solid=psolid,
         point_generator=qgen, vertex_point=vpoint_out, tau=tau)

@@ -75,67 +75,81 @@ def monte_carlo_direct(scene, points, normals, samples=512, replicates=8, seed=1
     return mean, sem, resolution * len(scene.lights) / (samples * replicates)
 
 
+def _pieces(scene):
+    """The scene's convex pieces (a planar convex face is one piece; others are split) as
+    (corners (P,K,3) padded with the last corner, next corners, counts, owning face)."""
+    V, nv = scene.piece_verts, scene.piece_nv
+    k, last = np.arange(V.shape[1])[None, :], nv[:, None] - 1
+    idx = np.minimum(k, last)
+    nxt = np.where(k < last, k + 1, np.where(k == last, 0, last))     # padding: zero-length edges
+    A = np.take_along_axis(V, idx[..., None], axis=1)
+    B = np.take_along_axis(V, nxt[..., None], axis=1)
+    return A, B, nv, scene.piece_face
+
+
 def brute_first_hit(scene, o, u, t_min, chunk=2048):
-    """Float64 brute-force ray casting, sharing nothing with core but the scene's polygons:
-    for each ray (o, u) the first face whose closed (convex) polygon it crosses at t > t_min
-    (M,), against every face. Returns (face (M,), t (M,)): -1 and inf where nothing is hit.
-    A ray through a face's boundary hits it (within 1e-12 of the scene's size)."""
-    F = scene.n_faces
-    K = max(len(f) for f in scene.faces)
-    V = np.zeros((F, K, 3))
-    Vn = np.zeros((F, K, 3))
-    for i, f in enumerate(scene.faces):
-        P = scene.vertices[f]
-        V[i, :len(f)], V[i, len(f):] = P, P[-1]
-        Vn[i, :len(f)], Vn[i, len(f):] = np.roll(P, -1, 0), P[-1]
-    n, off = scene.face_normals, scene.face_offsets
-    inward = np.cross(n[:, None, :], Vn - V)             # in-plane edge normals, into the face
+    """Float64 brute-force ray casting, sharing nothing with core but the scene's convex
+    pieces: for each ray (o, u) the first face whose closed piece it crosses at t > t_min
+    (M,), against every piece. Returns (face (M,), t (M,)): -1 and inf where nothing is hit.
+    A ray through a piece's boundary hits it (within 1e-12 of the scene's size); one along its
+    plane does not."""
+    A, B, _, owner = _pieces(scene)
+    n, off = scene.piece_normals, scene.piece_offsets
+    inward = np.cross(n[:, None, :], B - A)              # in-plane edge normals, into the piece
     L = np.linalg.norm(inward, axis=2, keepdims=True)
     inward = np.where(L > 0, inward / np.where(L > 0, L, 1.0), 0.0)
-    base = np.einsum("fkd,fkd->fk", V, inward)
+    base = np.einsum("fkd,fkd->fk", A, inward)
     face, t_hit = np.full(len(o), -1, np.int64), np.full(len(o), np.inf)
     for s in range(0, len(o), chunk):
         oo, uu, tm = o[s:s + chunk], u[s:s + chunk], np.asarray(t_min)[s:s + chunk]
+        den = uu @ n.T
         with np.errstate(divide="ignore", invalid="ignore"):
-            t = (off[None] - oo @ n.T) / (uu @ n.T)
-        ok = np.isfinite(t) & (t > tm[:, None])
+            t = (off[None] - oo @ n.T) / den
+        # a ray within 1e-12 rad of a piece's plane runs along it (or past it): no crossing
+        ok = np.isfinite(t) & (t > tm[:, None]) & (np.abs(den) > 1e-12)
         x = oo[:, None, :] + np.where(ok, t, 0.0)[..., None] * uu[:, None, :]
         inside = (np.einsum("mfd,fkd->mfk", x, inward) - base[None]).min(2) >= -1e-12 * scene.size
         t = np.where(ok & inside, t, np.inf)
         j = t.argmin(1)
         tj = t[np.arange(len(oo)), j]
-        face[s:s + chunk] = np.where(np.isfinite(tj), j, -1)
+        face[s:s + chunk] = np.where(np.isfinite(tj), owner[j], -1)
         t_hit[s:s + chunk] = tj
     return face, t_hit
 
 
 def face_crossing(scene, f, o, u):
-    """Where rays (o, u) cross the planes of faces f (M,): t (M,), and how far inside each
-    face's polygon that point lies (M,; negative outside, the distance to its nearest edge
-    line; -inf for f = -1 or a ray parallel to the plane)."""
+    """Where rays (o, u) cross faces f (M,): t (M,), and how far inside the face that point
+    lies (M,; negative outside: the distance to the nearest edge line of the piece it is
+    deepest in; -inf for f = -1 or a ray parallel to every piece of the face)."""
+    A, B, _, owner = _pieces(scene)
     t = np.full(len(o), np.inf)
     inside = np.full(len(o), -np.inf)
     for i in np.flatnonzero(np.asarray(f) >= 0):
-        n, P = scene.face_normals[f[i]], scene.vertices[scene.faces[f[i]]]
-        den = n @ u[i]
-        if den == 0:
-            continue
-        t[i] = (scene.face_offsets[f[i]] - n @ o[i]) / den
-        x = o[i] + t[i] * u[i]
-        e = np.roll(P, -1, 0) - P
-        inward = np.cross(n, e) / np.linalg.norm(e, axis=1)[:, None]
-        inside[i] = ((x - P) * inward).sum(1).min()
+        for p in np.flatnonzero(owner == f[i]):
+            n = scene.piece_normals[p]
+            den = n @ u[i]
+            if den == 0:
+                continue
+            tp = (scene.piece_offsets[p] - n @ o[i]) / den
+            e = B[p] - A[p]
+            L = np.linalg.norm(e, axis=1)
+            k = L > 0
+            inward = np.cross(n, e[k]) / L[k, None]
+            m = ((o[i] + tp * u[i] - A[p][k]) * inward).sum(1).min()
+            if m > inside[i]:
+                t[i], inside[i] = tp, m
     return t, inside
 
 
 def nearest_edge_distance(scene, o, u, t0, t1, skip_within=0.0):
     """Distance from each ray piece o + t u, t in [t0, t1] (M,), to the nearest edge of any
-    face (float64, brute force over every edge): where it is within a few ε, the ε-thickened
-    model counts the edge as touched and an exact ray caster does not. Edges that pass within
-    ``skip_within`` of the ray's origin o (the contact it starts from) are left out."""
-    E = np.array(sorted({tuple(sorted((int(f[k]), int(f[(k + 1) % len(f)])))) for f in scene.faces
-                         for k in range(len(f))}))
-    A, B = scene.vertices[E[:, 0]], scene.vertices[E[:, 1]]
+    convex piece (float64, brute force over every edge): where it is within a few ε, the
+    ε-thickened model counts the edge as touched and an exact ray caster does not. Edges that
+    pass within ``skip_within`` of the ray's origin o (the contact it starts from) are left
+    out."""
+    PA, PB, nv, _ = _pieces(scene)
+    real = np.arange(PA.shape[1])[None, :] < nv[:, None]
+    A, B = PA[real], PB[real]
     out = np.full(len(o), np.inf)
     far = 4.0 * scene.size + 2.0 * np.abs(o).max(initial=0.0)
     for i in range(len(o)):

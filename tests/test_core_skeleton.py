@@ -267,13 +267,29 @@ def test_a_line_through_five_edges_is_one_degenerate_cell():
 # ---------------------------------------------------------------------------- what Blender scenes hold
 def test_cornell_generators_follow_the_scene_not_its_subdivision():
     """Subdividing the walls changes no generator: collinear border edges merge, boxes
-    standing on the floor do not graze it, the room's inside corners are not generators. So
-    the grazing cells stay; only the 1-cells are cut more often, where the segments' ends
-    cross the edges between the finer wall tiles (their blockers are faces), and the 1-cells
-    lie on as many VE and EEE families at both subdivisions."""
+    standing on the floor do not graze it, and the room's corners, where two wall sheets meet,
+    graze only lines outside the room (the walls are open sheets: free space behind them, where
+    the corner is a ridge), never from inside. So the grazing cells stay; only the 1-cells are
+    cut more often, where the segments' ends cross the edges between the finer wall tiles
+    (their blockers are faces), and the 1-cells lie on as many VE and EEE families at both
+    subdivisions."""
     a, b = build_generators(cornell(4)), build_generators(cornell(12))
-    assert a.edge_generator.sum() == b.edge_generator.sum() == 20
-    assert a.point_generator.sum() == b.point_generator.sum() == 12
+    assert a.edge_generator.sum() == b.edge_generator.sum() == 28
+    scene = cornell(4)
+    comp, closed = scene.mesh.components(scene.n_faces)
+    room = [e for e in np.flatnonzero(a.edge_generator)       # two wall sheets meet there
+            if len(np.unique(comp[a.edge_faces[e]])) == 2 and not closed[comp[a.edge_faces[e]]].any()]
+    assert len(room) == 8
+    c = 0.5 * (scene.vertices.min(0) + scene.vertices.max(0))
+    e = np.array(room)
+    m = 0.5 * (a.edge_a[e] + a.edge_b[e])
+    inward = c - m
+    inward -= (inward * a.edge_u[e]).sum(1)[:, None] * a.edge_u[e]
+    outside = np.cross(a.edge_u[e], inward)          # touches the room at its corner only
+    assert a.edge_tangent(e, outside).all()
+    assert not a.edge_tangent(e, inward).any()
+    assert not a.edge_tangent(e, inward + 0.3 * outside).any()
+    assert a.point_generator.sum() == b.point_generator.sum() == 16      # 4 room corners: from outside
     ska, skb = build_skeleton(cornell(4)), build_skeleton(cornell(12))
     ka, kb = ska.counts(), skb.counts()
     for k in ("E4", "VEE", "VV", "FACE", "END", "CROSS"):
@@ -333,6 +349,42 @@ def test_open_sheet_borders_graze_from_both_sides():
     d = np.array([[0, 0.3, 1.0], [0, 0.3, -1.0], [0, -0.3, 1.0]])
     assert G.edge_tangent(np.zeros(3, int), d).all()
     assert not G.edge_tangent(np.zeros(1, int), np.array([[0, 1.0, 0]])).any()   # in its plane
+
+
+def test_an_open_surface_grazes_from_behind_where_a_closed_one_is_solid():
+    """A valley of two quads (open: behind it is free space) and the same valley closed into a
+    prism. The crease is concave seen from above in both; seen from below it is a ridge, which
+    lines under the open valley graze (a float64 ray from the crease along such a line hits
+    nothing) and which the prism's solid hides. On a valley of four quads, bent at its middle
+    so that the crease's middle vertex is a point with a closed star of the open sheet, a line
+    that stays under the sheet both ways grazes that vertex, and one that crosses the sheet
+    there does not."""
+    from oracles import brute_first_hit
+    V = np.array([[0, 0, 1], [0, 1, 1], [1, 0, 0], [1, 1, 0], [2, 0, 1], [2, 1, 1.0]])
+    valley = core.Scene.from_polygons(V, [[0, 2, 3, 1], [2, 4, 5, 3]])
+    prism = core.Scene.from_polygons(V, [[0, 2, 3, 1], [2, 4, 5, 3], [0, 1, 5, 4], [0, 4, 2], [1, 3, 5]])
+    below = _unit(np.array([[1.0, 0.3, 0.0]]))          # under the crease: both sheets above
+    for scene, open_ in ((valley, True), (prism, False)):
+        G = build_generators(scene)
+        e = np.flatnonzero(np.isclose(G.edge_a[:, 0], 1) & np.isclose(G.edge_b[:, 0], 1))
+        assert len(e) == 1
+        assert bool(G.edge_generator[e[0]]) == open_
+        assert bool(G.edge_tangent(e, below)[0]) == open_
+        assert not G.edge_tangent(e, np.array([[0, 0.3, 1.0]])).any()     # through the sheets
+    for sgn in (1.0, -1.0):
+        face, _ = brute_first_hit(valley, np.array([[1.0, 0.5, 0.0]]), sgn * below, np.array([1e-9]))
+        assert face[0] == -1
+    V = np.array([[x, y, abs(x - 1.0) * (1.5 if y == 2 else 1.0)] for y in (0, 1, 2) for x in (0, 1, 2)])
+    bent = core.Scene.from_polygons(V, [[0, 1, 4, 3], [1, 2, 5, 4], [3, 4, 7, 6], [4, 5, 8, 7]])
+    G = build_generators(bent)
+    q = np.flatnonzero(np.linalg.norm(G.point_pos - [1, 1, 0], axis=1) < 1e-12)
+    assert len(q) == 1 and G.point_closed[q[0]] and not G.point_solid[q[0]]
+    assert G.point_tangent(q, _unit(np.array([[1.0, 0.3, -0.2]])))[0]
+    assert not G.point_tangent(q, np.array([[0.0, 0.0, 1.0]]))[0]
+
+
+def _unit(v):
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
 # ---------------------------------------------------------------------------- use and reuse
