@@ -231,9 +231,9 @@ class Generators:
     def _tangent_star(self, q, d):
         """Any point: no face plane through the line, the projected sectors leave a gap, and
         (closed star) the line does not cross the surface there: neither direction behind the
-        star of a closed mesh, both or neither behind an open one's (nearest-feature test). Rows are
-        taken by their point's number of sectors, so each works on its own sectors only (the
-        sectors are packed first; the padding never counts)."""
+        star of a closed mesh, both or neither behind an open one's (nearest-feature test).
+        Rows are taken by their point's number of sectors, so each works on its own sectors
+        only (the sectors are packed first; the padding never counts)."""
         if getattr(self, "_sec_count", None) is None:
             self._sec_count = self.sec_valid.sum(1)
         kq = self._sec_count[q]
@@ -430,7 +430,7 @@ def build_generators(scene, epsilon=None) -> Generators:
     # one has a solid behind its faces; both sides of an open one (a sheet, a head open at the
     # eyes and the neck) are free space
     fcomp, closed_comp = mesh.components(scene.n_faces)
-    edge_solid = np.array([bool(closed_comp[fcomp[fs]].all()) if len(fs) else False for fs in edge_faces])
+    edge_solid = np.array([len(fs) > 0 and bool(closed_comp[fcomp[fs]].all()) for fs in edge_faces])
     for f in range(E):
         w, n, u = rays_w[f], rays_n[f], eu[f]
         w = _unit(w - np.outer(w @ u, u))
@@ -541,7 +541,7 @@ def build_generators(scene, epsilon=None) -> Generators:
         qgen[i] = not pierced[i] and not full and (incident_gen or not closed[i])
     rpn = _unit(rpn)
     ppn = _unit(ppn)
-    psolid = closed & np.array([bool(closed_comp[fcomp[pf]].all()) if len(pf) else False for pf in point_faces])
+    psolid = closed & np.array([len(pf) > 0 and bool(closed_comp[fcomp[pf]].all()) for pf in point_faces])
     # connected components of faces (through shared mesh edges); a closed component whose
     # edges are all convex generators is a convex polyhedron: a line that is not in one of its
     # face planes grazes it at most once, so two of its generators never share a 0-cell

@@ -306,7 +306,8 @@ class VisibilityPolyhedron:
         for upf, f in pairs:
             idx = np.flatnonzero((down == f) & (up == upf))
             ext = float(np.ptp(np.concatenate([a2[idx], b2[idx]]), axis=0).max())
-            loops, open_ = _form_loops(a2[idx], b2[idx], gap=float(coincidence_tolerance(ext, self.scene.epsilon)))
+            gap = float(coincidence_tolerance(ext, self.scene.epsilon))
+            loops, open_ = _form_loops(a2[idx], b2[idx], gap=gap)
             self.open_chains.extend(int(idx[i]) for c in open_ for i in c)
             if not loops:
                 continue

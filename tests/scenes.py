@@ -71,3 +71,15 @@ def corners(scene):
     idx = np.concatenate(scene.faces)
     f = np.repeat(np.arange(scene.n_faces), [len(x) for x in scene.faces])
     return scene.vertices[idx], scene.face_normals[f]
+
+
+def random_boxes(k):
+    """The benchmark's random boxes (``benchmarks/bench_skeleton.random_boxes``): k boxes, each
+    rotated in 3-D, at constant density, so they interpenetrate."""
+    import sys
+    from pathlib import Path
+    bench = str(Path(__file__).resolve().parents[1] / "benchmarks")
+    if bench not in sys.path:
+        sys.path.insert(0, bench)
+    from bench_skeleton import random_boxes as make
+    return make(k)

@@ -272,11 +272,8 @@ def test_cubic_roots_between_finds_every_root_row_by_row():
 def interpenetrating():
     """20 random boxes at the benchmark's density (bench_skeleton.random_boxes(20)): boxes
     pierce each other, so edges end inside faces and faces cross at their contacts."""
-    import sys
-    from pathlib import Path
     from core.skeleton import build_skeleton
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    from bench_skeleton import random_boxes
+    from scenes import random_boxes
     scene = random_boxes(20)
     return scene, build_skeleton(scene), build_generators(scene)
 
@@ -287,10 +284,10 @@ def test_blockers_agree_with_brute_force_float64_ray_casting(interpenetrating):
     ray caster over every face can. From the outer contacts of every 0-cell, and of lines
     inside every 1-cell (5 per cell), the first face hit each way is the recorded blocker,
     and a 0-cell's spans between its contacts are free. Where they differ, the ray passes
-    within 2 ε of an edge before the exact hit: the ε-thickened model touches that edge (and
-    ends the segment there, or lets it pass a face's rim) and the exact geometry does not.
-    Every disagreement must be of that kind (at 120 polygons 9 rays of 231,529 differ; at 240,
-    103 of 980,911)."""
+    within 2 ε of an edge before the exact hit (the ε-thickened model touches that edge, and
+    ends the segment there or lets it pass a face's rim, where the exact geometry does not), or
+    a face is crossed within 2 steps of the contact. Every disagreement must be of one of those
+    kinds (at 120 polygons 9 rays of 231,529 differ; at 240, 103 of 980,911)."""
     from oracles import brute_first_hit, face_crossing, nearest_edge_distance
     from test_core_skeleton import generator_params
     scene, sk, G = interpenetrating
@@ -345,12 +342,9 @@ def test_a_walk_that_starts_on_its_face_rim_still_cuts():
     edge, not past it. Walked from the middle towards s1, face 139 had no exit ahead (its exit
     was 3e-7 behind), so the cell kept 139 over two later blocker changes (to 141, then 128).
     Along the family the pieces' back blockers now follow a float64 brute-force ray caster."""
-    import sys
-    from pathlib import Path
     from core.skeleton import _cell_lines, _support_span, build_skeleton
     from oracles import brute_first_hit
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    from bench_skeleton import random_boxes
+    from scenes import random_boxes
     scene = random_boxes(40)
     sk = build_skeleton(scene)
     G = sk._generators

@@ -195,10 +195,7 @@ def test_clip_at_a_near_duplicate_vertex_stays_in_its_slots():
 def test_vertex_of_interpenetrating_boxes_builds():
     """The random-box vertex whose shafts produced that polygon: its V-cells build, every
     chain closes, and they agree with embree."""
-    import sys
-    from pathlib import Path
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    from bench_skeleton import random_boxes
+    from scenes import random_boxes
     from core.vertex_cells import vertex_polyhedron
     from test_core_vertex_cells import directions, embree_faces
     scene = random_boxes(20)

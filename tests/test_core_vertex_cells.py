@@ -198,10 +198,7 @@ def test_vertices_of_interpenetrating_boxes_close_and_agree_with_ray_casting(v):
     had chains left open by a corner the coincidence rules put twice (1.1 to 4.6 ε apart),
     and at one of them a quarter of the free directions named no face. Every chain closes
     now, and the faces agree with embree."""
-    import sys
-    from pathlib import Path
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    from bench_skeleton import random_boxes
+    from scenes import random_boxes
     scene = random_boxes(20)
     p = scene.vertices[v]
     vp = vertex_polyhedron(scene, p)
