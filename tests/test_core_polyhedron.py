@@ -191,18 +191,3 @@ def test_clip_at_a_near_duplicate_vertex_stays_in_its_slots():
     assert 3 <= nv[0] <= 6
     assert 0.2 * area(V) < area(out[0, :nv[0]]) < 0.8 * area(V)
 
-
-def test_vertex_of_interpenetrating_boxes_builds():
-    """The random-box vertex whose shafts produced that polygon: its V-cells build, every
-    chain closes, and they agree with embree."""
-    from scenes import random_boxes
-    from core.vertex_cells import vertex_polyhedron
-    from test_core_vertex_cells import directions, embree_faces
-    scene = random_boxes(20)
-    p = scene.vertices[26]
-    vp = vertex_polyhedron(scene, p)
-    assert not vp.open_chains
-    d = directions(20_000, 7)
-    free = vp.is_free(d)
-    ref = embree_faces(scene, p, d[free], vp.own_faces)
-    assert np.mean(vp.face_at(d[free]) == ref) >= 0.9999

@@ -192,12 +192,13 @@ def test_form_loops_joins_a_corner_split_within_the_coincidence_tolerance():
     assert _form_loops(a, b)[1] and not _form_loops(a, b, gap=g)[1]
 
 
-@pytest.mark.parametrize("v", [70, 143, 156, 158])
+@pytest.mark.parametrize("v", [26, 70, 143, 156, 158])
 def test_vertices_of_interpenetrating_boxes_close_and_agree_with_ray_casting(v):
-    """Vertices of interpenetrating random boxes where occluders pierce the blocker faces: each
-    had chains left open by a corner the coincidence rules put twice (1.1 to 4.6 ε apart),
-    and at one of them a quarter of the free directions named no face. Every chain closes
-    now, and the faces agree with embree."""
+    """Vertices of interpenetrating random boxes where occluders pierce the blocker faces. At
+    26 the shafts clipped a polygon with a near-duplicate vertex (an IndexError, see
+    test_core_polyhedron's clip test); the others had chains left open by a corner the
+    coincidence rules put twice (1.1 to 4.6 ε apart), and at one of them a quarter of the
+    free directions named no face. Every chain closes now, and the faces agree with embree."""
     from scenes import random_boxes
     scene = random_boxes(20)
     p = scene.vertices[v]
