@@ -492,12 +492,36 @@ def _face_loops(scene):
     return scene.vertices[idx], nv
 
 
-def _face_contacts(scene, tol):
-    """Convex pieces of other faces that meet each face (touch it or pass through it), as CSR
-    over faces: (ptr (F+1,), pieces). Where the end of a segment running on a face reaches
-    such a piece, the piece may take over as the blocker (a block standing on the floor, two
-    boxes that interpenetrate)."""
-    P, nv = _face_loops(scene)
+def _walk_polygons(scene):
+    """The polygons an end of a segment is walked on, one per convex piece (indexed like the
+    pieces): a face that is one piece keeps its own loop and plane; each piece of a face split
+    into several (not planar, or not convex) has its own, so that an end crossing the crease
+    between two pieces of a non-planar quad leaves one plane for the other. Returns (loops
+    (P,K,3), counts (P,), normals (P,3), offsets (P,))."""
+    FL, fnv = _face_loops(scene)
+    pf = scene.piece_face
+    single = np.bincount(pf, minlength=scene.n_faces)[pf] == 1
+    K = max(FL.shape[1], scene.piece_verts.shape[1])
+    loops = np.zeros((len(pf), K, 3))
+    nv = np.where(single, fnv[pf], scene.piece_nv)
+    loops[single, :FL.shape[1]] = FL[pf[single]]
+    sp = np.flatnonzero(~single)
+    loops[sp, :scene.piece_verts.shape[1]] = scene.piece_verts[sp]
+    # padding repeats the first corner, as in the face loops
+    pad = np.arange(K)[None, :] >= nv[:, None]
+    loops = np.where(pad[..., None], loops[:, :1], loops)
+    normals = np.where(single[:, None], scene.face_normals[pf], scene.piece_normals)
+    offsets = np.where(single, scene.face_offsets[pf], scene.piece_offsets)
+    return loops, nv, normals, offsets
+
+
+def _face_contacts(scene, tol, walk=None):
+    """Convex pieces of other faces that meet each walk polygon (:func:`_walk_polygons`; touch
+    it or pass through it), as CSR over pieces: (ptr (P+1,), pieces). Where the end of a
+    segment running on a face reaches such a piece, the piece may take over as the blocker (a
+    block standing on the floor, two boxes that interpenetrate)."""
+    P, nv, wn, wo = walk if walk is not None else _walk_polygons(scene)
+    wface = scene.piece_face
     real = np.arange(P.shape[1])[None] < nv[:, None]
     flo, fhi = polygon_boxes(P, nv)
     flo, fhi = flo - tol, fhi + tol
@@ -511,18 +535,18 @@ def _face_contacts(scene, tol):
         ov = np.all((plo[None] <= fhi[sl, None]) & (phi[None] >= flo[sl, None]), axis=2)
         f, p = np.nonzero(ov)
         f += f0
-        keep = scene.piece_face[p] != f
+        keep = scene.piece_face[p] != wface[f]
         f, p = f[keep], p[keep]
-        # the piece's corners reach the face's plane from both sides (or touch it), and the
-        # face's corners reach the piece's plane: the two meet
-        dp = np.einsum("mkj,mj->mk", pv[p], scene.face_normals[f]) - scene.face_offsets[f][:, None]
+        # the piece's corners reach the polygon's plane from both sides (or touch it), and the
+        # polygon's corners reach the piece's plane: the two meet
+        dp = np.einsum("mkj,mj->mk", pv[p], wn[f]) - wo[f][:, None]
         dp = np.where(preal[p], dp, np.nan)
         df = np.einsum("mkj,mj->mk", P[f], scene.piece_normals[p]) - scene.piece_offsets[p][:, None]
         df = np.where(real[f], df, np.nan)
         meet = ((np.nanmin(dp, 1) <= tol) & (np.nanmax(dp, 1) >= -tol)
                 & (np.nanmin(df, 1) <= tol) & (np.nanmax(df, 1) >= -tol))
         # coplanar pieces take over only across the face's own boundary (handled there)
-        meet &= np.abs((scene.face_normals[f] * scene.piece_normals[p]).sum(1)) < 1 - 1e-12
+        meet &= np.abs((wn[f] * scene.piece_normals[p]).sum(1)) < 1 - 1e-12
         return f[meet], p[meet]
 
     z = np.zeros(0, np.int64)
@@ -556,8 +580,8 @@ class _NearestExit:
 
 
 def _face_sides(loops, face):
-    """The boundary edges of each row's face: (row, start corner, end corner) flat."""
-    P, nv = loops
+    """The boundary edges of each row's walk polygon: (row, start corner, end corner) flat."""
+    P, nv = loops[:2]
     K = P.shape[1]
     rows = np.repeat(np.arange(len(face)), K)
     k = np.tile(np.arange(K), len(face))
@@ -566,13 +590,14 @@ def _face_sides(loops, face):
     return rows, P[face[rows], k], P[face[rows], (k + 1) % nv[face[rows]]]
 
 
-def _contact_planes(scene, contacts, face):
-    """The pieces of other faces that meet each row's face (:func:`_face_contacts`), flat:
-    (row, piece, the face's normal and offset, the piece's normal and offset)."""
+def _contact_planes(scene, loops, contacts, face):
+    """The pieces of other faces that meet each row's walk polygon ``face`` (a piece index;
+    :func:`_face_contacts`), flat: (row, piece, the polygon's normal and offset, the piece's
+    normal and offset)."""
     cptr, cpieces = contacts
     rows, kk = _expand(cptr, face)
     g = cpieces[kk]
-    return (rows, g, scene.face_normals[face[rows]], scene.face_offsets[face[rows]],
+    return (rows, g, loops[2][face[rows]], loops[3][face[rows]],
             scene.piece_normals[g], scene.piece_offsets[g])
 
 
@@ -596,7 +621,7 @@ def _face_exits(G, scene, loops, contacts, q, e, face, side, s_from, s_to, eps):
     def end_on_face(rows, s):
         """Where the line through q and e(s) meets the face's plane: (lam, point)."""
         w = a[rows] + s[:, None] * (b[rows] - a[rows]) - v[rows]
-        fn, fo = scene.face_normals[face[rows]], scene.face_offsets[face[rows]]
+        fn, fo = loops[2][face[rows]], loops[3][face[rows]]
         with np.errstate(divide="ignore", invalid="ignore"):
             lam = (fo - (fn * v[rows]).sum(1)) / (w * fn).sum(1)
         return lam, v[rows] + lam[:, None] * w
@@ -615,7 +640,7 @@ def _face_exits(G, scene, loops, contacts, q, e, face, side, s_from, s_to, eps):
         tau = ((y - p0) * d).sum(1) / (d * d).sum(1)
     nearest.offer(rows, s, np.isfinite(s) & on_side(lam) & (tau >= -1e-9) & (tau <= 1 + 1e-9))
     # pieces of other faces that meet this one
-    rows, g, fn, fo, gn, go = _contact_planes(scene, contacts, face)
+    rows, g, fn, fo, gn, go = _contact_planes(scene, loops, contacts, face)
     if len(rows):
         vv = v[rows]
         w0, dd = a[rows] - vv, b[rows] - a[rows]
@@ -743,7 +768,7 @@ def _eee_face_exits(G, scene, loops, contacts, sup, face, side, s_from, s_to, ep
     _, r, s_, _, tau, ok = meets(rows, p0, p1 - p0)
     nearest.offer(r, s_, ok & (tau >= -1e-9) & (tau <= 1 + 1e-9))
     # pieces of other faces that meet this one: the line where the two planes meet
-    rows, g, fn, fo, gn, go = _contact_planes(scene, contacts, face)
+    rows, g, fn, fo, gn, go = _contact_planes(scene, loops, contacts, face)
     if len(rows):
         dl = np.cross(fn, gn)
         dd = _dot(dl, dl)
@@ -767,9 +792,9 @@ def _face_exits_of(kind, G, scene, loops, contacts, sup, face, side, s_from, s_t
 
 
 def _end_face_of(kind, G, faces, scene, sup, s, side, eps, step):
-    """The face the family's line at s ends on at its ``side`` end (-1 for none): the first
-    confirmed crossing beyond its last contact (side 1) or before its first (side 0). A VE
-    line runs from its vertex (t = 0) through e."""
+    """The piece (``scene.piece_face`` its face) the family's line at s ends on at its
+    ``side`` end (-1 for none): the first confirmed crossing beyond its last contact (side 1)
+    or before its first (side 0). A VE line runs from its vertex (t = 0) through e."""
     if kind == VE:
         q, e = sup[:, 0] - G.n_edges, sup[:, 1]
         o, u = _ve_lines(G, q, e, s)
@@ -783,7 +808,7 @@ def _end_face_of(kind, G, faces, scene, sup, s, side, eps, step):
         _, pc, _ = faces.first_crossing(o, u, t_hi, np.full(len(o), np.inf), eps, step)
     else:
         _, pc, _ = faces.first_crossing(o, u, t_lo, np.full(len(o), -np.inf), eps, step)
-    return np.where(pc >= 0, scene.piece_face[np.maximum(pc, 0)], -1)
+    return pc
 
 
 _PROBE = 0.5 * (3 - 5 ** 0.5)     # 0.382: where a probe between two parameters goes
@@ -807,16 +832,35 @@ def blocker_splits(G, sk, scene, faces, eps, step, kind=VE, max_steps=256):
     cells = np.flatnonzero(sk.one_kind == kind)
     if not len(cells):
         return np.zeros(0, np.int64), np.zeros(0), 0
-    loops = _face_loops(scene)
-    contacts = _face_contacts(scene, 10 * eps)
+    # the ends are walked on pieces (a non-planar quad's two triangles one after the other);
+    # a cut is kept where the face changes
+    loops = _walk_polygons(scene)
+    contacts = _face_contacts(scene, 10 * eps, loops)
+    pface = scene.piece_face
+    first_piece = np.full(scene.n_faces, -1, np.int64)
+    first_piece[pface[::-1]] = np.arange(len(pface))[::-1]
+    single = np.bincount(pface, minlength=scene.n_faces) == 1
     sup_all = sk.one_support[cells]
     s0_all, s1_all = sk.one_s[cells, 0], sk.one_s[cells, 1]
     mid = 0.5 * (s0_all + s1_all)
 
+    def start_pieces(act, side):
+        """The piece of the recorded blocker the ``side`` end is on at the cell's middle: a
+        face of one piece is its piece; on a split face the piece the ray meets there (the
+        face's first piece if the ray meets another face)."""
+        face = sk.one_blockers[cells[act], side]
+        piece = first_piece[face]
+        many = np.flatnonzero(~single[face])
+        if len(many):
+            pc = _end_face_of(kind, G, faces, scene, sup_all[act[many]], mid[act[many]], side, eps, step)
+            ok = (pc >= 0) & (pface[np.maximum(pc, 0)] == face[many])
+            piece[many[ok]] = pc[ok]
+        return piece
+
     def past(act, x, face, lim, side):
-        """The face the ``side`` end is on just past exits x (towards lim) of cells cells[act]
+        """The piece the ``side`` end is on just past exits x (towards lim) of cells cells[act]
         (-1 where none is found): probe part of the way to the end of the cell, then closer
-        while the face found there was entered after x (the golden fraction, so that a probe
+        while the piece found there was entered after x (the golden fraction, so that a probe
         in an aligned scene does not land on the next event)."""
         sup = sup_all[act]
         probe = x + _PROBE * (lim[act] - x)
@@ -845,7 +889,7 @@ def blocker_splits(G, sk, scene, faces, eps, step, kind=VE, max_steps=256):
             base = rows[sk.one_blockers[cells[rows], side] >= 0]
             if not len(base):
                 continue
-            face0 = sk.one_blockers[cells[base], side]
+            face0 = start_pieces(base, side)
             # the first exit each way from the middle: where one lies within _NEAR of it, the
             # middle's end is on the rim of its face (within ε: the middle line's face is
             # either one), and the walk the other way starts past that exit instead
@@ -857,10 +901,10 @@ def blocker_splits(G, sk, scene, faces, eps, step, kind=VE, max_steps=256):
                 if len(rim):
                     xr = first[1 - k][rim]
                     nxt = past(act[rim], xr, face[rim], lim, side)
-                    change = (nxt >= 0) & (nxt != face[rim])
+                    change = (nxt >= 0) & (pface[np.maximum(nxt, 0)] != pface[face[rim]])
                     out_c.append(cells[act[rim][change]]), out_s.append(xr[change])
-                    r = rim[change]
-                    cur[r], face[r] = xr[change], nxt[change]
+                    r = rim[nxt >= 0]
+                    cur[r], face[r] = xr[nxt >= 0], nxt[nxt >= 0]
                     x[r] = _face_exits_of(kind, G, scene, loops, contacts, sup_all[act[r]], face[r], side,
                                           cur[r], lim[act[r]], eps)
                 for _ in range(max_steps):
@@ -870,8 +914,8 @@ def blocker_splits(G, sk, scene, faces, eps, step, kind=VE, max_steps=256):
                         break
                     nxt = past(act, x, face, lim, side)
                     # a cut where the face changes (the end may reach another face's piece that
-                    # lies behind it, and stay)
-                    change = (nxt >= 0) & (nxt != face)
+                    # lies behind it, and stay; or cross to the next piece of its own face)
+                    change = (nxt >= 0) & (pface[np.maximum(nxt, 0)] != pface[face])
                     out_c.append(cells[act[change]]), out_s.append(x[change])
                     keep = nxt >= 0
                     stopped += int((~keep).sum())

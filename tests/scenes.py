@@ -83,3 +83,14 @@ def random_boxes(k):
         sys.path.insert(0, bench)
     from bench_skeleton import random_boxes as make
     return make(k)
+
+
+def suzanne():
+    """Blender's Suzanne (``bpy.ops.mesh.primitive_monkey_add``, 500 faces, most of its quads
+    not flat; open at the eyes), read from ``tests/data/suzanne.npz`` so that no test needs
+    Blender's state."""
+    from pathlib import Path
+    z = np.load(Path(__file__).resolve().parent / "data" / "suzanne.npz")
+    ends = np.cumsum(z["face_sizes"])
+    faces = [z["face_vertices"][e - k:e].tolist() for e, k in zip(ends, z["face_sizes"])]
+    return core.Scene.from_polygons(z["vertices"], faces, lights=[])

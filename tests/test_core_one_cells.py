@@ -278,19 +278,18 @@ def interpenetrating():
     return scene, build_skeleton(scene), build_generators(scene)
 
 
-def test_blockers_agree_with_brute_force_float64_ray_casting(interpenetrating):
-    """Where embree's float32 cannot decide (lines nearly in a face's plane, faces crossing a
-    few 1e-4 from a contact: the embree tests above mis-hit there on these scenes), a float64
-    ray caster over every face can. From the outer contacts of every 0-cell, and of lines
-    inside every 1-cell (5 per cell), the first face hit each way is the recorded blocker,
-    and a 0-cell's spans between its contacts are free. Where they differ, the ray passes
-    within 2 ε of an edge before the exact hit (the ε-thickened model touches that edge, and
-    ends the segment there or lets it pass a face's rim, where the exact geometry does not), or
-    a face is crossed within 2 steps of the contact. Every disagreement must be of one of those
-    kinds (at 120 polygons 9 rays of 231,529 differ; at 240, 103 of 980,911)."""
+def brute_force_disagreements(scene, sk, G):
+    """Rays from the outer contacts of every 0-cell and of lines inside every 1-cell (5 per
+    cell), and along each 0-cell's spans between its contacts, cast by float64 brute force
+    (:func:`oracles.brute_first_hit`): (rays cast, disagreeing rays, which of those ε
+    explains). A disagreement is explained where the ray passes within 2 ε of an edge before
+    the exact hit (the ε-thickened model touches that edge, and ends the segment there or
+    lets it pass a face's rim, where the exact geometry does not), or where a face is crossed
+    within 2 steps of the contact (the exact hit, or the recorded blocker, which the caster
+    starting a step out does not see: the construction resolves the crossings at a contact,
+    its CROSS 0-cells, to within a step)."""
     from oracles import brute_first_hit, face_crossing, nearest_edge_distance
     from test_core_skeleton import generator_params
-    scene, sk, G = interpenetrating
     eps = scene.epsilon
     # a line passes within ε of its contacts, not through them: a face of a contact's own
     # generator can be crossed a little before or after it. Within 10 ε (the construction's
@@ -307,33 +306,58 @@ def test_blockers_agree_with_brute_force_float64_ray_casting(interpenetrating):
         for a, b in zip(ts[:-1], ts[1:]):
             O.append(o + a * u), D.append(u), want.append(-2), span.append(b - a)
     c, q, u, x = ve_samples(sk, G)
-    for side, org, d in ((1, x, u), (0, q, -u)):
-        O += list(org)
-        D += list(d)
-        want += list(sk.one_blockers[c, side])
-        span += [np.inf] * len(c)
+    rays = [(1, x, u, c), (0, q, -u, c)]
     c, o, u, t0, t1 = eee_samples(sk, G)
-    for side, org, d in ((1, o + t1[:, None] * u, u), (0, o + t0[:, None] * u, -u)):
+    rays += [(1, o + t1[:, None] * u, u, c), (0, o + t0[:, None] * u, -u, c)]
+    for side, org, d, c in rays:
         O += list(org)
         D += list(d)
         want += list(sk.one_blockers[c, side])
         span += [np.inf] * len(c)
     O, D, want, span = np.array(O), np.array(D), np.array(want), np.array(span)
-    assert len(O) > 200_000
     face, t = brute_first_hit(scene, O, D, np.full(len(O), tiny))
     free = want == -2
     bad = np.flatnonzero(np.where(free, t < span - tiny, face != want))
-    print(f"rays disagreeing with float64 ray casting: {len(bad)} of {len(O)}")
-    assert len(bad) <= 1e-3 * len(O)
     # (the edges of the contact itself left out: at a shallow angle they stay near the ray)
     near = nearest_edge_distance(scene, O[bad], D[bad], np.full(len(bad), tiny),
                                  np.minimum(t[bad], span[bad]) + tiny, skip_within=2 * eps)
-    # or a face is crossed within 2 steps of the contact, the exact hit or the recorded
-    # blocker (which the caster, starting a step out, does not see): the construction resolves
-    # the crossings at a contact (its CROSS 0-cells) to within a step
     t_rec, inside_rec = face_crossing(scene, want[bad], O[bad], D[bad])
     close = (t[bad] <= 2 * tiny) | ((t_rec > 0) & (t_rec <= 2 * tiny) & (inside_rec >= -2 * eps))
-    assert np.all((near <= 2 * eps) | close), (near / eps, t[bad] / eps)
+    return len(O), bad, (near <= 2 * eps) | close
+
+
+def test_blockers_agree_with_brute_force_float64_ray_casting(interpenetrating):
+    """Where embree's float32 cannot decide (lines nearly in a face's plane, faces crossing a
+    few 1e-4 from a contact: the embree tests above mis-hit there on these scenes), a float64
+    ray caster over every face can: the first face hit each way from the contacts is the
+    recorded blocker, and a 0-cell's spans are free, except where ε explains the difference
+    (:func:`brute_force_disagreements`). Every disagreement must be explained (at 120
+    polygons 9 rays of 231,529 differ; at 240, 103 of 980,911)."""
+    n, bad, explained = brute_force_disagreements(*interpenetrating)
+    print(f"rays disagreeing with float64 ray casting: {len(bad)} of {n}")
+    assert n > 200_000
+    assert len(bad) <= 1e-3 * n
+    assert explained.all()
+
+
+def test_non_planar_suzanne_against_brute_force_ray_casting():
+    """Suzanne: most of its quads are not flat, and its head is open at the eyes. The 0-cells'
+    rays all agree with float64 ray casting (or ε explains them); of the 1-cells' rays 0.40 %
+    do not, where lines slide over the crease inside a non-planar quad, which is no generator
+    (README, "Not yet"). This bounds that: it was 1.0 % while the back of an open surface
+    counted as solid, and 0.68 % while the blocker walks followed a split face's mean plane
+    instead of its pieces."""
+    from core.skeleton import build_skeleton
+    from scenes import suzanne
+    scene = suzanne()
+    sk = build_skeleton(scene)
+    G = sk._generators
+    n, bad, explained = brute_force_disagreements(scene, sk, G)
+    n0 = int(2 * (sk.kind < 3).sum() + sum(len(g) - 1 for g, k in zip(sk.generators, sk.kind) if k < 3))
+    print(f"unexplained: {int((~explained).sum())} of {n}")
+    assert n > 300_000
+    assert not (bad[~explained] < n0).any()           # none on a 0-cell
+    assert (~explained).sum() <= 0.005 * n
 
 
 def test_a_walk_that_starts_on_its_face_rim_still_cuts():
