@@ -611,10 +611,10 @@ def _face_exits(G, scene, loops, contacts, q, e, face, side, s_from, s_to, eps):
     """For VE families (point q, edge e) and the walk polygon ``face`` (a piece index, in
     ``loops`` from :func:`_walk_polygons`) at the ``side`` end (0: behind q, 1: beyond e), the
     nearest s strictly between s_from and s_to where the end of the line through q and e(s),
-    running on the polygon's plane, may change face (NaN for none): it
-    reaches the face's boundary (the ray meets the line of a boundary edge at a point of that
-    edge), or a piece of another face that meets this one (the end on the face's plane reaches
-    the piece's plane at a point of the piece)."""
+    running on the polygon's plane, may change face (NaN for none): it reaches the polygon's
+    boundary (the ray meets the line of a boundary edge at a point of that edge), or a piece
+    of another face that meets this one (the end on the polygon's plane reaches the piece's
+    plane at a point of the piece)."""
     v = G.point_pos[q]
     a, b = G.edge_a[e], G.edge_b[e]
     nearest = _NearestExit(s_from, s_to)
