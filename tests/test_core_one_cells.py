@@ -280,9 +280,10 @@ def interpenetrating():
 
 def brute_force_disagreements(scene, sk, G):
     """Rays from the outer contacts of every 0-cell and of lines inside every 1-cell (5 per
-    cell), and along each 0-cell's spans between its contacts, cast by float64 brute force
-    (:func:`oracles.brute_first_hit`): (rays cast, disagreeing rays, which of those ε
-    explains). A disagreement is explained where the ray passes within 2 ε of an edge before
+    cell), and along the spans between the contacts of each 0-cell and of lines inside every
+    1-cell (3 per cell), cast by float64 brute force (:func:`oracles.brute_first_hit`): (rays
+    cast per kind: 0-cells, 1-cells' blockers, 1-cells' spans; disagreeing rays; which of
+    those ε explains; the kind of each). A disagreement is explained where the ray passes within 2 ε of an edge before
     the exact hit (the ε-thickened model touches that edge, and ends the segment there or
     lets it pass a face's rim, where the exact geometry does not), or where a face is crossed
     within 2 steps of the contact (the exact hit, or the recorded blocker, which the caster
@@ -309,12 +310,18 @@ def brute_force_disagreements(scene, sk, G):
     rays = [(1, x, u, c), (0, q, -u, c)]
     c, o, u, t0, t1 = eee_samples(sk, G)
     rays += [(1, o + t1[:, None] * u, u, c), (0, o + t0[:, None] * u, -u, c)]
+    n0 = len(O)
     for side, org, d, c in rays:
         O += list(org)
         D += list(d)
         want += list(sk.one_blockers[c, side])
         span += [np.inf] * len(c)
+    n1 = len(O)
+    for _, o, u, ts, _ in cell_samples(sk, G):
+        for a, b in zip(ts[:-1], ts[1:]):
+            O.append(o + a * u), D.append(u), want.append(-2), span.append(b - a)
     O, D, want, span = np.array(O), np.array(D), np.array(want), np.array(span)
+    kind = np.repeat([0, 1, 2], [n0, n1 - n0, len(O) - n1])
     face, t = brute_first_hit(scene, O, D, np.full(len(O), tiny))
     free = want == -2
     bad = np.flatnonzero(np.where(free, t < span - tiny, face != want))
@@ -323,7 +330,7 @@ def brute_force_disagreements(scene, sk, G):
                                  np.minimum(t[bad], span[bad]) + tiny, skip_within=2 * eps)
     t_rec, inside_rec = face_crossing(scene, want[bad], O[bad], D[bad])
     close = (t[bad] <= 2 * tiny) | ((t_rec > 0) & (t_rec <= 2 * tiny) & (inside_rec >= -2 * eps))
-    return len(O), bad, (near <= 2 * eps) | close
+    return np.bincount(kind, minlength=3), bad, (near <= 2 * eps) | close, kind[bad]
 
 
 def test_blockers_agree_with_brute_force_float64_ray_casting(interpenetrating):
@@ -331,33 +338,35 @@ def test_blockers_agree_with_brute_force_float64_ray_casting(interpenetrating):
     few 1e-4 from a contact: the embree tests above mis-hit there on these scenes), a float64
     ray caster over every face can: the first face hit each way from the contacts is the
     recorded blocker, and a 0-cell's spans are free, except where ε explains the difference
-    (:func:`brute_force_disagreements`). Every disagreement must be explained (at 120
-    polygons 9 rays of 231,529 differ; at 240, 103 of 980,911)."""
-    n, bad, explained = brute_force_disagreements(*interpenetrating)
-    print(f"rays disagreeing with float64 ray casting: {len(bad)} of {n}")
-    assert n > 200_000
-    assert len(bad) <= 1e-3 * n
+    (:func:`brute_force_disagreements`); so are the 1-cells' spans between their contacts.
+    Every disagreement must be explained (at 120 polygons 12 rays of 311,299 differ; at 240,
+    103 of 980,911 blockers)."""
+    n, bad, explained, _ = brute_force_disagreements(*interpenetrating)
+    print(f"rays disagreeing with float64 ray casting: {len(bad)} of {n.sum()} {n}")
+    assert n[0] > 20_000 and n[1] > 200_000 and n[2] > 50_000
+    assert len(bad) <= 1e-3 * n.sum()
     assert explained.all()
 
 
 def test_non_planar_suzanne_against_brute_force_ray_casting():
     """Suzanne: most of its quads are not flat, and its head is open at the eyes. The 0-cells'
-    rays all agree with float64 ray casting (or ε explains them); of the 1-cells' rays 0.40 %
-    do not, where lines slide over the crease inside a non-planar quad, which is no generator
-    (README, "Not yet"). This bounds that: it was 1.0 % while the back of an open surface
-    counted as solid, and 0.68 % while the blocker walks followed a split face's mean plane
-    instead of its pieces."""
+    rays all agree with float64 ray casting (or ε explains them). Of the 1-cells' blocker
+    rays 0.43 % do not, where lines slide over the crease inside a non-planar quad, which is
+    no generator; of their spans 0.75 % are blocked, where a 0-cell that would end the 1-cell
+    was rejected for a feature touched within ε (README, "Not yet"). This bounds both: the
+    blockers were 1.0 % off while the back of an open surface counted as solid, and 0.68 %
+    while the blocker walks followed a split face's mean plane instead of its pieces."""
     from core.skeleton import build_skeleton
     from scenes import suzanne
     scene = suzanne()
     sk = build_skeleton(scene)
-    G = sk._generators
-    n, bad, explained = brute_force_disagreements(scene, sk, G)
-    n0 = int(2 * (sk.kind < 3).sum() + sum(len(g) - 1 for g, k in zip(sk.generators, sk.kind) if k < 3))
-    print(f"unexplained: {int((~explained).sum())} of {n}")
-    assert n > 300_000
-    assert not (bad[~explained] < n0).any()           # none on a 0-cell
-    assert (~explained).sum() <= 0.005 * n
+    n, bad, explained, kind = brute_force_disagreements(scene, sk, sk._generators)
+    un = np.bincount(kind[~explained], minlength=3)
+    print(f"unexplained per kind (0-cells, 1-cell blockers, 1-cell spans): {un} of {n}")
+    assert n[0] > 20_000 and n[1] > 300_000 and n[2] > 100_000
+    assert un[0] == 0
+    assert un[1] <= 0.005 * n[1]
+    assert un[2] <= 0.01 * n[2]
 
 
 def test_a_walk_that_starts_on_its_face_rim_still_cuts():
