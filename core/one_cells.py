@@ -515,12 +515,12 @@ def _walk_polygons(scene):
     return loops, nv, normals, offsets
 
 
-def _face_contacts(scene, tol, walk=None):
+def _face_contacts(scene, tol, walk):
     """Convex pieces of other faces that meet each walk polygon (:func:`_walk_polygons`; touch
     it or pass through it), as CSR over pieces: (ptr (P+1,), pieces). Where the end of a
     segment running on a face reaches such a piece, the piece may take over as the blocker (a
     block standing on the floor, two boxes that interpenetrate)."""
-    P, nv, wn, wo = walk if walk is not None else _walk_polygons(scene)
+    P, nv, wn, wo = walk
     wface = scene.piece_face
     real = np.arange(P.shape[1])[None] < nv[:, None]
     flo, fhi = polygon_boxes(P, nv)
