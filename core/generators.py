@@ -60,6 +60,35 @@ def _cross1(a, b):
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
+def unique_rows(a, return_inverse=False, return_counts=False):
+    """``np.unique(a, axis=0, ...)`` of an integer array (N,k): the same sorted rows, inverse
+    and counts, found by sorting one int64 per row (each row read as a mixed-radix number of
+    its columns' spans), many times faster than numpy's sort of row records. Falls back to
+    ``np.unique(axis=0)`` when those numbers would not fit in int64."""
+    a = np.asarray(a)
+    if a.ndim != 2 or not len(a) or not a.shape[1] or not np.issubdtype(a.dtype, np.integer):
+        return np.unique(a, axis=0, return_inverse=return_inverse, return_counts=return_counts)
+    a = a.astype(np.int64, copy=False)
+    lo = a.min(0)
+    span = (a.max(0) - lo + 1).tolist()
+    total = 1
+    for x in span:
+        total *= int(x)
+    if total >= 1 << 62:
+        return np.unique(a, axis=0, return_inverse=return_inverse, return_counts=return_counts)
+    code = np.zeros(len(a), np.int64)
+    for k, x in enumerate(span):
+        code *= x
+        code += a[:, k] - lo[k]
+    _, first, inv, cnt = np.unique(code, return_index=True, return_inverse=True, return_counts=True)
+    out = (a[first],)
+    if return_inverse:
+        out += (inv.ravel(),)
+    if return_counts:
+        out += (cnt,)
+    return out if len(out) > 1 else out[0]
+
+
 def _perp(u):
     """A unit vector perpendicular to each u (…,3)."""
     a = np.where(np.abs(u[..., :1]) < 0.9, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))

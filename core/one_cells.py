@@ -32,7 +32,7 @@ from itertools import combinations
 
 import numpy as np
 
-from .generators import _dot, _norm, _unit, points_in_pieces, polygon_boxes
+from .generators import _dot, _norm, _unit, points_in_pieces, polygon_boxes, unique_rows
 from .skeleton import _Faces, _line_segment_closest, _touches
 from .workers import join_columns, map_blocks, map_items, map_rows
 
@@ -207,7 +207,7 @@ def _families_of_cells(G, sk, star):
             rows.append(np.column_stack([np.full(ok.sum(), VE), a[r[ok]], e[ok], np.full(ok.sum(), -1)]))
     if not rows:
         return np.zeros(0, np.int64), np.zeros((0, 3), np.int64)
-    fam = np.unique(np.concatenate(rows).astype(np.int64), axis=0)
+    fam = unique_rows(np.concatenate(rows).astype(np.int64))
     return fam[:, 0].copy(), fam[:, 1:].copy()
 
 

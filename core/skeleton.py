@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import Cancelled, VisibilityError
-from .generators import Generators, _dot, _norm, _unit, build_generators, inside_face_strictly
+from .generators import Generators, _dot, _norm, _unit, build_generators, inside_face_strictly, unique_rows
 from .plucker import lines_through_four_batch, plucker
 from .rays import RayOracle
 from .workers import join_columns, map_blocks, map_items, map_rows
@@ -1276,7 +1276,7 @@ def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=N
     setm = np.full((N, max(width, 1)), -1, np.int64)
     setm[Lg, pos] = Jg
     setm = np.sort(setm, 1)
-    _, grp, gsize = np.unique(setm[has], axis=0, return_inverse=True, return_counts=True)
+    _, grp, gsize = unique_rows(setm[has], return_inverse=True, return_counts=True)
     grp = grp.ravel()
     keep = gsize[grp] == 1
     for g_ in np.flatnonzero(gsize > 1):

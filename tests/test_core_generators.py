@@ -1,7 +1,7 @@
 """Tangency at vertices of convex solids: the cone test (face normals only) agrees with the
 general star test (projected sectors and the nearest-feature solid test) it stands in for;
 the star test taken by sector count is the star test on every sector slot; the loops'
-single-vector cross product is numpy's."""
+single-vector cross product is numpy's; unique_rows is numpy's unique along rows."""
 import numpy as np
 import trimesh
 
@@ -68,3 +68,20 @@ def test_star_test_by_sector_count_is_the_star_test_on_every_slot():
         assert np.array_equal(G._enters_solid(qq, s, K), G._enters_solid(qq, s))
     # where the sectors alone keep the line, the solid test decides: both outcomes occur
     assert 0.02 < fast.mean() < 0.98
+
+
+def test_unique_rows_is_numpys_unique_along_rows():
+    """unique_rows gives np.unique(axis=0)'s rows, inverse and counts (negative values, one
+    column, duplicates), and falls back to it where a row's mixed-radix number would overflow."""
+    from core.generators import unique_rows
+
+    rng = np.random.default_rng(7)
+    for _ in range(100):
+        a = rng.integers(-6, 7, size=(int(rng.integers(1, 80)), int(rng.integers(1, 5))))
+        u0, i0, c0 = np.unique(a, axis=0, return_inverse=True, return_counts=True)
+        u1, i1, c1 = unique_rows(a, return_inverse=True, return_counts=True)
+        assert np.array_equal(u0, u1) and np.array_equal(i0.ravel(), i1) and np.array_equal(c0, c1)
+        assert np.array_equal(unique_rows(a), u0)
+    wide = np.array([[0, 2 ** 40, 5], [2 ** 40, 0, 5], [0, 2 ** 40, 5]])   # spans multiply past int64
+    u, c = unique_rows(wide, return_counts=True)
+    assert np.array_equal(u, [[0, 2 ** 40, 5], [2 ** 40, 0, 5]]) and np.array_equal(c, [2, 1])
