@@ -279,6 +279,13 @@ def _pierce_points(G, scene, eps):
     return _csr(e[order], G.n_edges), x[order]
 
 
+# why a breakpoint is where it is, as a code that is also its rank when two coincide (FACE
+# wins over CROSS over END, and a 0-cell's breakpoint, reason "", ranks last), and the kind of
+# the boundary 0-cell a 1-cell ending there gets (a 0-cell's: END)
+_REASON = {"FACE": 0, "CROSS": 1, "END": 2, "": 3}
+_REASON_NAME = np.array(["FACE", "CROSS", "END", "END"])
+
+
 def build_one_cells(G, sk, scene, eps, progress=None):
     """1-cells of the skeleton ``sk`` (its 0-cells, with generators ``G``). Returns a dict of
     arrays (see :class:`core.skeleton.VisibilitySkeleton` ``one_*``) and the boundary 0-cells
@@ -299,26 +306,29 @@ def build_one_cells(G, sk, scene, eps, progress=None):
     # the edge that carries each family's parameter: VE its edge, EEE its first edge
     pe = np.where(fam_kind == VE, fam_sup[:, 1], fam_sup[:, 0])
     pa, pb = G.edge_a[pe], G.edge_b[pe]
-    BF, BS, BZ, BR = [], [], [], []          # breakpoints: family, s, 0-cell (-1), reason
+    BF, BS, BZ, BR = [], [], [], []          # breakpoints: family, s, 0-cell (-1), reason code
 
-    def add(f, s_, z, reason):
+    def add(bf_, bs_, bz_, br_, f, s_, z, reason):
+        """Append breakpoints (families f, parameters s_, 0-cell z or -1, reason) to the lists
+        bf_, bs_, bz_, br_, dropping those whose parameter is not finite."""
         f = np.asarray(f, np.int64)
         s_ = np.asarray(s_, float)
         keep = np.isfinite(s_)
-        BF.append(f[keep]), BS.append(s_[keep])
-        BZ.append(np.broadcast_to(np.asarray(z, np.int64), f.shape)[keep]), BR.append(np.full(keep.sum(), reason))
+        bf_.append(f[keep]), bs_.append(s_[keep])
+        bz_.append(np.broadcast_to(np.asarray(z, np.int64), f.shape)[keep])
+        br_.append(np.full(keep.sum(), _REASON[reason], np.int8))
 
     on_f, on_c = _cells_on_families(G, sk, star, _codes(G, fam_kind, fam_sup))
     if len(on_f):
         _, sp, _ = _line_segment_closest(sk.line_point[on_c], sk.line_dir[on_c], pa[on_f], pb[on_f])
-        add(on_f, sp, on_c, "")
-    add(np.arange(F), np.zeros(F), -1, "END")
-    add(np.arange(F), np.ones(F), -1, "END")
+        add(BF, BS, BZ, BR, on_f, sp, on_c, "")
+    add(BF, BS, BZ, BR, np.arange(F), np.zeros(F), -1, "END")
+    add(BF, BS, BZ, BR, np.arange(F), np.ones(F), -1, "END")
     # contacts passing through a face (interpenetrating objects), on the parameter edge
     r, k = _expand(pptr, pe)
     if len(r):
         d = pb[r] - pa[r]
-        add(r, ((ppts[k] - pa[r]) * d).sum(1) / (d * d).sum(1), -1, "CROSS")
+        add(BF, BS, BZ, BR, r, ((ppts[k] - pa[r]) * d).sum(1) / (d * d).sum(1), -1, "CROSS")
     ve = np.flatnonzero(fam_kind == VE)
     if len(ve):
         # VE: the line through v turning into the plane of one of v's faces
@@ -331,11 +341,19 @@ def build_one_cells(G, sk, scene, eps, progress=None):
         with np.errstate(divide="ignore", invalid="ignore"):
             s_ = np.where(val & (np.abs(den) > 1e-15), num / den, np.nan)
         r, k = np.nonzero((s_ > 0) & (s_ < 1))
-        add(ve[r], s_[r, k], -1, "FACE")
-    ee = np.flatnonzero(fam_kind == EEE)
-    if len(ee):
+        add(BF, BS, BZ, BR, ve[r], s_[r, k], -1, "FACE")
+    ee_all = np.flatnonzero(fam_kind == EEE)
+    nf = np.array([len(x) for x in G.edge_faces], np.int64)
+    fptr = np.concatenate([[0], np.cumsum(nf)])
+    fidx = np.concatenate(G.edge_faces).astype(np.int64) if len(nf) else np.zeros(0, np.int64)
+
+    def eee_breaks(sl):
+        """The closed-form breakpoints of the EEE families ee_all[sl], as lists (family, s,
+        0-cell, reason) like BF, BS, BZ, BR."""
+        ee = ee_all[sl]
         e1, e2, e3 = fam_sup[ee, 0], fam_sup[ee, 1], fam_sup[ee, 2]
         a, b = pa[ee], pb[ee]
+        out = ([], [], [], [])
 
         def meet_e1_through(x, ej, rows):
             """s on e1 of the line through point x (M,3) meeting the line of edge ej."""
@@ -350,17 +368,14 @@ def build_one_cells(G, sk, scene, eps, progress=None):
             for x in (G.edge_a[ek], G.edge_b[ek]):
                 s_ = meet_e1_through(x, ej, rows)
                 ok = (s_ > 0) & (s_ < 1)
-                add(ee[ok], s_[ok], -1, "END")
+                add(*out, ee[ok], s_[ok], -1, "END")
             r, k = _expand(pptr, ek)
             if len(r):
                 s_ = meet_e1_through(ppts[k], ej[r], r)
                 ok = (s_ > 0) & (s_ < 1)
-                add(ee[r[ok]], s_[ok], -1, "CROSS")
+                add(*out, ee[r[ok]], s_[ok], -1, "CROSS")
         # the line turning into a face plane of e1, e2 or e3: through the points where that
         # plane meets the other two support lines
-        nf = np.array([len(x) for x in G.edge_faces], np.int64)
-        fptr = np.concatenate([[0], np.cumsum(nf)])
-        fidx = np.concatenate(G.edge_faces).astype(np.int64) if len(nf) else np.zeros(0, np.int64)
         for ek, o1, o2 in ((e1, e2, e3), (e2, e1, e3), (e3, e1, e2)):
             R, k = _expand(fptr, ek)
             if not len(R):
@@ -381,7 +396,12 @@ def build_one_cells(G, sk, scene, eps, progress=None):
             R, p0, p1 = R[ok], pts[0][ok], pts[1][ok]
             _, sp, _ = _line_segment_closest(p0, _unit(p1 - p0), a[R], b[R])
             good = (sp > 0) & (sp < 1)
-            add(ee[R[good]], sp[good], -1, "FACE")
+            add(*out, ee[R[good]], sp[good], -1, "FACE")
+        return out
+
+    for part in map_rows(eee_breaks, len(ee_all), min_rows=16384):
+        for acc, got in zip((BF, BS, BZ, BR), part):
+            acc.extend(got)
     if progress:
         progress(0.3)
     bf, bs, bz = np.concatenate(BF), np.concatenate(BS), np.concatenate(BZ)
@@ -395,8 +415,7 @@ def build_one_cells(G, sk, scene, eps, progress=None):
     tol_s = 1e-9
     new_run = np.concatenate([[True], (bf[1:] != bf[:-1]) | (bs[1:] - bs[:-1] > tol_s)])
     run = np.cumsum(new_run) - 1
-    rank = np.select([breason == "FACE", breason == "CROSS", breason == "END"], [0, 1, 2], 3)
-    pick = np.lexsort((np.arange(len(run)), rank, bz < 0, run))
+    pick = np.lexsort((np.arange(len(run)), breason, bz < 0, run))     # the code is the rank
     first = np.concatenate([[True], run[pick][1:] != run[pick][:-1]])
     keep = np.sort(pick[first])
     bf, bs, bz, breason = bf[keep], bs[keep], bz[keep], breason[keep]
@@ -449,7 +468,7 @@ def build_one_cells(G, sk, scene, eps, progress=None):
         m = fam_kind[nf] == kind
         if m.any():
             bo[m], bu[m], _ = family_lines(G, kind, fam_sup[nf[m]], ns[m])
-    new_cells = {"kind": np.where(breason[nb] == "", "END", breason[nb]), "point": bo, "dir": bu,
+    new_cells = {"kind": _REASON_NAME[breason[nb]], "point": bo, "dir": bu,
                  "support": fam_sup[nf]}
     one = {
         "kind": fam_kind[cf],
@@ -457,24 +476,24 @@ def build_one_cells(G, sk, scene, eps, progress=None):
         "s": np.stack([bs[b0], bs[b1]], 1).reshape(C, 2),
         "ends": ends.reshape(C, 2).astype(np.int64),
     }
-    # orientation of EEE cells and blockers of the middle segment
+    # orientation of the EEE cells (VE cells have none: 0), by a forward difference at the middle
     orient = np.zeros((C, 2), np.int64)
-    if C:
-        smid = one["s"].mean(1)
-        h = 1e-3 * np.maximum(one["s"][:, 1] - one["s"][:, 0], 1e-12)
-        for kind in (VE, EEE):
-            m = one["kind"] == kind
-            if not m.any() or kind == VE:
-                continue
-            sup = one["support"][m]
-            o0, u0, _ = family_lines(G, kind, sup, smid[m])
-            o1, u1, _ = family_lines(G, kind, sup, smid[m] + h[m])
-            c0 = contact_params(G, sup, o0, u0, kind)
-            c1 = contact_params(G, sup, o1, u1, kind)
-            d = c1 - c0
+    m = np.flatnonzero(one["kind"] == EEE)
+    if len(m):
+        sup_m, s_m = one["support"][m], one["s"][m]
+
+        def part(sl):
+            sup, s_ = sup_m[sl], s_m[sl]
+            smid = s_.mean(1)
+            h = 1e-3 * np.maximum(s_[:, 1] - s_[:, 0], 1e-12)
+            o0, u0, _ = family_lines(G, EEE, sup, smid)
+            o1, u1, _ = family_lines(G, EEE, sup, smid + h)
+            d = contact_params(G, sup, o1, u1, EEE) - contact_params(G, sup, o0, u0, EEE)
             # a contact that does not move (the family turns about a point of that edge) has
             # no orientation: 0
-            orient[m] = np.where(np.abs(d[:, 1:]) > 1e-10, np.sign(d[:, 1:] * d[:, :1]), 0).astype(np.int64)
+            return (np.where(np.abs(d[:, 1:]) > 1e-10, np.sign(d[:, 1:] * d[:, :1]), 0).astype(np.int64),)
+
+        orient[m] = join_columns(map_rows(part, len(m), min_rows=16384))[0]
     one["orientation"] = orient
     return one, new_cells
 
