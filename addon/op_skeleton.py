@@ -202,7 +202,7 @@ class SkeletonJob:
             out.e4, out.vee, out.vv = counts["E4"], counts["VEE"], counts["VV"]
             out.degenerate = counts["degenerate"]
             out.face, out.end, out.cross = counts["FACE"], counts["END"], counts["CROSS"]
-            out.block = counts["BLOCK"]
+            out.near, out.block = counts["NEAR"], counts["BLOCK"]
             out.ve, out.eee = counts["VE"], counts["EEE"]
             out.polygons = self.scene.n_faces
             out.seconds = seconds

@@ -54,7 +54,7 @@ def draw_skeleton(layout, context):
     if counts.valid:
         col = box.column(align=True)
         col.label(text=f"0-cells: {counts.e4} E4, {counts.vee} VEE, {counts.vv} VV")
-        col.label(text=f"Degenerate: {counts.degenerate}; boundary: {counts.face + counts.end + counts.cross}; "
+        col.label(text=f"Degenerate: {counts.degenerate}; boundary: {counts.face + counts.end + counts.cross + counts.near}; "
                        f"blocker cuts: {counts.block}")
         col.label(text=f"1-cells: {counts.ve} VE, {counts.eee} EEE")
         col.label(text=f"{counts.polygons} polygons, {counts.seconds:.3g} s")

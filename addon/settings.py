@@ -54,6 +54,8 @@ class SkeletonCounts(bpy.types.PropertyGroup):
                                                     "off its edge at a vertex that is no generator")
     cross: IntProperty(name="CROSS", min=0, description="Boundary 0-cells: a 1-cell's contact "
                                                         "passes through a face (objects interpenetrate)")
+    near: IntProperty(name="NEAR", min=0, description="Boundary 0-cells: a 1-cell's line grazes one "
+                                                      "more generator where a feature within ε blocks it")
     block: IntProperty(name="BLOCK", min=0, description="0-cells where a VE or EEE 1-cell is cut: an "
                                                         "end of its segments leaves its blocker face")
     ve: IntProperty(name="VE", min=0, description="1-cells through a vertex grazing an edge")

@@ -13,7 +13,11 @@ off the end of its edge at a vertex that is not a generator (a block standing on
 the line turning into the plane of a face of one of its generators. Those are solved for in
 closed form and, where a 1-cell ends on one, kept as a *boundary* 0-cell (kind "FACE", "END",
 or "CROSS" where a contact passes through a face of an interpenetrating object), so that
-every 1-cell has a 0-cell at each end: the skeleton is a graph.
+every 1-cell has a 0-cell at each end: the skeleton is a graph. A line that meets and grazes
+the generators of an E4, VEE or VV but was rejected as a 0-cell because a feature it does not
+graze lies within ε of its span, or a face meets it at a contact, is still where its
+families' validity can change: it is a breakpoint too, and a 1-cell ending there gets a
+boundary 0-cell of kind "NEAR".
 
 Validity is constant between consecutive breakpoints (they are every place where it can
 change), so one line in the middle of each interval decides it. A 1-cell (VE or EEE) is
@@ -282,8 +286,8 @@ def _pierce_points(G, scene, eps):
 # why a breakpoint is where it is, as a code that is also its rank when two coincide (FACE
 # wins over CROSS over END, and a 0-cell's breakpoint, reason "", ranks last), and the kind of
 # the boundary 0-cell a 1-cell ending there gets (a 0-cell's: END)
-_REASON = {"FACE": 0, "CROSS": 1, "END": 2, "": 3}
-_REASON_NAME = np.array(["FACE", "CROSS", "END", "END"])
+_REASON = {"FACE": 0, "CROSS": 1, "END": 2, "NEAR": 3, "": 4}
+_REASON_NAME = np.array(["FACE", "CROSS", "END", "NEAR", "END"])
 
 
 def build_one_cells(G, sk, scene, eps, progress=None):
@@ -322,6 +326,15 @@ def build_one_cells(G, sk, scene, eps, progress=None):
     if len(on_f):
         _, sp, _ = _line_segment_closest(sk.line_point[on_c], sk.line_dir[on_c], pa[on_f], pb[on_f])
         add(BF, BS, BZ, BR, on_f, sp, on_c, "")
+    near = getattr(sk, "_near", None)
+    if near is not None and len(near[0]):
+        from types import SimpleNamespace
+        Sn, on_, un_ = near
+        ns = SimpleNamespace(generators=[r[r >= 0] for r in Sn], n_zero_cells=len(Sn))
+        nf_, nc_ = _cells_on_families(G, ns, star, _codes(G, fam_kind, fam_sup))
+        if len(nf_):
+            _, sp, _ = _line_segment_closest(on_[nc_], un_[nc_], pa[nf_], pb[nf_])
+            add(BF, BS, BZ, BR, nf_, sp, -1, "NEAR")
     add(BF, BS, BZ, BR, np.arange(F), np.zeros(F), -1, "END")
     add(BF, BS, BZ, BR, np.arange(F), np.ones(F), -1, "END")
     # contacts passing through a face (interpenetrating objects), on the parameter edge
@@ -453,6 +466,28 @@ def build_one_cells(G, sk, scene, eps, progress=None):
     # ---------------- runs of valid intervals, joined across breakpoints that are not 0-cells
     cont = np.zeros(len(i0), bool)
     cont[1:] = valid[1:] & valid[:-1] & (fam[1:] == fam[:-1]) & (i0[1:] == i0[:-1] + 1) & (bz[i0[1:]] < 0)
+    # across a FACE limit (the line in the plane of a face of a generator, valid on both sides:
+    # an open surface's border seen from either side, or a vertex's face plane outside its
+    # solid) the segment's end can jump: where that face runs on past the contact, the line
+    # just to one side of its plane crosses the face beyond it. The two sides are joined only
+    # where the lines a little way to either side (2 % of the shorter interval, so that a
+    # crossing near the face's rim is still confirmed) have the same blockers, or blockers in
+    # one plane (the tiles of a subdivided wall: the end only moves on)
+    fj = np.flatnonzero(cont & (breason[i0] == _REASON["FACE"]))
+    if len(fj):
+        from .skeleton import _cell_lines, _support_span, maximal_segments
+        sb = bs[i0[fj]]
+        h = 0.02 * np.minimum(sb - bs[i0[fj - 1]], bs[i0[fj] + 1] - sb)
+        k = np.concatenate([fj - 1, fj])
+        o_, u_, sup_ = _cell_lines(G, fam_kind[fam[k]], fam_sup[fam[k]], np.concatenate([sb - h, sb + h]))
+        lo_, hi_ = _support_span(G, sup_, o_, u_)
+        _, blk = maximal_segments(G, faces, scene, o_, u_, lo_, hi_, None, eps, step)
+        b0, b1 = blk[:len(fj)], blk[len(fj):]
+        n0, n1 = scene.face_normals[np.maximum(b0, 0)], scene.face_normals[np.maximum(b1, 0)]
+        d0, d1 = scene.face_offsets[np.maximum(b0, 0)], scene.face_offsets[np.maximum(b1, 0)]
+        coplanar = (b0 >= 0) & (b1 >= 0) & (_dot(n0, n1) > 1 - 1e-9) & (np.abs(d0 - d1) <= eps)
+        same = ((b0 == b1) | coplanar).all(1)
+        cont[fj[~same]] = False
     first = np.flatnonzero(valid & ~cont)
     last = np.flatnonzero(valid & ~np.concatenate([cont[1:], [False]]))
     cf, b0, b1 = fam[first], i0[first], i0[last] + 1
@@ -856,7 +891,11 @@ def blocker_splits(G, sk, scene, faces, eps, step, kind=VE, max_steps=256):
     # a cut is kept where the face changes
     loops = _walk_polygons(scene)
     contacts = _face_contacts(scene, 10 * eps, loops)
+    # the face a cut is between: a scene face, or the face it was split from (a non-planar
+    # face's triangles are faces of the scene the skeleton is built on; no cut between them)
+    origin = getattr(scene, "face_origin", None)
     pface = scene.piece_face
+    cut_face = pface if origin is None else origin[pface]
     first_piece = np.full(scene.n_faces, -1, np.int64)
     first_piece[pface[::-1]] = np.arange(len(pface))[::-1]
     single = np.bincount(pface, minlength=scene.n_faces) == 1
@@ -921,7 +960,7 @@ def blocker_splits(G, sk, scene, faces, eps, step, kind=VE, max_steps=256):
                 if len(rim):
                     xr = first[1 - k][rim]
                     nxt = past(act[rim], xr, face[rim], lim, side)
-                    change = (nxt >= 0) & (pface[np.maximum(nxt, 0)] != pface[face[rim]])
+                    change = (nxt >= 0) & (cut_face[np.maximum(nxt, 0)] != cut_face[face[rim]])
                     out_c.append(cells[act[rim][change]]), out_s.append(xr[change])
                     r = rim[nxt >= 0]
                     cur[r], face[r] = xr[nxt >= 0], nxt[nxt >= 0]
@@ -935,7 +974,7 @@ def blocker_splits(G, sk, scene, faces, eps, step, kind=VE, max_steps=256):
                     nxt = past(act, x, face, lim, side)
                     # a cut where the face changes (the end may reach another face's piece that
                     # lies behind it, and stay; or cross to the next piece of its own face)
-                    change = (nxt >= 0) & (pface[np.maximum(nxt, 0)] != pface[face])
+                    change = (nxt >= 0) & (cut_face[np.maximum(nxt, 0)] != cut_face[face])
                     out_c.append(cells[act[change]]), out_s.append(x[change])
                     keep = nxt >= 0
                     stopped += int((~keep).sum())

@@ -235,6 +235,39 @@ class Scene:
             owner.append(self.piece_face[ok])
         return np.concatenate(tris), np.concatenate(owner)
 
+    def split_nonplanar(self):
+        """This scene with every non-planar face replaced by its triangle pieces (as faces of
+        their own, on the same vertices, ε and lights), and the face of this scene each of its
+        faces comes from: (scene, origin (F',)); None when every face is planar. Planar faces,
+        convex or not, stay as they are. The crease between two triangles of a split face is
+        then an edge of the mesh, where a line can graze it."""
+        counts = np.bincount(self.piece_face, minlength=self.n_faces)
+        split = []
+        for f in np.flatnonzero(counts > 1):
+            idx = self.faces[f]
+            dev = np.abs(self.vertices[idx] @ self.face_normals[f] - self.face_offsets[f]).max()
+            if dev > self.epsilon:
+                split.append(int(f))
+        if not split:
+            return None
+        pieces = {}
+        for p in np.flatnonzero(np.isin(self.piece_face, split)):
+            f = int(self.piece_face[p])
+            idx = np.asarray(self.faces[f])
+            P = self.piece_verts[p, :self.piece_nv[p]]
+            # the pieces' corners are copies of the face's vertices: match them exactly
+            hit = np.all(self.vertices[idx][None, :, :] == P[:, None, :], axis=2)
+            pieces.setdefault(f, []).append(idx[np.argmax(hit, axis=1)].tolist())
+        faces, origin = [], []
+        for f, idx in enumerate(self.faces):
+            for piece in pieces.get(f, [list(idx)]):
+                faces.append(piece)
+                origin.append(f)
+        origin = np.asarray(origin, np.int64)
+        work = Scene.from_polygons(self.vertices, faces, self.lights, face_object=self.face_object[origin],
+                                   object_names=self.object_names, epsilon=self.epsilon)
+        return work, origin[work.input_face_index]
+
     @property
     def rays(self) -> RayOracle:
         """Ray oracle over the scene's faces (embree, or numpy when embree cannot load)."""

@@ -19,6 +19,11 @@ three stages, all vectorized over candidates:
    way joins the 0-cell: such a 0-cell has more generators than its kind needs and is flagged
    ``degenerate`` (paper Fig. 6, §5.2).
 
+A non-planar face (a quad that is not flat) is two or more planes: the skeleton is built on
+the scene with those faces split into their triangles (``Scene.split_nonplanar``), so that the
+creases between the triangles are feature edges that lines graze, and its blockers name the
+faces the triangles come from (a 1-cell is not cut where its end only crosses a crease).
+
 Lines lying in the plane of a face of one of their generators are the degenerate face-plane
 families (Durand's FEE/FVE/FF) and are left out, as are sets whose lines are not isolated
 (four edges with a one-parameter family of transversals); both are counted in the report.
@@ -41,8 +46,10 @@ from .workers import join_columns, map_blocks, map_items, map_rows
 #: E4, VEE, VV are the 0-cells found by the enumeration; FACE, END and CROSS the boundary
 #: 0-cells where a 1-cell ends without another generator (see core.one_cells); BLOCK where a
 #: VE or EEE 1-cell is cut because an end of its segments leaves its blocker face (across an edge of
-#: it, or onto a face that meets it)
-KINDS = ("E4", "VEE", "VV", "FACE", "END", "CROSS", "BLOCK")
+#: it, or onto a face that meets it); NEAR where a 1-cell ends on a line grazing one more
+#: generator that is no 0-cell, because a feature it does not graze lies within ε of it (new
+#: kinds are appended, so saved kind numbers keep their meaning)
+KINDS = ("E4", "VEE", "VV", "FACE", "END", "CROSS", "BLOCK", "NEAR")
 _CHUNK = 200_000
 
 
@@ -656,8 +663,8 @@ class VisibilitySkeleton:
 
     def counts(self) -> dict:
         """Number of cells by kind: 0-cells E4, VEE, VV (and how many of them are degenerate),
-        the boundary 0-cells FACE, END, CROSS, the BLOCK cuts of 1-cells, and the 1-cells VE
-        and EEE."""
+        the boundary 0-cells FACE, END, CROSS and NEAR, the BLOCK cuts of 1-cells, and the
+        1-cells VE and EEE."""
         out = {k: int((self.kind == i).sum()) for i, k in enumerate(KINDS)}
         out["degenerate"] = int(self.degenerate.sum())
         out["VE"] = int((self.one_kind == 0).sum())
@@ -701,7 +708,9 @@ class VisibilitySkeleton:
         (-1 on an open mesh's border), the blocker beyond e as downface, start and end swapped.
         Returns a :class:`core.polyhedron.VEHalfCell` whose ``id`` is c. ``scene`` is the scene
         the skeleton was built from. Faces in the plane of v and e are not VE 1-cells here (the
-        self-occlusion case, ``down = v``, is :func:`core.vertex_polyhedron`'s)."""
+        self-occlusion case, ``down = v``, is :func:`core.vertex_polyhedron`'s). A cell on the
+        crease inside a non-planar face (an edge of its triangles, not of the mesh) has no
+        half-cell: :class:`VisibilityError`."""
         from .polyhedron import VEHalfCell
         if not 0 <= c < self.n_one_cells or self.one_kind[c] != 0:
             raise VisibilityError(f"1-cell {c} is not a VE cell")
@@ -714,6 +723,9 @@ class VisibilitySkeleton:
         xm = a + 0.5 * (s0 + s1) * (b - a)
         mesh = scene.mesh
         hs = np.asarray(self.feature_edge_halfedges[e], np.int64)
+        if not len(hs):
+            raise VisibilityError(f"VE cell {c} is on feature edge {e}, the crease between two triangles "
+                                  "of a non-planar face, which is no edge of the mesh: it has no half-cell")
         st, en = scene.vertices[mesh.start[hs]], scene.vertices[mesh.end[hs]]
         # the half-edges whose segment holds the cell's middle contact, and of those the one
         # whose face has v in front of it
@@ -1176,6 +1188,15 @@ def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=N
         sk = build_skeleton(work, eps, method, progress, cancel, one_cells)
         _move(sk, c)
         return sk
+    split = scene.split_nonplanar()
+    if split is not None:
+        # a non-planar face is two or more planes: build on its triangles, whose creases are
+        # edges that lines graze, and report the faces they come from
+        work, origin = split
+        work.face_origin = origin
+        sk = build_skeleton(work, eps, method, progress, cancel, one_cells)
+        _faces_back(sk, scene, work, origin)
+        return sk
     report = {}
 
     def tick(f):
@@ -1192,6 +1213,7 @@ def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=N
     report["generator_edges"] = int(len(Eg))
     report["points"] = int(G.n_points)
     report["generator_vertices"] = int(len(Qg))
+    report["nonplanar_faces_split"] = report["crease_edges"] = 0     # (set by _faces_back)
     tick(0.02)
     if method == "reference":
         e4, vee, vv, vout = _candidates_reference(G, Eg, Qg)
@@ -1241,6 +1263,7 @@ def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=N
     blocked = np.zeros(len(S), bool)
     np.logical_or.at(blocked, L[inside & ~Gz], True)
     report["rejected_feature"] = int(blocked.sum())
+    near = [(S[blocked], o[blocked], u[blocked])]
     keep = np.flatnonzero(~blocked)
     remap = np.full(len(S), -1)
     remap[keep] = np.arange(len(keep))
@@ -1257,6 +1280,7 @@ def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=N
     # a seed that ends up at an end of the segment (a face met right at it) is no tangency
     inner = (ends[:, 0] < t_lo - 0.5 * step) & (ends[:, 1] > t_hi + 0.5 * step)
     report["rejected_end_contact"] = int((~inner).sum())
+    near.append((S[~inner], o[~inner], u[~inner]))
     # ---------------- the 0-cells: every grazed generator on the final segment
     on = Gz & (T > ends[L, 0] + 0.5 * step) & (T < ends[L, 1] - 0.5 * step) & inner[L]
     Lg, Jg = L[on], J[on]                                     # sorted by line, then t
@@ -1307,10 +1331,12 @@ def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=N
         feature_edge_ends=np.stack([G.edge_a, G.edge_b], 1), point_pos=G.point_pos.copy(),
         epsilon=eps, report=report)
     sk._generators = G
+    sk._near = tuple(np.concatenate(x) for x in zip(*near))      # the NEAR breakpoints' lines
     report["seconds_0_cells"] = round(time.perf_counter() - t_start, 3)
     if one_cells:
         tick(0.9)
         _add_one_cells(sk, G, faces, scene, eps, step, lambda f: tick(0.9 + 0.1 * f))
+    sk._near = None
     report["seconds"] = round(time.perf_counter() - t_start, 3)
     tick(1.0)
     return sk
@@ -1335,6 +1361,33 @@ def _centered(scene):
     if work.n_faces != scene.n_faces or not np.isclose(work.size, scene.size, rtol=1e-9):
         return None
     return work, c
+
+
+def _faces_back(sk, scene, work, origin):
+    """A skeleton built on ``work`` (``scene`` with its non-planar faces split into their
+    triangles, ``origin`` the face of scene each came from) made a skeleton of scene: the
+    blockers become scene faces, and the feature edges' half-edges scene half-edges (a crease
+    inside a split face has none)."""
+    for name in ("blockers", "one_blockers"):
+        b = getattr(sk, name)
+        setattr(sk, name, np.where(b >= 0, origin[np.maximum(b, 0)], -1))
+    m, N = scene.mesh, len(scene.vertices)
+    code = m.start * N + m.end
+    order = np.argsort(code, kind="stable")
+    sorted_code = code[order]
+    hes = []
+    for hs in sk.feature_edge_halfedges:
+        hs = np.asarray(hs, np.int64)
+        c = work.mesh.start[hs] * N + work.mesh.end[hs]
+        pos = np.minimum(np.searchsorted(sorted_code, c), max(len(code) - 1, 0))
+        hit = sorted_code[pos] == c if len(code) else np.zeros(len(c), bool)
+        # every scene half-edge on that vertex pair (two faces may share a pair)
+        lo, hi = np.searchsorted(sorted_code, c[hit]), np.searchsorted(sorted_code, c[hit], "right")
+        hes.append(np.unique(np.concatenate([order[a:b] for a, b in zip(lo, hi)] + [np.zeros(0, np.int64)])))
+    sk.feature_edge_halfedges = hes
+    creases = sum(1 for h in hes if not len(h))
+    sk.report["nonplanar_faces_split"] = int(len(np.unique(origin[np.bincount(origin, minlength=scene.n_faces)[origin] > 1])))
+    sk.report["crease_edges"] = int(creases)
 
 
 def _move(sk, c):

@@ -54,7 +54,7 @@ def counts_on_scene():
     s = bpy.context.scene.visibility.skeleton
     return {"valid": s.valid, "E4": s.e4, "VEE": s.vee, "VV": s.vv,
             "degenerate": s.degenerate, "FACE": s.face, "END": s.end, "CROSS": s.cross,
-            "BLOCK": s.block, "VE": s.ve, "EEE": s.eee, "polygons": s.polygons}
+            "BLOCK": s.block, "NEAR": s.near, "VE": s.ve, "EEE": s.eee, "polygons": s.polygons}
 
 
 def core_skeleton(epsilon=None):

@@ -349,13 +349,13 @@ def test_blockers_agree_with_brute_force_float64_ray_casting(interpenetrating):
 
 
 def test_non_planar_suzanne_against_brute_force_ray_casting():
-    """Suzanne: most of its quads are not flat, and its head is open at the eyes. The 0-cells'
-    rays all agree with float64 ray casting (or ε explains them). Of the 1-cells' blocker
-    rays 0.43 % do not, where lines slide over the crease inside a non-planar quad, which is
-    no generator; of their spans 0.75 % are blocked, where a 0-cell that would end the 1-cell
-    was rejected for a feature touched within ε (README, "Not yet"). This bounds both: the
-    blockers were 1.0 % off while the back of an open surface counted as solid, and 0.68 %
-    while the blocker walks followed a split face's mean plane instead of its pieces."""
+    """Suzanne: most of its quads are not flat, and its head is open at the eyes. Every 0-cell
+    ray and every span between the contacts of lines inside 1-cells agrees with float64 ray
+    casting (or ε explains it), and all but 30 of 506,800 of the 1-cells' blocker rays. This
+    bounds the blockers at 1e-4. With the creases inside its quads no generators they were
+    0.43 % off, and 0.75 % of the spans were blocked; before that 1.0 % while the back of an
+    open surface counted as solid, and 0.68 % while the blocker walks followed a split face's
+    mean plane instead of its pieces."""
     from core.skeleton import build_skeleton
     from scenes import suzanne
     scene = suzanne()
@@ -363,10 +363,80 @@ def test_non_planar_suzanne_against_brute_force_ray_casting():
     n, bad, explained, kind = brute_force_disagreements(scene, sk, sk._generators)
     un = np.bincount(kind[~explained], minlength=3)
     print(f"unexplained per kind (0-cells, 1-cell blockers, 1-cell spans): {un} of {n}")
-    assert n[0] > 20_000 and n[1] > 300_000 and n[2] > 100_000
-    assert un[0] == 0
-    assert un[1] <= 0.005 * n[1]
-    assert un[2] <= 0.01 * n[2]
+    assert sk.report["nonplanar_faces_split"] == 454 and sk.report["crease_edges"] > 400
+    assert n[0] > 30_000 and n[1] > 450_000 and n[2] > 180_000
+    assert un[0] == 0 and un[2] == 0
+    assert un[1] <= 1e-4 * n[1]
+
+
+def _tent(split=False):
+    """A quad folded along its diagonal 1-3 into a ridge (not planar), over a floor, between two
+    boxes; ``split``: the quad given as its two triangles instead (the faces the skeleton of the
+    quad is built on, in the same order)."""
+    import core
+    from oracles import box, merge
+    V = np.array([[0, 0, 0], [2, 0, 0.6], [2, 2, 0], [0, 2, 0.6]], float)
+    tent = (V, [[3, 0, 1], [1, 2, 3]] if split else [[0, 1, 2, 3]])
+    floor = (np.array([[-3, -3, -0.5], [5, -3, -0.5], [5, 5, -0.5], [-3, 5, -0.5]], float), [[0, 1, 2, 3]])
+    parts = [tent, floor, box((2.6, 0.4, 0.2), (0.5, 1.1, 0.9)), box((-1.2, 0.7, 0.5), (0.6, 0.5, 0.4))]
+    return core.Scene.from_polygons(*merge(*parts), lights=[])
+
+
+def test_a_non_planar_quad_is_built_on_its_triangles_and_its_crease_is_grazed(tmp_path):
+    """A quad that is not flat is two planes: the skeleton is built on its triangles, so the
+    ridge between them is a feature edge that lines graze, and the blockers name the quad.
+    It is the skeleton of the same scene given as two triangles, with the triangles' blockers
+    named by their quad and no BLOCK cut where an end only crosses the crease. Against float64
+    ray casting every ray agrees. Before, with the crease no generator, 3 blocker rays and 1
+    span of this test were off; with the crease a generator but 1-cells joined across every
+    FACE limit, 6 blocker rays (an EEE line turning into the plane of the border's triangle
+    runs across it and over the ridge: the end jumps from the other triangle to nothing)."""
+    from core.skeleton import build_skeleton
+    scene, flat = _tent(), _tent(split=True)
+    assert scene.n_faces == 14 and flat.n_faces == 15
+    sk, ref = build_skeleton(scene), build_skeleton(flat)
+    assert sk.report["nonplanar_faces_split"] == 1 and sk.report["crease_edges"] == 1
+    # the crease: the feature edge with no half-edge of the scene's mesh, from vertex 0 to 2
+    crease = [e for e, hs in enumerate(sk.feature_edge_halfedges) if not len(hs)]
+    assert len(crease) == 1
+    ends = {tuple(x) for x in sk.feature_edge_ends[crease[0]]}
+    assert ends == {(2.0, 0.0, 0.6), (0.0, 2.0, 0.6)}
+    grazing = [i for i, g in enumerate(sk.generators) if crease[0] in g and sk.kind[i] < 3]
+    assert len(grazing) >= 5
+    # the same grazing 0-cells as the two-triangle scene, blockers named by the quad
+    name = np.array([0, 0] + list(range(1, 14)))
+    grz = np.flatnonzero(sk.kind < 3)
+    assert np.array_equal(grz, np.flatnonzero(ref.kind < 3))
+    assert all(np.array_equal(a, b) for a, b in zip([sk.generators[i] for i in grz], [ref.generators[i] for i in grz]))
+    np.testing.assert_array_equal(sk.line_dir[grz], ref.line_dir[grz])
+    np.testing.assert_array_equal(sk.blockers[grz], np.where(ref.blockers[grz] >= 0, name[ref.blockers[grz]], -1))
+    assert sk.blockers.max() < scene.n_faces and sk.one_blockers.max() < scene.n_faces
+    # the other half-edges are the scene's: the quad's border is half-edges of face 0
+    m = scene.mesh
+    border = [e for e, hs in enumerate(sk.feature_edge_halfedges) if len(hs) and 0 in m.left[hs]]
+    assert len(border) == 4
+    # BLOCK cuts between the triangles are not made
+    assert sk.counts()["BLOCK"] <= ref.counts()["BLOCK"]
+    ve = np.flatnonzero(sk.one_kind == VE)
+    on_crease = ve[sk.one_support[ve, 1] == crease[0]]
+    assert len(on_crease)
+    with pytest.raises(VisibilityError, match="crease"):
+        sk.ve_half_cell(scene, int(on_crease[0]))
+    other = ve[np.isin(sk.one_support[ve, 1], border)]
+    h = sk.ve_half_cell(scene, int(other[0]))
+    assert m.left[h.e] == 0 and h.downface == 0
+    # saved and loaded, the crease keeps no half-edge and the kinds their names
+    from core.skeleton import VisibilitySkeleton
+    back = VisibilitySkeleton.load(sk.save(tmp_path / "tent.npz"))
+    assert [list(x) for x in back.feature_edge_halfedges] == [list(x) for x in sk.feature_edge_halfedges]
+    assert back.counts() == sk.counts()
+    with pytest.raises(VisibilityError, match="crease"):
+        back.ve_half_cell(scene, int(on_crease[0]))
+    n, bad, explained, kind = brute_force_disagreements(scene, sk, sk._generators)
+    un = np.bincount(kind[~explained], minlength=3)
+    print(f"unexplained per kind (0-cells, 1-cell blockers, 1-cell spans): {un} of {n}")
+    assert n[0] > 500 and n[1] > 4000 and n[2] > 1500
+    assert not un.any()
 
 
 def test_a_walk_that_starts_on_its_face_rim_still_cuts():
