@@ -37,7 +37,7 @@ from itertools import combinations
 import numpy as np
 
 from .generators import _dot, _norm, _unit, points_in_pieces, polygon_boxes, unique_rows
-from .skeleton import _Faces, _line_segment_closest, _touches
+from .skeleton import _Faces, _cell_lines, _line_segment_closest, _support_span, _touches, maximal_segments
 from .workers import join_columns, map_blocks, map_items, map_rows
 
 VE, EEE = 0, 1          # one_kind values, as VisibilitySkeleton.counts() names them
@@ -475,7 +475,6 @@ def build_one_cells(G, sk, scene, eps, progress=None):
     # one plane (the tiles of a subdivided wall: the end only moves on)
     fj = np.flatnonzero(cont & (breason[i0] == _REASON["FACE"]))
     if len(fj):
-        from .skeleton import _cell_lines, _support_span, maximal_segments
         sb = bs[i0[fj]]
         h = 0.02 * np.minimum(sb - bs[i0[fj - 1]], bs[i0[fj] + 1] - sb)
         k = np.concatenate([fj - 1, fj])

@@ -1375,18 +1375,20 @@ def _faces_back(sk, scene, work, origin):
     code = m.start * N + m.end
     order = np.argsort(code, kind="stable")
     sorted_code = code[order]
-    hes = []
-    for hs in sk.feature_edge_halfedges:
-        hs = np.asarray(hs, np.int64)
-        c = work.mesh.start[hs] * N + work.mesh.end[hs]
-        pos = np.minimum(np.searchsorted(sorted_code, c), max(len(code) - 1, 0))
-        hit = sorted_code[pos] == c if len(code) else np.zeros(len(c), bool)
-        # every scene half-edge on that vertex pair (two faces may share a pair)
-        lo, hi = np.searchsorted(sorted_code, c[hit]), np.searchsorted(sorted_code, c[hit], "right")
-        hes.append(np.unique(np.concatenate([order[a:b] for a, b in zip(lo, hi)] + [np.zeros(0, np.int64)])))
-    sk.feature_edge_halfedges = hes
-    creases = sum(1 for h in hes if not len(h))
-    sk.report["nonplanar_faces_split"] = int(len(np.unique(origin[np.bincount(origin, minlength=scene.n_faces)[origin] > 1])))
+    # every scene half-edge on the vertex pair of each of the feature edges' half-edges (two
+    # faces may share a pair), as (feature edge, scene half-edge) rows made unique
+    n = np.array([len(h) for h in sk.feature_edge_halfedges], np.int64)
+    hs = np.concatenate(sk.feature_edge_halfedges).astype(np.int64) if len(n) else np.zeros(0, np.int64)
+    c = work.mesh.start[hs] * N + work.mesh.end[hs]
+    lo, hi = np.searchsorted(sorted_code, c), np.searchsorted(sorted_code, c, "right")
+    cnt = hi - lo
+    row = np.repeat(np.repeat(np.arange(len(n)), n), cnt)
+    at = np.repeat(lo - (np.cumsum(cnt) - cnt), cnt) + np.arange(cnt.sum())
+    pairs = unique_rows(np.stack([row, order[at]], 1)) if len(row) else np.zeros((0, 2), np.int64)
+    per = np.bincount(pairs[:, 0], minlength=len(n))
+    sk.feature_edge_halfedges = np.split(pairs[:, 1], np.cumsum(per)[:-1]) if len(n) else []
+    creases = int((per == 0).sum())
+    sk.report["nonplanar_faces_split"] = int((np.bincount(origin, minlength=scene.n_faces) > 1).sum())
     sk.report["crease_edges"] = int(creases)
 
 
