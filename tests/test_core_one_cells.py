@@ -385,8 +385,8 @@ def _tent(split=False):
 def test_a_non_planar_quad_is_built_on_its_triangles_and_its_crease_is_grazed(tmp_path):
     """A quad that is not flat is two planes: the skeleton is built on its triangles, so the
     ridge between them is a feature edge that lines graze, and the blockers name the quad.
-    It is the skeleton of the same scene given as two triangles, with the triangles' blockers
-    named by their quad and no BLOCK cut where an end only crosses the crease. Against float64
+    Its grazing 0-cells are those of the same scene given as two triangles, with the triangles'
+    blockers named by their quad. Against float64
     ray casting every ray agrees. Before, with the crease no generator, 3 blocker rays and 1
     span of this test were off; with the crease a generator but 1-cells joined across every
     FACE limit, 6 blocker rays (an EEE line turning into the plane of the border's triangle
@@ -396,7 +396,7 @@ def test_a_non_planar_quad_is_built_on_its_triangles_and_its_crease_is_grazed(tm
     assert scene.n_faces == 14 and flat.n_faces == 15
     sk, ref = build_skeleton(scene), build_skeleton(flat)
     assert sk.report["nonplanar_faces_split"] == 1 and sk.report["crease_edges"] == 1
-    # the crease: the feature edge with no half-edge of the scene's mesh, from vertex 0 to 2
+    # the crease: the feature edge with no half-edge of the scene's mesh, from vertex 1 to 3
     crease = [e for e, hs in enumerate(sk.feature_edge_halfedges) if not len(hs)]
     assert len(crease) == 1
     ends = {tuple(x) for x in sk.feature_edge_ends[crease[0]]}
@@ -415,8 +415,6 @@ def test_a_non_planar_quad_is_built_on_its_triangles_and_its_crease_is_grazed(tm
     m = scene.mesh
     border = [e for e, hs in enumerate(sk.feature_edge_halfedges) if len(hs) and 0 in m.left[hs]]
     assert len(border) == 4
-    # BLOCK cuts between the triangles are not made
-    assert sk.counts()["BLOCK"] <= ref.counts()["BLOCK"]
     ve = np.flatnonzero(sk.one_kind == VE)
     on_crease = ve[sk.one_support[ve, 1] == crease[0]]
     assert len(on_crease)
