@@ -459,7 +459,15 @@ def build_generators(scene, epsilon=None) -> Generators:
     # one has a solid behind its faces; both sides of an open one (a sheet, a head open at the
     # eyes and the neck) are free space
     fcomp, closed_comp = mesh.components(scene.n_faces)
-    edge_solid = np.array([len(fs) > 0 and bool(closed_comp[fcomp[fs]].all()) for fs in edge_faces])
+
+    def all_closed(face_lists):
+        """(n,) bool: each list of faces is not empty and lies on closed components only."""
+        n = np.array([len(fs) for fs in face_lists], np.int64)
+        flat = np.concatenate(face_lists).astype(np.int64) if n.sum() else np.zeros(0, np.int64)
+        bad = np.bincount(np.repeat(np.arange(len(n)), n), weights=~closed_comp[fcomp[flat]], minlength=len(n))
+        return (n > 0) & (bad == 0)
+
+    edge_solid = all_closed(edge_faces)
     for f in range(E):
         w, n, u = rays_w[f], rays_n[f], eu[f]
         w = _unit(w - np.outer(w @ u, u))
@@ -570,7 +578,7 @@ def build_generators(scene, epsilon=None) -> Generators:
         qgen[i] = not pierced[i] and not full and (incident_gen or not closed[i])
     rpn = _unit(rpn)
     ppn = _unit(ppn)
-    psolid = closed & np.array([len(pf) > 0 and bool(closed_comp[fcomp[pf]].all()) for pf in point_faces])
+    psolid = closed & all_closed(point_faces)
     # connected components of faces (through shared mesh edges); a closed component whose
     # edges are all convex generators is a convex polyhedron: a line that is not in one of its
     # face planes grazes it at most once, so two of its generators never share a 0-cell

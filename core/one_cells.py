@@ -139,10 +139,10 @@ def _star(G):
     return _csr(q[order], G.n_points), e[order]
 
 
-def _flat_generators(sk):
-    """Generators of every 0-cell flattened: (cell, joint id), in cell order."""
-    n = np.array([len(g) for g in sk.generators], np.int64)
-    g = np.concatenate(sk.generators).astype(np.int64) if len(n) else np.zeros(0, np.int64)
+def _flat_generators(generators):
+    """Generators of every 0-cell (a list of arrays) flattened: (cell, joint id), in cell order."""
+    n = np.array([len(g) for g in generators], np.int64)
+    g = np.concatenate(generators).astype(np.int64) if len(n) else np.zeros(0, np.int64)
     return np.repeat(np.arange(len(n)), n), g
 
 
@@ -166,7 +166,7 @@ def _families_of_cells(G, sk, star):
     in one of its face planes, so a family of two such generators is never formed."""
     E = G.n_edges
     sptr, sedge = star
-    cell, g = _flat_generators(sk)
+    cell, g = _flat_generators(sk.generators)
     keep = ~sk.degenerate[cell]
     cell, g = cell[keep], g[keep]
     n_pts = np.bincount(cell, weights=(g >= E), minlength=sk.n_zero_cells).astype(np.int64)
@@ -215,22 +215,22 @@ def _families_of_cells(G, sk, star):
     return fam[:, 0].copy(), fam[:, 1:].copy()
 
 
-def _cells_on_families(G, sk, star, fam_code):
-    """(family, 0-cell) pairs: the 0-cells lying on each family. A VE (q, e) holds the cells
-    through q that imply e, an EEE the cells that imply its three edges; a cell implies its
-    edges and the generator edges at its points."""
+def _cells_on_families(G, cell, g, n_cells, star, fam_code):
+    """(family, cell) pairs: the cells (lines with generators: flat (cell, joint id) pairs in
+    cell order, n_cells of them) lying on each family. A VE (q, e) holds the cells through q
+    that imply e, an EEE the cells that imply its three edges; a cell implies its edges and the
+    generator edges at its points."""
     E = G.n_edges
     sptr, sedge = star
     if not len(fam_code):
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    cell, g = _flat_generators(sk)
     isp = g >= E
     r, k = _expand(sptr, g[isp] - E)
     ic = np.concatenate([cell[~isp], cell[isp][r]])
     ie = np.concatenate([g[~isp], sedge[k]])
     code = np.unique(ic * E + ie)
     ic, ie = code // E, code % E                               # implied edges, sorted per cell
-    iptr = _csr(ic, sk.n_zero_cells)
+    iptr = _csr(ic, n_cells)
     order = np.argsort(fam_code)
     sorted_codes = fam_code[order]
 
@@ -322,19 +322,19 @@ def build_one_cells(G, sk, scene, eps, progress=None):
         bz_.append(np.broadcast_to(np.asarray(z, np.int64), f.shape)[keep])
         br_.append(np.full(keep.sum(), _REASON[reason], np.int8))
 
-    on_f, on_c = _cells_on_families(G, sk, star, _codes(G, fam_kind, fam_sup))
+    codes = _codes(G, fam_kind, fam_sup)
+    on_f, on_c = _cells_on_families(G, *_flat_generators(sk.generators), sk.n_zero_cells, star, codes)
     if len(on_f):
         _, sp, _ = _line_segment_closest(sk.line_point[on_c], sk.line_dir[on_c], pa[on_f], pb[on_f])
         add(BF, BS, BZ, BR, on_f, sp, on_c, "")
     near = getattr(sk, "_near", None)
     if near is not None and len(near[0]):
-        from types import SimpleNamespace
-        Sn, on_, un_ = near
-        ns = SimpleNamespace(generators=[r[r >= 0] for r in Sn], n_zero_cells=len(Sn))
-        nf_, nc_ = _cells_on_families(G, ns, star, _codes(G, fam_kind, fam_sup))
-        if len(nf_):
-            _, sp, _ = _line_segment_closest(on_[nc_], un_[nc_], pa[nf_], pb[nf_])
-            add(BF, BS, BZ, BR, nf_, sp, -1, "NEAR")
+        Sn, no, nu = near                                  # generators (M,4), -1 padded; lines
+        r, k = np.nonzero(Sn >= 0)
+        near_f, near_c = _cells_on_families(G, r, Sn[r, k], len(Sn), star, codes)
+        if len(near_f):
+            _, sp, _ = _line_segment_closest(no[near_c], nu[near_c], pa[near_f], pb[near_f])
+            add(BF, BS, BZ, BR, near_f, sp, -1, "NEAR")
     add(BF, BS, BZ, BR, np.arange(F), np.zeros(F), -1, "END")
     add(BF, BS, BZ, BR, np.arange(F), np.ones(F), -1, "END")
     # contacts passing through a face (interpenetrating objects), on the parameter edge
@@ -356,9 +356,9 @@ def build_one_cells(G, sk, scene, eps, progress=None):
         r, k = np.nonzero((s_ > 0) & (s_ < 1))
         add(BF, BS, BZ, BR, ve[r], s_[r, k], -1, "FACE")
     ee_all = np.flatnonzero(fam_kind == EEE)
-    nf = np.array([len(x) for x in G.edge_faces], np.int64)
-    fptr = np.concatenate([[0], np.cumsum(nf)])
-    fidx = np.concatenate(G.edge_faces).astype(np.int64) if len(nf) else np.zeros(0, np.int64)
+    n_ef = np.array([len(x) for x in G.edge_faces], np.int64)
+    fptr = np.concatenate([[0], np.cumsum(n_ef)])
+    fidx = np.concatenate(G.edge_faces).astype(np.int64) if len(n_ef) else np.zeros(0, np.int64)
 
     def eee_breaks(sl):
         """The closed-form breakpoints of the EEE families ee_all[sl], as lists (family, s,
@@ -548,9 +548,10 @@ def _face_loops(scene):
 def _walk_polygons(scene):
     """The polygons an end of a segment is walked on, one per convex piece (indexed like the
     pieces): a face that is one piece keeps its own loop and plane; each piece of a face split
-    into several (not planar, or not convex) has its own, so that an end crossing the crease
-    between two pieces of a non-planar quad leaves one plane for the other. Returns (loops
-    (P,K,3), counts (P,), normals (P,3), offsets (P,))."""
+    into several has its own. In a build those are non-convex planar faces (build_skeleton
+    splits non-planar ones into faces first); on a scene with a non-planar face an end
+    crossing the crease between two of its pieces leaves one plane for the other. Returns
+    (loops (P,K,3), counts (P,), normals (P,3), offsets (P,))."""
     FL, fnv = _face_loops(scene)
     pf = scene.piece_face
     single = np.bincount(pf, minlength=scene.n_faces)[pf] == 1
@@ -886,8 +887,8 @@ def blocker_splits(G, sk, scene, faces, eps, step, kind=VE, max_steps=256):
     cells = np.flatnonzero(sk.one_kind == kind)
     if not len(cells):
         return np.zeros(0, np.int64), np.zeros(0), 0
-    # the ends are walked on pieces (a non-planar quad's two triangles one after the other);
-    # a cut is kept where the face changes
+    # the ends are walked on pieces (a non-convex face's, or a non-planar one's when the
+    # scene was not split); a cut is kept where the face changes
     loops = _walk_polygons(scene)
     contacts = _face_contacts(scene, 10 * eps, loops)
     # the face a cut is between: a scene face, or the face it was split from (a non-planar

@@ -241,28 +241,34 @@ class Scene:
         faces comes from: (scene, origin (F',)); None when every face is planar. Planar faces,
         convex or not, stay as they are. The crease between two triangles of a split face is
         then an edge of the mesh, where a line can graze it."""
-        counts = np.bincount(self.piece_face, minlength=self.n_faces)
-        split = []
-        for f in np.flatnonzero(counts > 1):
-            idx = self.faces[f]
-            dev = np.abs(self.vertices[idx] @ self.face_normals[f] - self.face_offsets[f]).max()
-            if dev > self.epsilon:
-                split.append(int(f))
-        if not split:
+        m = self.mesh
+        # each face's largest distance of a corner from its plane, over its half-edges
+        hf = m.left
+        dev = np.abs((self.vertices[m.start] * self.face_normals[hf]).sum(1) - self.face_offsets[hf])
+        far = np.zeros(self.n_faces)
+        np.maximum.at(far, hf, dev)
+        many = np.bincount(self.piece_face, minlength=self.n_faces) > 1
+        split = many & (far > self.epsilon)
+        if not split.any():
             return None
-        pieces = {}
-        for p in np.flatnonzero(np.isin(self.piece_face, split)):
-            f = int(self.piece_face[p])
-            idx = np.asarray(self.faces[f])
-            P = self.piece_verts[p, :self.piece_nv[p]]
-            # the pieces' corners are copies of the face's vertices: match them exactly
-            hit = np.all(self.vertices[idx][None, :, :] == P[:, None, :], axis=2)
-            pieces.setdefault(f, []).append(idx[np.argmax(hit, axis=1)].tolist())
+        # the split faces' pieces (triangles), as vertex indices: their corners are copies of
+        # the face's vertices, matched exactly against the face's padded loop
+        p = np.flatnonzero(split[self.piece_face])
+        f = self.piece_face[p]
+        size = m.face_start[1:] - m.face_start[:-1]
+        K = int(size[f].max())
+        slot = np.minimum(np.arange(K)[None], size[f][:, None] - 1)
+        loop = m.start[m.face_start[f][:, None] + slot]                      # (n, K) vertex ids
+        hit = np.all(self.vertices[loop][:, None, :, :] == self.piece_verts[p, :3][:, :, None, :], axis=3)
+        tri = np.take_along_axis(loop, np.argmax(hit, axis=2), axis=1)      # (n, 3)
+        # every face in order, a split one as its triangles in piece order (the pieces of
+        # split faces come in face order)
+        tris = iter(np.split(tri, np.flatnonzero(np.diff(f)) + 1))
         faces, origin = [], []
-        for f, idx in enumerate(self.faces):
-            for piece in pieces.get(f, [list(idx)]):
-                faces.append(piece)
-                origin.append(f)
+        for g, idx in enumerate(self.faces):
+            t = next(tris).tolist() if split[g] else [list(idx)]
+            faces += t
+            origin += [g] * len(t)
         origin = np.asarray(origin, np.int64)
         work = Scene.from_polygons(self.vertices, faces, self.lights, face_object=self.face_object[origin],
                                    object_names=self.object_names, epsilon=self.epsilon)
