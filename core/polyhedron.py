@@ -604,7 +604,14 @@ def _form_loops(a, b, gap=0.0):
             di = din / np.maximum(np.linalg.norm(din, axis=1), 1e-300)[:, None]
             w = a[starts][None, :, :] - b[ends][:, None, :]                 # end -> start
             off = lambda d_: np.abs(w[..., 0] * d_[..., 1] - w[..., 1] * d_[..., 0])
-            near = (off(di[ends][:, None, :]) <= gap) & (off(di[starts][None, :, :]) <= gap)
+            ahead = lambda d_: (w * d_).sum(-1) > 0
+            de, ds = di[ends][:, None, :], di[starts][None, :, :]
+            on_end, on_start = off(de) <= gap, off(ds) <= gap      # start on the end's line, ...
+            # both copies within the gap of the other's line; or one of them on the other's
+            # line, the start ahead of the end along it (a vertex pulled onto a line that
+            # crosses a third boundary line at a shallow angle: the short piece of that line
+            # between them is covered by the pull)
+            near = (on_end & on_start) | (on_end & ahead(de)) | (on_start & ahead(ds))
             Dg = np.where(near & (Dg <= 100 * gap), Dg, np.inf)
             for k in np.argsort(Dg, axis=None, kind="stable"):
                 i, j = divmod(int(k), len(starts))

@@ -164,8 +164,11 @@ def test_ve_half_cells_of_the_skeleton_bound_the_vcells_of_their_vertex():
 def test_form_loops_joins_a_corner_split_within_the_coincidence_tolerance():
     """A corner that the union's ε rules put twice (once on each of the two pieces that meet
     there) is joined when each copy lies within the gap of the other piece's line: a small
-    offset, and a larger one along two pieces that meet at a shallow angle. A copy farther
-    than the gap from the other piece's line stays open, as does everything without a gap."""
+    offset, and a larger one along two pieces that meet at a shallow angle. It is also joined
+    when one copy lies on the other's line with the start ahead of the end along it (a vertex
+    pulled onto a line that crosses a third boundary line at a shallow angle, which covers the
+    short piece between them). An end that overshoots the other line, or a copy off both
+    lines, stays open, as does everything without a gap."""
     from core.polyhedron import _form_loops
     g = 1e-3
     sq = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
@@ -180,7 +183,11 @@ def test_form_loops_joins_a_corner_split_within_the_coincidence_tolerance():
     assert _form_loops(a, b)[1] and not _form_loops(a, b, gap=g)[1]
     a, b = square([1 + 0.3 * g, 0.4 * g])     # off both lines by less than the gap
     assert not _form_loops(a, b, gap=g)[1]
-    a, b = square([1 - 2 * g, 0.0])           # 2 gaps along piece 0: 2 gaps off piece 1's line
+    a, b = square([1 - 4.5 * g, 0.0])         # 4.5 gaps short along piece 0, piece 1 ahead on it
+    assert _form_loops(a, b)[1] and not _form_loops(a, b, gap=g)[1]
+    a, b = square([1 + 2 * g, 0.0])           # overshoots piece 1's line by 2 gaps
+    assert _form_loops(a, b, gap=g)[1]
+    a, b = square([1 - 2 * g, 2 * g])         # 2 gaps off both lines
     assert _form_loops(a, b, gap=g)[1]
     # a shallow corner: piece 0 runs into X at 5 degrees to piece 1 and overshoots it by 8
     # gaps along itself, which leaves its end within the gap of piece 1's line
@@ -192,13 +199,17 @@ def test_form_loops_joins_a_corner_split_within_the_coincidence_tolerance():
     assert _form_loops(a, b)[1] and not _form_loops(a, b, gap=g)[1]
 
 
-@pytest.mark.parametrize("v", [26, 70, 143, 156, 158])
+@pytest.mark.parametrize("v", [26, 70, 105, 143, 156, 158])
 def test_vertices_of_interpenetrating_boxes_close_and_agree_with_ray_casting(v):
     """Vertices of interpenetrating random boxes where occluders pierce the blocker faces. At
     26 the shafts clipped a polygon with a near-duplicate vertex (an IndexError, see
     test_core_polyhedron's clip test); the others had chains left open by a corner the
     coincidence rules put twice (1.1 to 4.6 ε apart), and at one of them a quarter of the
-    free directions named no face. Every chain closes now, and the faces agree with embree."""
+    free directions named no face. At 105 a box corner seen from the vertex lies 0.84 ε off
+    another box's edge, which crosses the corner's face edge at 11° 4.5 ε away: the union pulls
+    the corner onto that edge and covers the 4.5 ε piece of the face edge between, so the
+    chain's end and start are 4.5 ε apart, one on the other's line. Every chain closes now, and
+    the faces agree with embree."""
     from scenes import random_boxes
     scene = random_boxes(20)
     p = scene.vertices[v]
