@@ -568,9 +568,13 @@ def _form_loops(a, b, gap=0.0):
     occluder thinner than it, so a corner where two pieces meet can come out twice, once on
     each: each copy within ``gap`` of the other piece's line, and up to gap / sin θ apart
     along the pieces when they meet at an angle θ (an occluder's edge where it pierces the
-    blocker face meets the piercing line at a shallow angle). An end left without a start is
-    joined to a start left without an end when each lies within ``gap`` of the other's line
-    and they are at most 100 gaps apart (θ above about 0.6°), closest pairs first."""
+    blocker face meets the piercing line at a shallow angle). The union also pulls a vertex
+    onto a line within ``gap`` of it that crosses a third boundary line at a shallow angle,
+    covering the short piece of that third line between them: then only one copy lies on the
+    other's line, the start ahead of the end along it. An end left without a start is joined
+    to a start left without an end when each lies within ``gap`` of the other's line, or one
+    does with the start ahead of the end along that line, and they are at most 100 gaps apart
+    (θ above about 0.6°), closest pairs first."""
     n = len(a)
     if n == 0:
         return [], []
@@ -606,11 +610,9 @@ def _form_loops(a, b, gap=0.0):
             off = lambda d_: np.abs(w[..., 0] * d_[..., 1] - w[..., 1] * d_[..., 0])
             ahead = lambda d_: (w * d_).sum(-1) > 0
             de, ds = di[ends][:, None, :], di[starts][None, :, :]
-            on_end, on_start = off(de) <= gap, off(ds) <= gap      # start on the end's line, ...
-            # both copies within the gap of the other's line; or one of them on the other's
-            # line, the start ahead of the end along it (a vertex pulled onto a line that
-            # crosses a third boundary line at a shallow angle: the short piece of that line
-            # between them is covered by the pull)
+            on_end = off(de) <= gap                   # the start within the gap of the end's line
+            on_start = off(ds) <= gap                 # the end within the gap of the start's line
+            # both; or one, with the start ahead of the end along that line (a pulled vertex)
             near = (on_end & on_start) | (on_end & ahead(de)) | (on_start & ahead(ds))
             Dg = np.where(near & (Dg <= 100 * gap), Dg, np.inf)
             for k in np.argsort(Dg, axis=None, kind="stable"):
