@@ -60,6 +60,16 @@ def _cross1(a, b):
     return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
+def expand_ranges(lo, hi):
+    """Every index in each range lo[i]..hi[i] (exclusive), flat: (range position i (n,),
+    index (n,)), in range order. A CSR expansion: rows r of pointers ptr are
+    ``expand_ranges(ptr[r], ptr[r + 1])``."""
+    lo, hi = np.asarray(lo, np.int64), np.asarray(hi, np.int64)
+    cnt = hi - lo
+    q = np.repeat(np.arange(len(lo)), cnt)
+    return q, np.repeat(lo - (np.cumsum(cnt) - cnt), cnt) + np.arange(len(q))
+
+
 def unique_rows(a, return_inverse=False, return_counts=False):
     """``np.unique(a, axis=0, ...)`` of an integer array (N,k): the same sorted rows, inverse
     and counts, found by sorting one int64 per row (each row read as a mixed-radix number of

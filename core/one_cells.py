@@ -36,7 +36,7 @@ from itertools import combinations
 
 import numpy as np
 
-from .generators import _dot, _norm, _unit, points_in_pieces, polygon_boxes, unique_rows
+from .generators import _dot, _norm, _unit, expand_ranges, points_in_pieces, polygon_boxes, unique_rows
 from .skeleton import _Faces, _cell_lines, _line_segment_closest, _support_span, _touches, maximal_segments
 from .workers import join_columns, map_blocks, map_items, map_rows
 
@@ -124,10 +124,7 @@ def _csr(keys, n):
 
 def _expand(ptr, rows):
     """For each query row r, every index in ptr[r]..ptr[r+1]: (query position, index)."""
-    cnt = ptr[rows + 1] - ptr[rows]
-    q = np.repeat(np.arange(len(rows)), cnt)
-    first = np.repeat(ptr[rows] - (np.cumsum(cnt) - cnt), cnt)
-    return q, first + np.arange(len(q))
+    return expand_ranges(ptr[rows], ptr[rows + 1])
 
 
 def _star(G):

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .clip import polygon_area_2d
+from .generators import expand_ranges
 
 
 @dataclass
@@ -150,10 +151,8 @@ def visible_boundary(verts: np.ndarray, nv: np.ndarray, query: np.ndarray, rank:
         drop[oe] = on_line.any(axis=1)
 
     # --- (edge, occluder) pairs within the same query
-    rep = occ_count[e_q]
-    pe = np.repeat(np.arange(E), rep)
-    offs = np.arange(len(pe)) - np.repeat(np.cumsum(rep) - rep, rep)
-    py = occ_idx[occ_start[e_q][pe] + offs]
+    pe, py = expand_ranges(occ_start[e_q], occ_start[e_q] + occ_count[e_q])
+    py = occ_idx[py]
     ok = py != e_poly[pe]
     pe, py = pe[ok], py[ok]
 

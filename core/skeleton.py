@@ -38,7 +38,8 @@ from pathlib import Path
 import numpy as np
 
 from .errors import Cancelled, VisibilityError
-from .generators import Generators, _dot, _norm, _unit, build_generators, inside_face_strictly, unique_rows
+from .generators import (Generators, _dot, _norm, _unit, build_generators, expand_ranges,
+                         inside_face_strictly, unique_rows)
 from .plucker import lines_through_four_batch, plucker
 from .rays import RayOracle
 from .workers import join_columns, map_blocks, map_items, map_rows
@@ -451,9 +452,7 @@ def _group_pairs(group, member, n_groups):
     size = np.diff(starts)
     pos = np.arange(len(group)) - starts[group]
     later = size[group] - pos - 1                      # partners after each member
-    first = np.repeat(np.arange(len(group)), later)
-    offs = np.arange(len(first)) - np.repeat(np.cumsum(later) - later, later)
-    second = first + 1 + offs
+    first, second = expand_ranges(np.arange(len(group)) + 1, np.arange(len(group)) + 1 + later)
     return group[first], member[first], member[second]
 
 
@@ -1380,10 +1379,8 @@ def _faces_back(sk, scene, work, origin):
     n = np.array([len(h) for h in sk.feature_edge_halfedges], np.int64)
     hs = np.concatenate(sk.feature_edge_halfedges).astype(np.int64) if len(n) else np.zeros(0, np.int64)
     c = work.mesh.start[hs] * N + work.mesh.end[hs]
-    lo, hi = np.searchsorted(sorted_code, c), np.searchsorted(sorted_code, c, "right")
-    cnt = hi - lo
-    row = np.repeat(np.repeat(np.arange(len(n)), n), cnt)
-    at = np.repeat(lo - (np.cumsum(cnt) - cnt), cnt) + np.arange(cnt.sum())
+    q, at = expand_ranges(np.searchsorted(sorted_code, c), np.searchsorted(sorted_code, c, "right"))
+    row = np.repeat(np.arange(len(n)), n)[q]
     pairs = unique_rows(np.stack([row, order[at]], 1)) if len(row) else np.zeros((0, 2), np.int64)
     per = np.bincount(pairs[:, 0], minlength=len(n))
     sk.feature_edge_halfedges = np.split(pairs[:, 1], np.cumsum(per)[:-1]) if len(n) else []
@@ -1502,9 +1499,7 @@ def _split_at_blockers(sk, G, faces, scene, eps, step):
     # the pieces of each 1-cell: its cuts in order, numbered from base[c]
     nsplit = np.bincount(sc, minlength=C)
     base = np.cumsum(nsplit) - nsplit
-    rep = nsplit + 1
-    row = np.repeat(np.arange(C), rep)
-    j = np.arange(len(row)) - np.repeat(np.cumsum(rep) - rep, rep)
+    row, j = expand_ranges(np.zeros(C, np.int64), nsplit + 1)     # piece j of cell row
     first, last = j == 0, j == nsplit[row]
     gi = base[row] + j                                   # index of the cut after each piece
     s_lo = np.where(first, sk.one_s[row, 0], ss[np.maximum(gi - 1, 0)])

@@ -1,7 +1,8 @@
 """Tangency at vertices of convex solids: the cone test (face normals only) agrees with the
 general star test (projected sectors and the nearest-feature solid test) it stands in for;
 the star test taken by sector count is the star test on every sector slot; the loops'
-single-vector cross product is numpy's; unique_rows is numpy's unique along rows."""
+single-vector cross product is numpy's; unique_rows is numpy's unique along rows;
+expand_ranges lists every index of every range."""
 import numpy as np
 import trimesh
 
@@ -68,6 +69,20 @@ def test_star_test_by_sector_count_is_the_star_test_on_every_slot():
         assert np.array_equal(G._enters_solid(qq, s, K), G._enters_solid(qq, s))
     # where the sectors alone keep the line, the solid test decides: both outcomes occur
     assert 0.02 < fast.mean() < 0.98
+
+
+def test_expand_ranges_lists_every_index_of_every_range_in_order():
+    """expand_ranges(lo, hi) is the flat (range, index) list of a loop over the ranges, empty
+    ranges and no ranges at all included."""
+    from core.generators import expand_ranges
+
+    rng = np.random.default_rng(3)
+    for n in (0, 1, 7, 50):
+        lo = rng.integers(-5, 20, size=n)
+        hi = lo + rng.integers(0, 4, size=n)             # some empty
+        q, idx = expand_ranges(lo, hi)
+        ref = [(i, k) for i in range(n) for k in range(lo[i], hi[i])]
+        assert [(int(a), int(b)) for a, b in zip(q, idx)] == ref
 
 
 def test_unique_rows_is_numpys_unique_along_rows():
