@@ -1002,15 +1002,27 @@ def _touches_rows(G, o, u, eps, chunk=_CHUNK * 2, t_range=None):
     return L[order], J[order], T[order], graze[order]
 
 
-def _pick_blocker(G, gid, walk_dir, scene):
-    """A face of non-grazed feature ``gid`` that the segment runs into (front face first)."""
-    E = G.n_edges
-    faces = G.edge_faces[gid] if gid < E else G.point_faces[gid - E]
-    if not len(faces):
-        return -1
-    nd = scene.face_normals[faces] @ walk_dir
-    k = int(np.argmin(nd))
-    return int(faces[k])
+def _pick_blockers(G, gid, walk_dir, scene):
+    """The face of each non-grazed feature gid (M,) (joint ids) that a segment walking along
+    walk_dir (M,3) runs into: of the feature's faces the one most against the walk (front face
+    first, the first listed on a tie), -1 for a feature without faces. The features' faces
+    are a CSR over joint ids, cached on G (``G._joint_faces``)."""
+    jf = getattr(G, "_joint_faces", None)
+    if jf is None:
+        lists = list(G.edge_faces) + list(G.point_faces)
+        n = np.array([len(x) for x in lists], np.int64)
+        flat = np.concatenate(lists).astype(np.int64) if n.sum() else np.zeros(0, np.int64)
+        jf = G._joint_faces = (np.concatenate([[0], np.cumsum(n)]), flat)
+    ptr, flat = jf
+    out = np.full(len(gid), -1, np.int64)
+    q, k = expand_ranges(ptr[gid], ptr[gid + 1])
+    if len(q):
+        f = flat[k]
+        nd = _dot(scene.face_normals[f], walk_dir[q])
+        order = np.lexsort((k, nd, q))
+        first = order[np.concatenate([[True], q[order][1:] != q[order][:-1]])]
+        out[q[first]] = f[first]
+    return out
 
 
 def _far(scene, o):
@@ -1083,8 +1095,8 @@ def _maximal_segments_rows(G, faces, scene, o, u, t_lo, t_hi, touches, eps, step
             fend[li[first]] = ji[first]
         ends[:, side] = tend
         blk = bface.copy()
-        for i in np.flatnonzero(fend >= 0):
-            blk[i] = _pick_blocker(G, int(fend[i]), sgn * u[i], scene)
+        i = np.flatnonzero(fend >= 0)
+        blk[i] = _pick_blockers(G, fend[i], sgn * u[i], scene)
         blockers[:, side] = blk
     return ends, blockers
 

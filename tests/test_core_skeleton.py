@@ -593,3 +593,25 @@ def test_face_culls_keep_every_row_the_hull_test_keeps():
         pos = _within_faces(planes, rows, x0, x1 if segments else None, 2 * eps + 1e-10 * np.abs(seg_a).max())
         assert np.all(np.diff(pos) > 0) and set(keep.tolist()) <= set(pos.tolist())
         assert len(pos) < len(rows) and np.isin(np.flatnonzero(~solid[rows]), pos).all()
+
+
+def test_pick_blockers_takes_the_face_most_against_the_walk():
+    """The blocker a segment gets at a non-grazed feature (edges and points alike) is, of the
+    feature's faces, the one whose normal is most against the walk, the first listed on a tie
+    (walks along a face normal tie the faces square to it): against a loop over the features."""
+    from core.skeleton import _pick_blockers
+
+    scene = boxes_in_room(2)
+    G = build_generators(scene)
+    E = G.n_edges
+    rng = np.random.default_rng(5)
+    gid = rng.integers(0, E + G.n_points, size=400)
+    d = rng.normal(size=(400, 3))
+    d[:50] = scene.face_normals[G.edge_faces[0][0]]     # exact ties between parallel faces
+    ref = []
+    for g, w in zip(gid, d):
+        fs = np.asarray(G.edge_faces[g] if g < E else G.point_faces[g - E], np.int64)
+        nd = (scene.face_normals[fs] * w).sum(1)
+        ref.append(int(fs[np.argmin(nd)]) if len(fs) else -1)
+    assert np.array_equal(_pick_blockers(G, gid, d, scene), ref)
+    assert np.array_equal(_pick_blockers(G, gid[:0], d[:0], scene), np.zeros(0))
