@@ -615,3 +615,55 @@ def test_pick_blockers_takes_the_face_most_against_the_walk():
         ref.append(int(fs[np.argmin(nd)]) if len(fs) else -1)
     assert np.array_equal(_pick_blockers(G, gid, d, scene), ref)
     assert np.array_equal(_pick_blockers(G, gid[:0], d[:0], scene), np.zeros(0))
+
+
+@pytest.mark.parametrize("name", ["cornell", "boxes-5", "mixed-30"])
+def test_feature_touches_are_every_feature_within_eps(name):
+    """The features _touches finds (culled by group spheres, then each feature's sphere) are
+    exactly those the exact test keeps over every (line, feature) pair: lines through pairs of vertices (along the Cornell box's edges),
+    through points on edges within 1.5 ε, and nearly parallel to an edge (1e-12 to 1e-3 rad)
+    within 1.5 ε of it; with and without a range along the line."""
+    from core.skeleton import _attach_joint_ids, _touches
+
+    scene = SCENES[name]()
+    eps = scene.epsilon
+    G = build_generators(scene, eps)
+    _attach_joint_ids(G, eps)
+    E, V = G.n_edges, scene.vertices
+    rng = np.random.default_rng(11)
+    i, j = rng.integers(0, len(V), (2, 1500))
+    far = np.linalg.norm(V[i] - V[j], axis=1) > 1e-9 * scene.size     # (walls share positions)
+    i, j = i[far], j[far]
+    o1, u1 = V[i], V[j] - V[i]
+    e = rng.integers(0, E, 1500)
+    x = G.edge_a[e] + rng.uniform(0.1, 0.9, (1500, 1)) * (G.edge_b[e] - G.edge_a[e])
+    w = (G.edge_b[e] - G.edge_a[e]) / G.edge_len[e][:, None]
+    side = np.cross(w, rng.normal(size=(1500, 3)))
+    side /= np.linalg.norm(side, axis=1)[:, None]
+    x_off = x + rng.uniform(0, 1.5, (1500, 1)) * eps * side
+    u2 = rng.normal(size=(1500, 3))
+    ang = 10.0 ** rng.uniform(-12, -3, (1500, 1))
+    u3 = w + ang * np.cross(w, side)
+    o = np.concatenate([o1, x_off, x_off])
+    u = np.concatenate([u1, u2, u3])
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    o = o - (o * u).sum(1)[:, None] * u
+    # the exact test over every pair
+    li, fi = np.divmod(np.arange(len(o) * E), E)
+    t, sp, dist = _line_segment_closest(o[li], u[li], G.edge_a[fi], G.edge_b[fi])
+    L = G.edge_len[fi]
+    ok = (sp * L > eps) & ((1 - sp) * L > eps) & (dist <= eps)
+    ref = [(li[ok], fi[ok], t[ok])]
+    lp, qp = np.divmod(np.arange(len(o) * G.n_points), G.n_points)
+    wq = G.point_pos[qp] - o[lp]
+    tq = (wq * u[lp]).sum(1)
+    ok = np.linalg.norm(wq - tq[:, None] * u[lp], axis=1) <= eps
+    ref.append((lp[ok], qp[ok] + E, tq[ok]))
+    RL, RJ, RT = (np.concatenate(x) for x in zip(*ref))
+    lo = rng.uniform(-1, 0, len(o)) * scene.size
+    hi = lo + rng.uniform(0, 2, len(o)) * scene.size
+    for rng_ in (None, (lo, hi)):
+        got = _touches(G, o, u, eps, t_range=rng_)
+        keep = np.ones(len(RL), bool) if rng_ is None else (RT >= lo[RL]) & (RT <= hi[RL])
+        assert set(zip(got[0].tolist(), got[1].tolist())) == set(zip(RL[keep].tolist(), RJ[keep].tolist()))
+    assert len(got[0]) > 500
