@@ -620,9 +620,10 @@ def test_pick_blockers_takes_the_face_most_against_the_walk():
 @pytest.mark.parametrize("name", ["cornell", "boxes-5", "mixed-30"])
 def test_feature_touches_are_every_feature_within_eps(name):
     """The features _touches finds (culled by group spheres, then each feature's sphere) are
-    exactly those the exact test keeps over every (line, feature) pair: lines through pairs of vertices (along the Cornell box's edges),
-    through points on edges within 1.5 ε, and nearly parallel to an edge (1e-12 to 1e-3 rad)
-    within 1.5 ε of it; with and without a range along the line."""
+    exactly those the exact test keeps over every (line, feature) pair: lines through pairs of
+    vertices (along the Cornell box's edges), through points on edges within 1.5 ε, and nearly
+    parallel to an edge (1e-12 to 1e-3 rad) within 1.5 ε of it; with and without a range along
+    the line."""
     from core.skeleton import _attach_joint_ids, _touches
 
     scene = SCENES[name]()
