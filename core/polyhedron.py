@@ -309,6 +309,11 @@ class VisibilityPolyhedron:
             gap = float(coincidence_tolerance(ext, self.scene.epsilon))
             loops, open_ = _form_loops(a2[idx], b2[idx], gap=gap)
             self.open_chains.extend(int(idx[i]) for c in open_ for i in c)
+            # a loop narrower than the gap (twice its area over its perimeter, as
+            # region.thin_polygons measures occluders) bounds no direction measurably: the
+            # sides of a thin occluder left out, or a piece shorter than the gap closed on
+            # itself. It is neither a cell nor a hole.
+            loops = [l for l in loops if 2 * _area(a2[idx[l]]) > gap * _perimeter(a2[idx[l]], b2[idx[l]])]
             if not loops:
                 continue
             L2 = [a2[idx[l]] for l in loops]
@@ -547,6 +552,10 @@ def _area(loop2):
     return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y)))
 
 
+def _perimeter(a2, b2):
+    return float(np.linalg.norm(b2 - a2, axis=1).sum())
+
+
 def _winding(loop2):
     """Sum of turning angles / 2π: +1 for a counter-clockwise loop, -1 for a clockwise one."""
     d = np.roll(loop2, -1, 0) - loop2
@@ -571,10 +580,13 @@ def _form_loops(a, b, gap=0.0):
     blocker face meets the piercing line at a shallow angle). The union also pulls a vertex
     onto a line within ``gap`` of it that crosses a third boundary line at a shallow angle,
     covering the short piece of that third line between them: then only one copy lies on the
-    other's line, the start ahead of the end along it. An end left without a start is joined
-    to a start left without an end when each lies within ``gap`` of the other's line, or one
-    does with the start ahead of the end along that line, and they are at most 100 gaps apart
-    (θ above about 0.6°), closest pairs first."""
+    other's line, the start ahead of the end along it. An occluder the union leaves out as
+    thin (twice its area over its perimeter within ``gap``) is up to twice the gap wide at its
+    widest, so the pieces along its neighbours' edges can stop that far apart, on any lines.
+    An end left without a start is joined to a start left without an end when they lie within
+    two gaps of each other, or each lies within ``gap`` of the other's line, or one does with
+    the start ahead of the end along that line, and they are at most 100 gaps apart (θ above
+    about 0.6°), closest pairs first."""
     n = len(a)
     if n == 0:
         return [], []
@@ -614,6 +626,7 @@ def _form_loops(a, b, gap=0.0):
             on_start = off(ds) <= gap                 # the end within the gap of the start's line
             # both; or one, with the start ahead of the end along that line (a pulled vertex)
             near = (on_end & on_start) | (on_end & ahead(de)) | (on_start & ahead(ds))
+            near |= Dg <= 2 * gap                     # or close (a thin occluder left out)
             Dg = np.where(near & (Dg <= 100 * gap), Dg, np.inf)
             for k in np.argsort(Dg, axis=None, kind="stable"):
                 i, j = divmod(int(k), len(starts))

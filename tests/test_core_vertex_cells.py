@@ -167,8 +167,10 @@ def test_form_loops_joins_a_corner_split_within_the_coincidence_tolerance():
     offset, and a larger one along two pieces that meet at a shallow angle. It is also joined
     when one copy lies on the other's line with the start ahead of the end along it (a vertex
     pulled onto a line that crosses a third boundary line at a shallow angle, which covers the
-    short piece between them). An end that overshoots the other line, or a copy off both
-    lines, stays open, as does everything without a gap."""
+    short piece between them). An end and a start within two gaps of each other are joined
+    whatever their lines (the sides of a thin occluder the union left out: up to twice the
+    gap wide at its widest). An end that overshoots the other line by more, or a copy off
+    both lines farther than that, stays open, as does everything without a gap."""
     from core.polyhedron import _form_loops
     g = 1e-3
     sq = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
@@ -185,10 +187,17 @@ def test_form_loops_joins_a_corner_split_within_the_coincidence_tolerance():
     assert not _form_loops(a, b, gap=g)[1]
     a, b = square([1 - 4.5 * g, 0.0])         # 4.5 gaps short along piece 0, piece 1 ahead on it
     assert _form_loops(a, b)[1] and not _form_loops(a, b, gap=g)[1]
-    a, b = square([1 + 2 * g, 0.0])           # overshoots piece 1's line by 2 gaps
+    a, b = square([1 + 3 * g, 0.0])           # overshoots piece 1's line by 3 gaps
     assert _form_loops(a, b, gap=g)[1]
-    a, b = square([1 - 2 * g, 2 * g])         # 2 gaps off both lines
+    a, b = square([1 - 2 * g, 2 * g])         # 2 gaps off both lines, 2.8 gaps apart
     assert _form_loops(a, b, gap=g)[1]
+    # the two sides of a sliver (a thin triangle left out), parallel and 1.65 gaps apart at
+    # the tip: joined; 2.2 gaps apart they stay open
+    for w, closed in ((1.65, True), (2.2, False)):
+        a = np.array([[0.0, 0.0], [1.0, w * g]])
+        b = np.array([[1.0, 0.0], [0.0, 0.0]])
+        assert _form_loops(a, b)[1]
+        assert (not _form_loops(a, b, gap=g)[1]) == closed, w
     # a shallow corner: piece 0 runs into X at 5 degrees to piece 1 and overshoots it by 8
     # gaps along itself, which leaves its end within the gap of piece 1's line
     d0 = np.array([np.cos(np.radians(5.0)), np.sin(np.radians(5.0))])
@@ -217,5 +226,26 @@ def test_vertices_of_interpenetrating_boxes_close_and_agree_with_ray_casting(v):
     assert not vp.open_chains
     d = directions(20_000, 3)
     free = vp.is_free(d)
+    ref = embree_faces(scene, p, d[free], vp.own_faces)
+    assert np.mean(vp.face_at(d[free]) == ref) >= 0.9999
+
+
+@pytest.mark.parametrize("v", [18, 20, 23])
+def test_thin_occluders_left_out_leave_no_chain_open(v):
+    """Vertices of 40 interpenetrating random boxes next to an occluder the union leaves out as
+    thin (narrower than its tolerance). At 20 a box face seen 0.005° from edge-on is a sliver
+    1.65 ε wide at its tip: the pieces along its two neighbours' edges end 1.65 ε apart, each
+    that far off the other's line. At 18 and 23 all that is left of one is a piece 1.2 and
+    1.3 ε long, closed on itself. The first is joined (within two gaps), and a loop narrower
+    than the gap is neither a cell nor a hole; every chain closes and the faces agree with
+    embree."""
+    from scenes import random_boxes
+    scene = random_boxes(40)
+    p = scene.vertices[v]
+    vp = vertex_polyhedron(scene, p)
+    assert not vp.open_chains
+    d = directions(20_000, 3)
+    free = vp.is_free(d)
+    assert free.mean() > 0.1
     ref = embree_faces(scene, p, d[free], vp.own_faces)
     assert np.mean(vp.face_at(d[free]) == ref) >= 0.9999
