@@ -606,6 +606,34 @@ def _face_contacts(scene, tol, walk):
     return _csr(f[order], len(P)), p[order]
 
 
+class _NearestExits:
+    """:class:`_NearestExit` towards each of several limits from one s_from (the two ways
+    from a cell's middle): offered parameters go to each; ``out`` is the tuple of theirs."""
+
+    def __init__(self, s_from, s_tos):
+        self.parts = [_NearestExit(s_from, t) for t in s_tos]
+
+    def between(self, rows, s):
+        """Where s lies strictly between the row's s_from and one of its limits."""
+        ok = self.parts[0].between(rows, s)
+        for p_ in self.parts[1:]:
+            ok |= p_.between(rows, s)
+        return ok
+
+    def offer(self, rows, s, ok):
+        for p_ in self.parts:
+            p_.offer(rows, s, ok)
+
+    @property
+    def out(self):
+        return tuple(p_.out for p_ in self.parts)
+
+
+def _nearest(s_from, s_to):
+    """A :class:`_NearestExits` when s_to is a tuple of limits, else a :class:`_NearestExit`."""
+    return _NearestExits(s_from, s_to) if isinstance(s_to, tuple) else _NearestExit(s_from, s_to)
+
+
 class _NearestExit:
     """Per row, the nearest offered parameter strictly between s_from and s_to (NaN for none),
     as the face exits collect them."""
@@ -665,10 +693,11 @@ def _face_exits(G, scene, loops, contacts, q, e, face, side, s_from, s_to, eps):
     running on the polygon's plane, may change face (NaN for none): it reaches the polygon's
     boundary (the ray meets the line of a boundary edge at a point of that edge), or a piece
     of another face that meets this one (the end on the polygon's plane reaches the piece's
-    plane at a point of the piece)."""
+    plane at a point of the piece). s_to may be a tuple of limits (both ways from s_from):
+    then the result is the tuple of each one's nearest exit, found in one pass."""
     v = G.point_pos[q]
     a, b = G.edge_a[e], G.edge_b[e]
-    nearest = _NearestExit(s_from, s_to)
+    nearest = _nearest(s_from, s_to)
 
     def end_on_face(rows, s):
         """Where the line through q and e(s) meets the face's plane: (lam, point)."""
@@ -708,12 +737,14 @@ def _face_exits(G, scene, loops, contacts, q, e, face, side, s_from, s_to, eps):
     return nearest.out
 
 
-def _cubic_roots_between(c, lo, hi, iters=64):
+def _cubic_roots_between(c, lo, hi, split=None, iters=64):
     """Real roots of c[:,0] + c[:,1] s + c[:,2] s² + c[:,3] s³ strictly inside (lo, hi): (row,
     s) flat arrays. The critical points cut (lo, hi) into monotonic pieces; a piece whose ends
     differ in sign holds one root, found by the Illinois method (regula falsi that halves the
     weight of an end kept twice), which keeps the bracket and stops when it is a few ulps wide.
-    A polynomial that vanishes identically has none listed."""
+    A polynomial that vanishes identically has none listed. split (per row, optional) is one
+    more knot: the roots on either side of it are those of (lo, split) and (split, hi) each
+    (a root at split itself is in neither)."""
     # critical points: roots of 3 c3 s² + 2 c2 s + c1 inside (lo, hi)
     A, B, C = 3 * c[:, 3], 2 * c[:, 2], c[:, 1]
     disc = B * B - 4 * A * C
@@ -726,10 +757,13 @@ def _cubic_roots_between(c, lo, hi, iters=64):
     r2 = np.where((disc >= 0) & (A != 0), r2, np.nan)
     inner = np.stack([r1, r2], 1)
     inner = np.where((inner > lo[:, None]) & (inner < hi[:, None]), inner, np.nan)
-    knots = np.sort(np.column_stack([lo, inner, hi]), 1)            # NaN last
+    cols = [lo, inner, hi]
+    if split is not None:
+        cols.insert(2, np.where((split > lo) & (split < hi), split, np.nan))
+    knots = np.sort(np.column_stack(cols), 1)                        # NaN last
     rows, roots = [], []
     live = np.abs(c).max(1) > 0
-    for k in range(3):
+    for k in range(knots.shape[1] - 1):
         a, b = knots[:, k], knots[:, k + 1]
         r = np.flatnonzero(np.isfinite(a) & np.isfinite(b) & live)
         if not len(r):
@@ -775,11 +809,17 @@ def _eee_face_exits(G, scene, loops, contacts, sup, face, side, s_from, s_to, ep
     plane meets the plane of a piece that meets it) where the planes through e1(s) and e2, e3
     and that line share a line: det[n2(s), n3(s), n4(s)] = 0 with n_j(s) = (a_j − e1(s)) × d_j,
     a cubic in s (:func:`_cubic_roots_between`). Kept where that meeting point lies on the
-    edge (or in the piece) and beyond the contacts on the ``side`` end."""
+    edge (or in the piece) and beyond the contacts on the ``side`` end. s_to may be a tuple
+    of limits, as there; the cubic's roots are bracketed with s_from as one more knot, so each
+    way's roots are those of a pass of its own, bit for bit."""
     e1, e2, e3 = sup[:, 0], sup[:, 1], sup[:, 2]
     a1, d1 = G.edge_a[e1], G.edge_b[e1] - G.edge_a[e1]
-    nearest = _NearestExit(s_from, s_to)
-    lo, hi = np.minimum(s_from, s_to), np.maximum(s_from, s_to)
+    nearest = _nearest(s_from, s_to)
+    lims = s_to if isinstance(s_to, tuple) else (s_to,)
+    lo, hi = s_from, s_from
+    for t_ in lims:
+        lo, hi = np.minimum(lo, t_), np.maximum(hi, t_)
+    split = s_from if len(lims) > 1 else None
     # n2, n3 = c - s m
     cm = []
     for e in (e2, e3):
@@ -797,7 +837,7 @@ def _eee_face_exits(G, scene, loops, contacts, sup, face, side, s_from, s_to, ep
                          -(_dot(m2, x1) + _dot(c2, x2) + _dot(c2, x3)),
                          _dot(m2, x2) + _dot(m2, x3) + _dot(c2, x4),
                          -_dot(m2, x4)], 1)
-        pos, s_ = _cubic_roots_between(coef, lo[rows], hi[rows])
+        pos, s_ = _cubic_roots_between(coef, lo[rows], hi[rows], None if split is None else split[rows])
         rows, p, dl = rows[pos], p[pos], dl[pos]
         o, u, ok = _eee_lines(G, e1[rows], e2[rows], e3[rows], s_)
         # the meeting point: closest point of the line (p, dl) to the family's line
@@ -949,8 +989,8 @@ def blocker_splits(G, sk, scene, faces, eps, step, kind=VE, max_steps=256):
             # the first exit each way from the middle: where one lies within _NEAR of it, the
             # middle's end is on the rim of its face (within ε: the middle line's face is
             # either one), and the walk the other way starts past that exit instead
-            first = [_face_exits_of(kind, G, scene, loops, contacts, sup_all[base], face0, side, mid[base],
-                                    lim[base], eps) for lim in (s0_all, s1_all)]
+            first = _face_exits_of(kind, G, scene, loops, contacts, sup_all[base], face0, side, mid[base],
+                                   (s0_all[base], s1_all[base]), eps)
             for k, lim in enumerate((s0_all, s1_all)):
                 act, cur, face, x = base, mid[base].copy(), face0.copy(), first[k].copy()
                 rim = np.flatnonzero(np.abs(first[1 - k] - mid[base]) <= _NEAR)

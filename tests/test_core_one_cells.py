@@ -266,6 +266,21 @@ def test_cubic_roots_between_finds_every_root_row_by_row():
     # a polynomial that vanishes identically, and one with no root inside, list none
     rows, _ = _cubic_roots_between(np.array([[0.0, 0, 0, 0], [1.0, 0, 1, 0]]), np.zeros(2), np.ones(2))
     assert len(rows) == 0
+    # one more knot inside (the two ways from a cell's middle, in one pass): the roots on each
+    # side are those of that side alone, bit for bit; one outside changes nothing
+    mid = rng.uniform(-0.2, 1.2, n)
+    rows, s = _cubic_roots_between(c, lo, hi, split=mid)
+    inner = (mid > 0) & (mid < 1)
+    by = np.lexsort((s, rows))
+    rows, s = rows[by], s[by]
+    parts = []
+    for a_, b_ in ((lo, np.where(inner, mid, hi)), (np.where(inner, mid, hi), hi)):
+        ro, so = _cubic_roots_between(c, a_, b_)
+        keep = (a_ < b_)[ro]
+        parts.append((ro[keep], so[keep]))
+    ro, so = (np.concatenate(x) for x in zip(*parts))
+    by = np.lexsort((so, ro))
+    assert np.array_equal(rows, ro[by]) and np.array_equal(s, so[by])
 
 
 @pytest.fixture(scope="module")
@@ -276,6 +291,34 @@ def interpenetrating():
     from scenes import random_boxes
     scene = random_boxes(20)
     return scene, build_skeleton(scene), build_generators(scene)
+
+
+@pytest.mark.parametrize("kind", [VE, EEE])
+def test_face_exits_both_ways_in_one_pass_are_each_way_alone(interpenetrating, kind):
+    """The blocker walks find the first face exit both ways from each cell's middle in one pass
+    (s_to a pair of limits): from the middle of every VE and EEE cell of 20 interpenetrating
+    boxes to both ends of its family, at both ends of the line, the pair is bit for bit the two
+    passes of one limit each."""
+    from core.one_cells import _face_contacts, _face_exits_of, _walk_polygons
+    scene, sk, G = interpenetrating
+    loops = _walk_polygons(scene)
+    contacts = _face_contacts(scene, 10 * scene.epsilon, loops)
+    first_piece = np.full(scene.n_faces, -1, np.int64)
+    first_piece[scene.piece_face[::-1]] = np.arange(len(scene.piece_face))[::-1]
+    cells = np.flatnonzero(sk.one_kind == kind)
+    mid = sk.one_s[cells].mean(1)
+    s0, s1 = np.zeros(len(cells)), np.ones(len(cells))
+    found = 0
+    for side in (0, 1):
+        r = np.flatnonzero(sk.one_blockers[cells, side] >= 0)
+        args = (kind, G, scene, loops, contacts, sk.one_support[cells[r]],
+                first_piece[sk.one_blockers[cells[r], side]], side, mid[r])
+        both = _face_exits_of(*args, (s0[r], s1[r]), scene.epsilon)
+        for k, lim in enumerate((s0[r], s1[r])):
+            alone = _face_exits_of(*args, lim, scene.epsilon)
+            assert np.array_equal(both[k], alone, equal_nan=True)
+            found += int(np.isfinite(alone).sum())
+    assert found > 100, found
 
 
 def brute_force_disagreements(scene, sk, G):
