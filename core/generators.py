@@ -111,21 +111,35 @@ def polygon_boxes(verts, nv):
     return np.where(real, verts, np.inf).min(1), np.where(real, verts, -np.inf).max(1)
 
 
+def _piece_sides(scene):
+    """Per convex piece and corner k, the side from corner k to k+1 as (corner (P,V,3), its
+    inward unit normal in the piece's plane (P,V,3), n × (b − a) / |b − a|): (x − a)·normal is
+    the signed distance of x from that side's line, inside positive. Zero past a piece's
+    corners. Cached on the scene."""
+    cached = getattr(scene, "_piece_side_table", None)
+    if cached is not None and cached[0] is scene.piece_verts:
+        return cached[1]
+    pv, nv = scene.piece_verts, scene.piece_nv
+    V = pv.shape[1]
+    nxt = (np.arange(V)[None, :] + 1) % np.maximum(nv, 1)[:, None]
+    d = np.take_along_axis(pv, nxt[:, :, None], axis=1) - pv
+    m = np.cross(scene.piece_normals[:, None, :], d) / np.maximum(_norm(d), 1e-300)[..., None]
+    m[np.arange(V)[None, :] >= nv[:, None]] = 0.0
+    out = (pv, np.ascontiguousarray(m))
+    scene._piece_side_table = (scene.piece_verts, out)
+    return out
+
+
 def points_in_pieces(scene, x, pieces, tol):
     """(M,) bool: x (M,3) inside convex piece ``pieces`` (M,), within ``tol`` of its sides,
     and in its plane within ``tol``. Mesh edges and diagonals between pieces are treated alike
     here (see :func:`inside_face_strictly`)."""
-    pv = scene.piece_verts[pieces]
+    corner, normal = _piece_sides(scene)
     nv = scene.piece_nv[pieces]
-    n = scene.piece_normals[pieces]
-    ok = np.abs(_dot(n, x) - scene.piece_offsets[pieces]) <= tol
-    V = pv.shape[1]
-    for k in range(V):
-        a = pv[:, k]
-        b = pv[np.arange(len(pv)), (k + 1) % np.maximum(nv, 1)]
+    ok = np.abs(_dot(scene.piece_normals[pieces], x) - scene.piece_offsets[pieces]) <= tol
+    for k in range(corner.shape[1]):
         active = k < nv
-        side = _dot(np.cross(b - a, x - a), n) / np.maximum(_norm(b - a), 1e-300)
-        ok &= ~active | (side >= -tol)
+        ok &= ~active | (_dot(x - corner[pieces, k], normal[pieces, k]) >= -tol)
     return ok
 
 
@@ -133,20 +147,17 @@ def inside_face_strictly(scene, x, pieces, tol):
     """(M,) bool: x inside convex piece, farther than ``tol`` from every *mesh* edge of the piece
     (diagonals between pieces of one face do not count as edges) and from its corners (always
     vertices of the face), within ``tol`` of its plane."""
-    pv = scene.piece_verts[pieces]
+    corner, normal = _piece_sides(scene)
     nv = scene.piece_nv[pieces]
     pe = scene.piece_edge[pieces]
-    n = scene.piece_normals[pieces]
-    ok = np.abs(_dot(n, x) - scene.piece_offsets[pieces]) <= tol
-    for k in range(pv.shape[1]):
-        a = pv[:, k]
-        b = pv[np.arange(len(pv)), (k + 1) % np.maximum(nv, 1)]
+    ok = np.abs(_dot(scene.piece_normals[pieces], x) - scene.piece_offsets[pieces]) <= tol
+    for k in range(corner.shape[1]):
         active = k < nv
-        side = _dot(np.cross(b - a, x - a), n) / np.maximum(_norm(b - a), 1e-300)
+        w = x - corner[pieces, k]
         need = np.where(pe[:, k] >= 0, tol, -tol)
-        ok &= ~active | (side > need)
+        ok &= ~active | (_dot(w, normal[pieces, k]) > need)
         # every piece corner is a vertex of the face: near it is not inside
-        ok &= ~active | (_norm(x - a) > tol)
+        ok &= ~active | (_norm(w) > tol)
     return ok
 
 

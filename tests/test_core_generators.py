@@ -2,7 +2,8 @@
 general star test (projected sectors and the nearest-feature solid test) it stands in for;
 the star test taken by sector count is the star test on every sector slot; the loops'
 single-vector cross product is numpy's; unique_rows is numpy's unique along rows;
-expand_ranges lists every index of every range."""
+expand_ranges lists every index of every range; the convex pieces' inside tests are the
+distances to their sides computed from scratch."""
 import numpy as np
 import trimesh
 
@@ -100,3 +101,55 @@ def test_unique_rows_is_numpys_unique_along_rows():
     wide = np.array([[0, 2 ** 40, 5], [2 ** 40, 0, 5], [0, 2 ** 40, 5]])   # spans multiply past int64
     u, c = unique_rows(wide, return_counts=True)
     assert np.array_equal(u, [[0, 2 ** 40, 5], [2 ** 40, 0, 5]]) and np.array_equal(c, [2, 1])
+
+
+def test_inside_tests_of_pieces_are_the_signed_distances_to_their_sides():
+    """``inside_face_strictly`` and ``points_in_pieces`` (which take each side's inward normal
+    from a table cached on the scene) against the distances computed from scratch, with the
+    cross product of each side and the point: points within and beyond tol of every side
+    (mesh edges and diagonals between pieces of an L-shaped face), near corners and off the
+    plane. Nothing lies within 1e-9 of a threshold, so rounding cannot decide."""
+    from core.generators import inside_face_strictly, points_in_pieces
+    from oracles import cornell_box
+    # an L-shaped face (convex pieces with a diagonal between them), tilted, and a quad
+    L = np.array([[0, 0, 0], [2, 0, 0], [2, 1, 0], [1, 1, 0], [1, 2, 0], [0, 2, 0]], float)
+    R = np.linalg.qr(np.random.default_rng(3).normal(size=(3, 3)))[0]
+    bent = core.Scene.from_polygons(np.concatenate([L @ R.T, [[0, 0, 1], [1, 0, 1], [1, 1, 2], [0, 1, 2]]]),
+                                    [list(range(6)), [6, 7, 8, 9]])
+    for scene in (bent, SCENES["l-block"](), core.Scene.from_polygons(*cornell_box(3)[:2])):
+        rng = np.random.default_rng(7)
+        tol = 1e-3 * scene.size
+        P = len(scene.piece_face)
+        pc = rng.integers(0, P, 40_000)
+        pv, nv, n = scene.piece_verts[pc], scene.piece_nv[pc], scene.piece_normals[pc]
+        k = rng.integers(0, 1 << 20, len(pc)) % nv
+        a = pv[np.arange(len(pc)), k]
+        b = pv[np.arange(len(pc)), (k + 1) % nv]
+        # along a side, pushed in or out of it by a few tol, a little off the plane
+        t = rng.uniform(-0.1, 1.1, len(pc))
+        out = np.cross(b - a, n)
+        out /= np.linalg.norm(out, axis=1)[:, None]
+        push = rng.choice([-3.0, -1.5, -0.5, 0.5, 1.5, 3.0], len(pc)) * tol
+        lift = rng.choice([0.0, 0.5, 2.0], len(pc)) * tol
+        x = a + t[:, None] * (b - a) + push[:, None] * out + lift[:, None] * n
+        strict = np.abs((x * n).sum(1) - scene.piece_offsets[pc]) <= tol
+        closed = strict.copy()
+        margin = np.full(len(pc), np.inf)
+        for j in range(pv.shape[1]):
+            active = j < nv
+            aj = pv[:, j]
+            bj = pv[np.arange(len(pc)), (j + 1) % np.maximum(nv, 1)]
+            side = (np.cross(bj - aj, x - aj) * n).sum(1) / np.linalg.norm(bj - aj, axis=1)
+            need = np.where(scene.piece_edge[pc, j] >= 0, tol, -tol)
+            corner = np.linalg.norm(x - aj, axis=1)
+            strict &= ~active | ((side > need) & (corner > tol))
+            closed &= ~active | (side >= -tol)
+            m = np.minimum.reduce([np.abs(side - tol), np.abs(side + tol), np.abs(corner - tol)])
+            margin = np.minimum(margin, np.where(active, m, np.inf))
+        if scene is bent:
+            assert (scene.piece_edge < 0).any()          # pieces that share a diagonal
+        sure = margin > 1e-9 * scene.size
+        assert sure.mean() > 0.99
+        assert 0.05 < strict[sure].mean() < 0.95 and 0.05 < closed[sure].mean() < 0.95
+        assert np.array_equal(inside_face_strictly(scene, x, pc, tol)[sure], strict[sure])
+        assert np.array_equal(points_in_pieces(scene, x, pc, tol)[sure], closed[sure])
