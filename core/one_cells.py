@@ -37,7 +37,8 @@ from itertools import combinations
 import numpy as np
 
 from .generators import _dot, _norm, _unit, expand_ranges, points_in_pieces, polygon_boxes, unique_rows
-from .skeleton import _Faces, _cell_lines, _line_segment_closest, _support_span, _touches, maximal_segments
+from .skeleton import (_Faces, _cell_lines, _crossings_out, _far, _line_segment_closest, _maximal_segments_rows,
+                       _support_span, _touches, maximal_segments)
 from .workers import join_columns, map_blocks, map_items, map_rows
 
 VE, EEE = 0, 1          # one_kind values, as VisibilitySkeleton.counts() names them
@@ -79,10 +80,12 @@ def contact_params(G, sup, o, u, kind):
     return out
 
 
-def valid_lines(G, faces, sup, o, u, eps, step):
+def valid_lines(G, faces, sup, o, u, eps, step, scene=None):
     """(M,) bool: the lines meet their support inside (edges by more than ε from their ends),
     graze it, and between the outer contacts cross no face and touch no feature they do not
-    graze."""
+    graze. With ``scene``, also the blockers (M,2) of the valid lines' maximal free segments
+    (-1 elsewhere), as :func:`core.skeleton.maximal_segments` gives them: the features are
+    then touched up to the first crossings beyond the contacts, one query for both."""
     E = G.n_edges
     M = len(o)
     ok = np.ones(M, bool)
@@ -108,13 +111,28 @@ def valid_lines(G, faces, sup, o, u, eps, step):
     if len(idx):
         ok[idx] &= faces.free_between(o[idx], u[idx], lo[idx], hi[idx], eps, step)
     idx = np.flatnonzero(ok)
+    blockers = np.full((M, 2), -1, np.int64)
     if len(idx):
-        L, J, T, Gz = _touches(G, o[idx], u[idx], eps, t_range=(lo[idx], hi[idx]))
+        crossings = None
+        t_range = (lo[idx], hi[idx])
+        if scene is not None:
+            crossings = _crossings_out(faces, scene, o[idx], u[idx], lo[idx], hi[idx], eps, step)
+            t_range = (crossings[0][:, 0] - step, crossings[0][:, 1] + step)
+        L, J, T, Gz = _touches(G, o[idx], u[idx], eps, t_range=t_range)
         inside = (T > lo[idx][L] + step) & (T < hi[idx][L] - step) & ~Gz
         bad = np.zeros(len(idx), bool)
         np.logical_or.at(bad, L[inside], True)
         ok[idx[bad]] = False
-    return ok
+        if scene is not None and (~bad).any():
+            keep = np.flatnonzero(~bad)
+            remap = np.full(len(idx), -1)
+            remap[keep] = np.arange(len(keep))
+            m = remap[L] >= 0
+            i = idx[keep]
+            _, blockers[i] = _maximal_segments_rows(
+                G, faces, scene, o[i], u[i], lo[i], hi[i], (remap[L[m]], J[m], T[m], Gz[m]), eps, step,
+                (crossings[0][keep], crossings[1][keep]), _far(scene, o[i]))
+    return ok if scene is None else (ok, blockers)
 
 
 def _csr(keys, n):
@@ -289,7 +307,8 @@ _REASON_NAME = np.array(["FACE", "CROSS", "END", "NEAR", "END"])
 
 def build_one_cells(G, sk, scene, eps, progress=None):
     """1-cells of the skeleton ``sk`` (its 0-cells, with generators ``G``). Returns a dict of
-    arrays (see :class:`core.skeleton.VisibilitySkeleton` ``one_*``) and the boundary 0-cells
+    arrays (see :class:`core.skeleton.VisibilitySkeleton` ``one_*``; ``blockers`` at each
+    cell's middle where that is an interval's middle line, -2 where not known) and the boundary 0-cells
     to append, as a dict of arrays: ``kind`` (names), ``point``, ``dir``, ``support`` (N,3)."""
     E = G.n_edges
     faces = _Faces(scene)
@@ -300,7 +319,8 @@ def build_one_cells(G, sk, scene, eps, progress=None):
     if not F:                                   # no 0-cell lets go of a generator
         z = np.zeros(0, np.int64)
         return ({"kind": z, "support": np.zeros((0, 3), np.int64), "s": np.zeros((0, 2)),
-                 "ends": np.zeros((0, 2), np.int64), "orientation": np.zeros((0, 2), np.int64)},
+                 "ends": np.zeros((0, 2), np.int64), "orientation": np.zeros((0, 2), np.int64),
+                 "blockers": np.zeros((0, 2), np.int64)},
                 {"kind": np.zeros(0, "<U5"), "point": np.zeros((0, 3)), "dir": np.zeros((0, 3)),
                  "support": np.zeros((0, 3), np.int64)})
     pptr, ppts = _pierce_points(G, scene, eps)
@@ -436,10 +456,13 @@ def build_one_cells(G, sk, scene, eps, progress=None):
     fam = bf[i0]
     P = 0.5 * (bs[i0] + bs[i0 + 1])
     valid = np.zeros(len(P), bool)
+    # the blockers of each valid interval's middle line: a 1-cell of one interval (nearly all)
+    # has that line in its middle, so its blockers come from the same touch query
+    mid_blk = np.full((len(P), 2), -1, np.int64)
 
     def validity(sl):
-        """(rows, valid) of the intervals in slice sl."""
-        rows, vals = [], []
+        """(rows, valid, blockers) of the intervals in slice sl."""
+        rows, vals, blks = [], [], []
         for kind in (VE, EEE):
             m = np.flatnonzero(fam_kind[fam[sl]] == kind) + sl.start
             if not len(m):
@@ -448,16 +471,18 @@ def build_one_cells(G, sk, scene, eps, progress=None):
             o, u, ok = family_lines(G, kind, sup, P[m])
             supp = sup[:, :2] if kind == VE else sup
             v = np.zeros(len(m), bool)
+            b = np.full((len(m), 2), -1, np.int64)
             if ok.any():
-                v[ok] = valid_lines(G, faces, supp[ok], o[ok], u[ok], eps, step)
-            rows.append(m), vals.append(v)
-        return rows, vals
+                v[ok], b[ok] = valid_lines(G, faces, supp[ok], o[ok], u[ok], eps, step, scene=scene)
+            rows.append(m), vals.append(v), blks.append(b)
+        return rows, vals, blks
 
     chunk = 50_000
-    for rows, vals in map_items(validity, [slice(c0, c0 + chunk) for c0 in range(0, len(P), chunk)],
-                                done=lambda f: progress and progress(0.3 + 0.5 * f)):
-        for m, v in zip(rows, vals):
+    for rows, vals, blks in map_items(validity, [slice(c0, c0 + chunk) for c0 in range(0, len(P), chunk)],
+                                      done=lambda f: progress and progress(0.3 + 0.5 * f)):
+        for m, v, b in zip(rows, vals, blks):
             valid[m] = v
+            mid_blk[m] = b
     if progress:
         progress(0.8)
     # ---------------- runs of valid intervals, joined across breakpoints that are not 0-cells
@@ -506,6 +531,8 @@ def build_one_cells(G, sk, scene, eps, progress=None):
         "support": fam_sup[cf].reshape(C, 3),
         "s": np.stack([bs[b0], bs[b1]], 1).reshape(C, 2),
         "ends": ends.reshape(C, 2).astype(np.int64),
+        # the blockers at the middle, where it is an interval's middle line (-2: not known)
+        "blockers": np.where((first == last)[:, None], mid_blk[first], -2).reshape(C, 2),
     }
     # orientation of the EEE cells (VE cells have none: 0), by a forward difference at the middle
     orient = np.zeros((C, 2), np.int64)

@@ -1462,11 +1462,14 @@ def _add_one_cells(sk, G, faces, scene, eps, step, progress):
     C = len(one["kind"])
     sk.one_kind, sk.one_support, sk.one_s = one["kind"], one["support"], one["s"]
     sk.one_ends, sk.one_orientation = one["ends"], one["orientation"]
-    sk.one_blockers = np.full((C, 2), -1, np.int64)
-    if C:
-        o, u, sup = _cell_lines(G, one["kind"], one["support"], one["s"].mean(1))
+    # the blockers at each cell's middle: from its validity test where the cell is one
+    # interval, whose middle line that is; computed here for the others
+    sk.one_blockers = one["blockers"].copy()
+    rest = np.flatnonzero((sk.one_blockers == -2).any(1))
+    if len(rest):
+        o, u, sup = _cell_lines(G, one["kind"][rest], one["support"][rest], one["s"][rest].mean(1))
         lo, hi = _support_span(G, sup, o, u)
-        _, sk.one_blockers = maximal_segments(G, faces, scene, o, u, lo, hi, None, eps, step)
+        _, sk.one_blockers[rest] = maximal_segments(G, faces, scene, o, u, lo, hi, None, eps, step)
     _split_at_blockers(sk, G, faces, scene, eps, step)
 
 
