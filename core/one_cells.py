@@ -90,24 +90,29 @@ def valid_lines(G, faces, sup, o, u, eps, step, scene=None):
     M = len(o)
     ok = np.ones(M, bool)
     t = np.full(sup.shape, np.nan)
-    for k in range(sup.shape[1]):
-        g = sup[:, k]
-        ise = (g >= 0) & (g < E)
-        isp = g >= E
+    for k in range(sup.shape[1]):          # each generator tested on the lines that passed
+        g = sup[:, k]                      # the ones before, tangency where the line meets it
+        ise = (g >= 0) & (g < E) & ok
+        isp = (g >= E) & ok
         if ise.any():
             i = np.flatnonzero(ise)
             tt, sp, dist = _line_segment_closest(o[i], u[i], G.edge_a[g[i]], G.edge_b[g[i]])
             L = G.edge_len[g[i]]
-            ok[i] &= (dist <= eps) & (sp * L > eps) & ((1 - sp) * L > eps) & G.edge_tangent(g[i], u[i])
+            good = (dist <= eps) & (sp * L > eps) & ((1 - sp) * L > eps)
+            good[good] = G.edge_tangent(g[i[good]], u[i[good]])
+            ok[i] &= good
             t[i, k] = tt
         if isp.any():
             i = np.flatnonzero(isp)
             w = G.point_pos[g[i] - E] - o[i]
             tt = (w * u[i]).sum(1)
-            ok[i] &= (np.linalg.norm(w - tt[:, None] * u[i], axis=1) <= eps) & G.point_tangent(g[i] - E, u[i])
+            good = np.linalg.norm(w - tt[:, None] * u[i], axis=1) <= eps
+            good[good] = G.point_tangent(g[i[good]] - E, u[i[good]])
+            ok[i] &= good
             t[i, k] = tt
-    lo, hi = np.nanmin(t, 1), np.nanmax(t, 1)
     idx = np.flatnonzero(ok)
+    lo, hi = np.full(M, np.nan), np.full(M, np.nan)
+    lo[idx], hi[idx] = np.nanmin(t[idx], 1), np.nanmax(t[idx], 1)
     if len(idx):
         ok[idx] &= faces.free_between(o[idx], u[idx], lo[idx], hi[idx], eps, step)
     idx = np.flatnonzero(ok)
@@ -803,27 +808,30 @@ def _cubic_roots_between(c, lo, hi, split=None, iters=64):
         r, cr, a, b, fa, fb = r[m], cr[m], a[m], b[m], fa[m], fb[m]
         side = np.zeros(len(r), np.int8)
         root = np.full(len(r), np.nan)
-        act = np.ones(len(r), bool)           # each row stops on its own: batch-independent
-        for _ in range(iters):
+        # each row stops on its own (batch-independent); the rows still going are kept
+        # compact, since most stop within a few steps
+        at = np.arange(len(r))
+        for _ in range(iters):                # (f reads cr, kept compact with the rest)
             x = (a * fb - b * fa) / (fb - fa)
             x = np.where((x > a) & (x < b), x, 0.5 * (a + b))
             fx = f(x)
             left = np.sign(fx) == np.sign(fa)                     # the root is in (x, b)
-            la, ra = act & left, act & ~left
-            a, fa = np.where(la, x, a), np.where(la, fx, fa)
-            b, fb = np.where(ra, x, b), np.where(ra, fx, fb)
+            a, fa = np.where(left, x, a), np.where(left, fx, fa)
+            b, fb = np.where(left, b, x), np.where(left, fb, fx)
             # Illinois: halve the weight of the end that stayed twice in a row
-            fb = np.where(la & (side == 1), 0.5 * fb, fb)
-            fa = np.where(ra & (side == -1), 0.5 * fa, fa)
-            side = np.where(la, 1, np.where(ra, -1, side)).astype(np.int8)
-            hit = act & (fx == 0)
-            root[hit] = x[hit]
-            conv = act & ~hit & ((b - a) <= 4e-16 * np.maximum(np.abs(a), np.abs(b)) + 1e-300)
-            root[conv] = 0.5 * (a[conv] + b[conv])
-            act &= ~(hit | conv)
-            if not act.any():
+            fb = np.where(left & (side == 1), 0.5 * fb, fb)
+            fa = np.where(~left & (side == -1), 0.5 * fa, fa)
+            side = np.where(left, 1, -1).astype(np.int8)
+            hit = fx == 0
+            root[at[hit]] = x[hit]
+            conv = ~hit & ((b - a) <= 4e-16 * np.maximum(np.abs(a), np.abs(b)) + 1e-300)
+            root[at[conv]] = 0.5 * (a[conv] + b[conv])
+            go = ~(hit | conv)
+            if not go.all():
+                at, cr, a, b, fa, fb, side = at[go], cr[go], a[go], b[go], fa[go], fb[go], side[go]
+            if not len(at):
                 break
-        root[act] = 0.5 * (a[act] + b[act])
+        root[at] = 0.5 * (a + b)
         rows.append(r), roots.append(root)
     if not rows:
         return np.zeros(0, np.int64), np.zeros(0)

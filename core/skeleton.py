@@ -1135,9 +1135,9 @@ def _solve_and_graze(G, name, cand, outer_in, eps, method):
     valid = S >= 0
     tparam = np.zeros(S.shape)
     ok = np.ones(len(S), bool)
-    for k in range(4):                     # the line meets every generator
-        g = S[:, k]
-        m = valid[:, k]
+    for k in range(4):                     # the line meets every generator (tested on the
+        g = S[:, k]                        # lines that met the ones before)
+        m = valid[:, k] & ok
         ise = m & (g < E)
         isp = m & (g >= E)
         if ise.any():
