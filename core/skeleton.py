@@ -880,8 +880,10 @@ def _touch_blocks(G, eps, per=32):
     ``per`` to a group, each group with a bounding sphere of its features' spheres (middle,
     half-length + 2ε), as :func:`_touches_rows` uses them, about the middle ``ref`` of the
     features' box: (ref, group centers (K,3), their squared norms, radii², radii, per group
-    (members, (4,n) their middles with a row of ones, their squared norms − radii²)). Cached on
-    G (``G._touch_blocks``; :func:`_move` clears it)."""
+    (members, (4,n) their middles with a row of ones, their squared norms − radii²), and R, a
+    bound on the norm of every middle and center). The centers, their norms and the groups'
+    arrays are float32: they only propose candidates, within a slack (see
+    :func:`_touches_rows`). Cached on G (``G._touch_blocks``; :func:`_move` clears it)."""
     key = (eps, per)
     cached = getattr(G, "_touch_blocks", None)
     if cached is not None and cached[0] == key:
@@ -907,12 +909,15 @@ def _touch_blocks(G, eps, per=32):
     r = np.zeros(K)
     np.maximum.at(r, grp, np.linalg.norm(X[order] - center[grp], axis=1) + rad[order])
     XX = _dot(X, X)
+    f32 = np.float32
     blocks = []
     for k in range(K):
         fj = order[ptr[k]:ptr[k + 1]]
-        blocks.append((fj, np.ascontiguousarray(np.concatenate([X[fj].T, np.ones((1, len(fj)))])),
-                       XX[fj] - rad[fj] ** 2))
-    out = (ref, center, _dot(center, center), r * r, r, blocks)
+        blocks.append((fj, np.ascontiguousarray(np.concatenate([X[fj].T, np.ones((1, len(fj)))]), f32),
+                       (XX[fj] - rad[fj] ** 2).astype(f32)))
+    CC = _dot(center, center)
+    R = float(np.sqrt(max(CC.max(initial=0.0), XX.max(initial=0.0)))) + float(r.max(initial=0.0))
+    out = (ref, np.ascontiguousarray(center, f32), CC.astype(f32), r * r, r, blocks, R)
     G._touch_blocks = (key, out)
     return out
 
@@ -936,37 +941,52 @@ def _touches_rows(G, o, u, eps, chunk=_CHUNK * 2, t_range=None):
     feature's middle to the line, computed in dense blocks: the lines that pass a
     group's bounding sphere (:func:`_touch_blocks`, within the range) against that group's
     features; the exact test runs on those. The distances are expanded about the features'
-    middle, not the origin, so that a scene far from the origin loses no digits to them."""
+    middle, not the origin, so that a scene far from the origin loses no digits to them.
+    The candidates' squared distances are formed in float32, from terms of at most (R_o + R)²
+    (R_o the largest |o - ref| of a block of lines), so their error stays below some 35
+    float32 ulps of that; a slack of 1e-5 (R_o + R)², over four times as much, is added to
+    every squared radius (and its root to every range), so no feature within ε is left out:
+    the float64 exact test decides alone."""
     E = G.n_edges
     L, J, T = [], [], []
-    ref, center, CC, cr2, cr, blocks = _touch_blocks(G, eps)
+    ref, center, CC, cr2, cr, blocks, R = _touch_blocks(G, eps)
     K = len(center)
+    f32 = np.float32
     step = max(1, chunk // max(K, 1))
     for s in range(0, len(o), step):
         oo, uu = o[s:s + step], u[s:s + step]
         oc = oo - ref
         ou = _dot(oc, uu)
         oo2 = _dot(oc, oc)
-        wu = uu @ center.T - ou[:, None]
-        ww = CC[None] - 2 * (oc @ center.T) + oo2[:, None]
-        hit = ww - wu * wu <= cr2[None]                                # (m, K) line meets sphere
+        slack = 1e-5 * (np.sqrt(oo2.max(initial=0.0)) + R) ** 2
+        oc32, ou32 = oc.astype(f32), ou.astype(f32)
+        wu = center @ uu.astype(f32).T                                   # (K, m), a row a group
+        wu -= ou32[None]
+        ww = center @ oc32.T
+        ww *= -2
+        ww += CC[:, None]
+        ww += oo2.astype(f32)[None]
+        ww -= wu * wu
+        hit = ww <= (cr2 + slack).astype(f32)[:, None]                  # the line meets the sphere
         if t_range is not None:
-            lo_, hi_ = t_range[0][s:s + step, None], t_range[1][s:s + step, None]
-            hit &= (wu + cr[None] >= lo_) & (wu - cr[None] <= hi_)
+            rr = (cr + np.sqrt(slack)).astype(f32)[:, None]
+            hit &= wu + rr >= t_range[0][s:s + step].astype(f32)[None]
+            hit &= wu - rr <= t_range[1][s:s + step].astype(f32)[None]
         # per line: (u, -o·u) gives (x - o)·u and (-2 o, o·o) gives |x - o|² - x·x, both
         # against (x, 1) of the group's features
-        lu = np.concatenate([uu, -ou[:, None]], 1)
-        lo2 = np.concatenate([-2 * oc, oo2[:, None]], 1)
+        lu = np.concatenate([uu, -ou[:, None]], 1).astype(f32)
+        lo2 = np.concatenate([-2 * oc, oo2[:, None]], 1).astype(f32)
+        slack32 = f32(slack)
         I, J_ = [], []
-        for k in np.flatnonzero(hit.any(0)):
-            li = np.flatnonzero(hit[:, k])
+        for k in np.flatnonzero(hit.any(1)):
+            li = np.flatnonzero(hit[k])
             fj, XT, cst = blocks[k]
             a = lu[li] @ XT
             b = lo2[li] @ XT
             a *= a
             b -= a
             b += cst                                    # squared distance - radius²
-            ii, jj = np.nonzero(b <= 0)
+            ii, jj = np.nonzero(b <= slack32)
             I.append(li[ii]), J_.append(fj[jj])
         if not I:
             continue
