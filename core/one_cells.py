@@ -37,8 +37,8 @@ from itertools import combinations
 import numpy as np
 
 from .generators import _dot, _norm, _unit, expand_ranges, points_in_pieces, polygon_boxes, unique_rows
-from .skeleton import (_Faces, _cell_lines, _crossings_out, _far, _line_segment_closest, _maximal_segments_rows,
-                       _support_span, _touches, maximal_segments)
+from .skeleton import (_Faces, _cell_lines, _crossings_out, _far, _line_edge_closest, _line_segment_closest,
+                       _maximal_segments_rows, _support_span, _touches, maximal_segments)
 from .workers import join_columns, map_blocks, map_items, map_rows
 
 VE, EEE = 0, 1          # one_kind values, as VisibilitySkeleton.counts() names them
@@ -75,7 +75,7 @@ def contact_params(G, sup, o, u, kind):
         g = sup[:, k]
         m = (g >= 0) & (g < E)
         if m.any():
-            _, sp, _ = _line_segment_closest(o[m], u[m], G.edge_a[g[m]], G.edge_b[g[m]])
+            _, sp, _ = _line_edge_closest(G, o[m], u[m], g[m])
             out[m, k] = sp
     return out
 
@@ -96,7 +96,7 @@ def valid_lines(G, faces, sup, o, u, eps, step, scene=None):
         isp = (g >= E) & ok
         if ise.any():
             i = np.flatnonzero(ise)
-            tt, sp, dist = _line_segment_closest(o[i], u[i], G.edge_a[g[i]], G.edge_b[g[i]])
+            tt, sp, dist = _line_edge_closest(G, o[i], u[i], g[i])
             L = G.edge_len[g[i]]
             good = (dist <= eps) & (sp * L > eps) & ((1 - sp) * L > eps)
             good[good] = G.edge_tangent(g[i[good]], u[i[good]])
@@ -714,7 +714,7 @@ def _contact_planes(scene, loops, contacts, face):
 
 def _eee_contact_t(G, o, u, sup):
     """(M,3) t along EEE lines (o on e1, direction u) of their contacts with e1, e2, e3."""
-    return np.stack([np.zeros(len(o))] + [_line_segment_closest(o, u, G.edge_a[e], G.edge_b[e])[0]
+    return np.stack([np.zeros(len(o))] + [_line_edge_closest(G, o, u, e)[0]
                                           for e in (sup[:, 1], sup[:, 2])], 1)
 
 

@@ -76,8 +76,21 @@ def _line_segment_closest(o, u, a, b):
     """Closest points of lines (o,u) and segments a->b: (t on line, s in [0,1]-unclipped on the
     segment, distance between the line and the segment's point at s clipped to [0,1])."""
     e = b - a
+    return _closest_on(o, u, a, e, _dot(e, e))
+
+
+def _line_edge_closest(G, o, u, edges):
+    """:func:`_line_segment_closest` of lines (o,u) and feature edges ``edges`` of G, with each
+    edge's b - a and its squared length taken from a table (the same bits, fewer gathers)."""
+    tab = getattr(G, "_edge_vectors", None)
+    if tab is None or tab[0] is not G.edge_a:
+        d = G.edge_b - G.edge_a
+        tab = G._edge_vectors = (G.edge_a, d, _dot(d, d))
+    return _closest_on(o, u, G.edge_a[edges], tab[1][edges], tab[2][edges])
+
+
+def _closest_on(o, u, a, e, ee):
     w = a - o
-    ee = _dot(e, e)
     ue = _dot(u, e)
     uw = _dot(u, w)
     ew = _dot(e, w)
@@ -994,7 +1007,7 @@ def _touches_rows(G, o, u, eps, chunk=_CHUNK * 2, t_range=None):
         e = j < E
         ie, je = i[e], j[e]
         if len(ie):
-            t, sp, dist = _line_segment_closest(oo[ie], uu[ie], G.edge_a[je], G.edge_b[je])
+            t, sp, dist = _line_edge_closest(G, oo[ie], uu[ie], je)
             lenm = G.edge_len[je]
             ok = (sp * lenm > eps) & ((1 - sp) * lenm > eps) & (dist <= eps)
             L.append(ie[ok] + s), J.append(je[ok]), T.append(t[ok])
@@ -1162,7 +1175,7 @@ def _solve_and_graze(G, name, cand, outer_in, eps, method):
         isp = m & (g >= E)
         if ise.any():
             i = np.flatnonzero(ise)
-            t, sp, dist = _line_segment_closest(o[i], u[i], G.edge_a[g[i]], G.edge_b[g[i]])
+            t, sp, dist = _line_edge_closest(G, o[i], u[i], g[i])
             L = G.edge_len[g[i]]
             ok[i] &= (dist <= eps) & (sp * L > eps) & ((1 - sp) * L > eps)
             tparam[i, k] = t
@@ -1450,7 +1463,7 @@ def _support_span(G, sup, o, u):
         g = sup[:, k]
         ise, isp = (g >= 0) & (g < E), g >= E
         if ise.any():
-            t[ise, k] = _line_segment_closest(o[ise], u[ise], G.edge_a[g[ise]], G.edge_b[g[ise]])[0]
+            t[ise, k] = _line_edge_closest(G, o[ise], u[ise], g[ise])[0]
         if isp.any():
             t[isp, k] = ((G.point_pos[g[isp] - E] - o[isp]) * u[isp]).sum(1)
     return np.nanmin(t, 1), np.nanmax(t, 1)
