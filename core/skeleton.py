@@ -197,6 +197,31 @@ def _edge_wedge_ok(G: Generators, e, x):
     return psi <= G.edge_gap[e] - np.pi + G.tau
 
 
+def _edge_outside_cone(G: Generators, q, e):
+    """(M,) bool, False where every line through convex point q (M,) that meets feature edge e
+    (M,) runs into q's solid cone or out of the opposite one, so grazes no q (the cone test of
+    ``Generators._tangent_convex``): e lies wholly inside either cone, by more than the angle
+    that 4ε subtends at its nearest point to q (a line that meets e within ε, through q
+    within ε). True for other points."""
+    out = np.ones(len(q), bool)
+    r = np.flatnonzero(G.point_convex[q] >= 0)
+    if not len(r):
+        return out
+    q, e = q[r], e[r]
+    p = G.point_pos[q]
+    n = np.where(G.sec_valid[q][..., None], G.sec_n[q] * G._convex_sign()[q][:, None, None], 0.0)
+    y0, y1 = G.edge_a[e] - p, G.edge_b[e] - p
+    f0, f1 = np.einsum("mkj,mj->mk", n, y0), np.einsum("mkj,mj->mk", n, y1)
+    d = y1 - y0
+    t = np.clip(-_dot(y0, d) / np.maximum(_dot(d, d), 1e-300), 0.0, 1.0)
+    dmin = _norm(y0 + t[:, None] * d)
+    m = ((4 * G.eps / np.maximum(dmin, 1e-300) + 1e-12) * np.maximum(_norm(y0), _norm(y1)))[:, None]
+    valid = G.sec_valid[q]
+    into = (~valid | (np.maximum(f0, f1) < -m)).all(1) | (~valid | (np.minimum(f0, f1) > m)).all(1)
+    out[r] = ~into
+    return out
+
+
 def _edge_sees_segment(G: Generators, e, x0, x1):
     """(M,) bool, conservative: some point of segment x0->x1 lies in e's tangent wedge."""
     ex, ey = G.edge_x[e], G.edge_y[e]
@@ -486,8 +511,9 @@ def _candidates_pruned(G, E, Qg, progress=None):
     For each compatible pair of edges, the inner generators whose boxes meet the pair's and that
     are compatible with both (edges) or lie in both tangent wedges (points) are bit sets
     (:class:`_BoxSets`), and those beyond a face plane of the pair's tetrahedron go
-    (:func:`_within_faces`); for each point, the (inner, outer) pairs of the edges it sees come
-    from :func:`_may_meet_triangles`. The hull test runs on the rows left, the direction tests
+    (:func:`_within_faces`); for each point, the (inner, outer) pairs of the edges it sees
+    (in whose tangent wedges it lies, and not wholly inside its solid cone or the opposite one:
+    :func:`_edge_outside_cone`) come from :func:`_may_meet_triangles`. The hull test runs on the rows left, the direction tests
     last."""
     nE = len(E)
     C = _edge_compat(G, E)
@@ -500,9 +526,11 @@ def _candidates_pruned(G, E, Qg, progress=None):
     slack = 1e-10 * max(np.abs(ea).max(initial=0.0), np.abs(eb).max(initial=0.0),
                         np.abs(P).max(initial=0.0))
     eaT, ebT, PT = ea.T.copy(), eb.T.copy(), P.T.copy()
-    # sees[q, e]: point Qg[q] lies in edge E[e]'s tangent wedge
+    # sees[q, e]: point Qg[q] lies in edge E[e]'s tangent wedge, and e is not wholly inside
+    # the solid cone of q or the opposite one
     def wedge_rows(q0, b):
-        return _edge_wedge_ok(G, np.tile(E, b), np.repeat(P[q0:q0 + b], nE, 0)).reshape(b, nE)
+        ee, qq = np.tile(E, b), np.repeat(Qg[q0:q0 + b], nE)
+        return (_edge_wedge_ok(G, ee, G.point_pos[qq]) & _edge_outside_cone(G, qq, ee)).reshape(b, nE)
 
     sees = _blocks_of_rows(wedge_rows, len(Qg), max(1, (1 << 17) // max(nE, 1)), nE)
     # for each compatible pair (a, d): E4 with inner edges in their hull, compatible with both;

@@ -439,7 +439,7 @@ def test_bad_arguments_progress_and_cancel():
 def rowwise_candidates(G, E, Qg):
     """The pruned candidate sets (E4 rows a,b,c,d; VEE rows q,e1,e2 with the outer-pair code)
     from the row-wise tests alone, applied to every (pair, generator) row: no dense culls."""
-    from core.skeleton import _edge_compat, _edge_direction_ok, _edge_wedge_ok, _meets_hull
+    from core.skeleton import _edge_compat, _edge_direction_ok, _edge_outside_cone, _edge_wedge_ok, _meets_hull
     C = _edge_compat(G, E)
     off = G.n_edges
 
@@ -468,6 +468,7 @@ def rowwise_candidates(G, E, Qg):
     x = G.point_pos[q]
     pc = G.point_convex[q]
     ok = C[i, j] & _edge_wedge_ok(G, E[i], x) & _edge_wedge_ok(G, E[j], x)
+    ok &= _edge_outside_cone(G, q, E[i]) & _edge_outside_cone(G, q, E[j])
     ok &= (pc < 0) | ((G.edge_convex[E[i]] != pc) & (G.edge_convex[E[j]] != pc))
     ok &= _meets_hull(G, off + q, E[j], E[i])
     ok &= _edge_direction_ok(G, E[i], x, x, G.edge_a[E[j]], G.edge_b[E[j]])
@@ -477,6 +478,7 @@ def rowwise_candidates(G, E, Qg):
     x = G.point_pos[q]
     pc = G.point_convex[q]
     ok = box_ok(a, d, off + q) & _edge_wedge_ok(G, a, x) & _edge_wedge_ok(G, d, x)
+    ok &= _edge_outside_cone(G, q, a) & _edge_outside_cone(G, q, d)
     ok &= (pc < 0) | ((G.edge_convex[a] != pc) & (G.edge_convex[d] != pc))
     ok &= _meets_hull(G, a, d, off + q)
     vee |= {(qq, aa, dd, 12) for qq, aa, dd in zip(q[ok], a[ok], d[ok])}
@@ -559,6 +561,34 @@ def test_triangle_culls_keep_every_pair_the_triangle_test_keeps():
     assert np.all(np.diff(i * m + j) > 0) and C[i, j].all()
     assert set(zip(I[ref].tolist(), J[ref].tolist())) <= set(zip(i.tolist(), j.tolist()))
     assert ref.sum() < len(i) < 0.5 * len(I)
+
+
+def test_cone_cull_drops_only_edges_no_grazing_line_through_the_vertex_meets():
+    """A convex vertex's edge cull (an edge wholly inside the vertex's solid cone or the
+    opposite one): along every culled (vertex, edge) pair, lines through points within ε of the
+    vertex and within ε of the edge (800 per pair) graze the vertex nowhere; on tilted boxes,
+    the mixed scene, boxes in a room and the L-block it drops a good share of the pairs."""
+    from core.skeleton import _attach_joint_ids, _edge_outside_cone
+    rng = np.random.default_rng(11)
+    for name in ("boxes-5", "mixed-30", "boxes-in-room", "l-block"):
+        scene = SCENES[name]()
+        G = build_generators(scene, scene.epsilon)
+        _attach_joint_ids(G, scene.epsilon)
+        q = np.repeat(np.flatnonzero(G.point_convex >= 0), G.n_edges)
+        e = np.tile(np.arange(G.n_edges), len(q) // max(G.n_edges, 1))
+        out = _edge_outside_cone(G, q, e)
+        culled = np.flatnonzero(~out)
+        assert 0.1 < len(culled) / len(q) < 0.9, (name, len(culled) / len(q))
+        eps = scene.epsilon
+        pick = rng.choice(culled, min(len(culled), 300), replace=False)
+        k = 800
+        qq, ee = np.repeat(q[pick], k), np.repeat(e[pick], k)
+        s_ = rng.uniform(0, 1, len(qq))
+        x = G.edge_a[ee] + s_[:, None] * (G.edge_b[ee] - G.edge_a[ee])
+        jitter = lambda: rng.normal(size=(len(qq), 3)) * (0.5 * eps / np.sqrt(3))
+        d = x + jitter() - (G.point_pos[qq] + jitter())
+        d /= np.linalg.norm(d, axis=1)[:, None]
+        assert not G.point_tangent(qq, d).any(), name
 
 
 def test_face_culls_keep_every_row_the_hull_test_keeps():
