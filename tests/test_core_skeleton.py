@@ -653,7 +653,7 @@ def test_feature_touches_are_every_feature_within_eps(name):
     exactly those the exact test keeps over every (line, feature) pair: lines through pairs of
     vertices (along the Cornell box's edges), through points on edges within 1.5 ε, and nearly
     parallel to an edge (1e-12 to 1e-3 rad) within 1.5 ε of it; with and without a range along
-    the line."""
+    the line, and with the lines' points far along them."""
     from core.skeleton import _attach_joint_ids, _touches
 
     scene = SCENES[name]()
@@ -679,18 +679,22 @@ def test_feature_touches_are_every_feature_within_eps(name):
     u = np.concatenate([u1, u2, u3])
     u /= np.linalg.norm(u, axis=1)[:, None]
     o = o - (o * u).sum(1)[:, None] * u
-    # the exact test over every pair
-    li, fi = np.divmod(np.arange(len(o) * E), E)
-    t, sp, dist = _line_segment_closest(o[li], u[li], G.edge_a[fi], G.edge_b[fi])
-    L = G.edge_len[fi]
-    ok = (sp * L > eps) & ((1 - sp) * L > eps) & (dist <= eps)
-    ref = [(li[ok], fi[ok], t[ok])]
-    lp, qp = np.divmod(np.arange(len(o) * G.n_points), G.n_points)
-    wq = G.point_pos[qp] - o[lp]
-    tq = (wq * u[lp]).sum(1)
-    ok = np.linalg.norm(wq - tq[:, None] * u[lp], axis=1) <= eps
-    ref.append((lp[ok], qp[ok] + E, tq[ok]))
-    RL, RJ, RT = (np.concatenate(x) for x in zip(*ref))
+
+    def exact(o):
+        """(line, feature, t) of the exact test over every (line, feature) pair."""
+        li, fi = np.divmod(np.arange(len(o) * E), E)
+        t, sp, dist = _line_segment_closest(o[li], u[li], G.edge_a[fi], G.edge_b[fi])
+        L = G.edge_len[fi]
+        ok = (sp * L > eps) & ((1 - sp) * L > eps) & (dist <= eps)
+        ref = [(li[ok], fi[ok], t[ok])]
+        lp, qp = np.divmod(np.arange(len(o) * G.n_points), G.n_points)
+        wq = G.point_pos[qp] - o[lp]
+        tq = (wq * u[lp]).sum(1)
+        ok = np.linalg.norm(wq - tq[:, None] * u[lp], axis=1) <= eps
+        ref.append((lp[ok], qp[ok] + E, tq[ok]))
+        return (np.concatenate(x) for x in zip(*ref))
+
+    RL, RJ, RT = exact(o)
     lo = rng.uniform(-1, 0, len(o)) * scene.size
     hi = lo + rng.uniform(0, 2, len(o)) * scene.size
     for rng_ in (None, (lo, hi)):
@@ -698,3 +702,12 @@ def test_feature_touches_are_every_feature_within_eps(name):
         keep = np.ones(len(RL), bool) if rng_ is None else (RT >= lo[RL]) & (RT <= hi[RL])
         assert set(zip(got[0].tolist(), got[1].tolist())) == set(zip(RL[keep].tolist(), RJ[keep].tolist()))
     assert len(got[0]) > 500
+    # the lines given by a point 3e4 scene sizes along them (a skeleton's own lines, whose
+    # points are the closest to the origin, when the scene lies far from it): the candidates'
+    # squared distances then cancel terms of (3e4 size)², and a float64 filter with no slack
+    # for that lost a third of such touches on the Cornell box
+    o_far = o + 3e4 * scene.size * u
+    FL, FJ, _ = exact(o_far)
+    got = _touches(G, o_far, u, eps)
+    assert set(zip(got[0].tolist(), got[1].tolist())) == set(zip(FL.tolist(), FJ.tolist()))
+    assert len(FL) > 0.5 * len(RL)
