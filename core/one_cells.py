@@ -939,6 +939,7 @@ def _end_face_of(kind, G, faces, scene, sup, s, side, eps, step):
 
 
 _PROBE = 0.5 * (3 - 5 ** 0.5)     # 0.382: where a probe between two parameters goes
+_ROWS = 25_000                    # cells whose first face exits are found at a time
 _NEAR = 1e-6                      # a face exit this close (in s) to a walk's start is at it
 
 
@@ -1024,8 +1025,11 @@ def blocker_splits(G, sk, scene, faces, eps, step, kind=VE, max_steps=256):
             # the first exit each way from the middle: where one lies within _NEAR of it, the
             # middle's end is on the rim of its face (within ε: the middle line's face is
             # either one), and the walk the other way starts past that exit instead
-            first = _face_exits_of(kind, G, scene, loops, contacts, sup_all[base], face0, side, mid[base],
-                                   (s0_all[base], s1_all[base]), eps)
+            # (in blocks of rows whose temporaries fit the caches; each row is on its own)
+            first = join_columns([
+                _face_exits_of(kind, G, scene, loops, contacts, sup_all[b], face0[r:r + _ROWS], side, mid[b],
+                               (s0_all[b], s1_all[b]), eps)
+                for r in range(0, len(base), _ROWS) for b in [base[r:r + _ROWS]]])
             for k, lim in enumerate((s0_all, s1_all)):
                 act, cur, face, x = base, mid[base].copy(), face0.copy(), first[k].copy()
                 rim = np.flatnonzero(np.abs(first[1 - k] - mid[base]) <= _NEAR)

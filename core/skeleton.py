@@ -52,6 +52,10 @@ from .workers import join_columns, map_blocks, map_items, map_rows
 #: kinds are appended, so saved kind numbers keep their meaning)
 KINDS = ("E4", "VEE", "VV", "FACE", "END", "CROSS", "BLOCK", "NEAR")
 _CHUNK = 200_000
+# candidate sets solved at a time: the solves' (N,6,4) and (N,4,6) temporaries of two threads
+# then fit the caches (E4 solves 36 % faster than in chunks of 200,000)
+_SOLVE_CHUNK = 25_000
+_ROWS = 25_000            # lines walked to their first crossing at a time (the same reason)
 
 
 @dataclass
@@ -141,10 +145,13 @@ class _Faces:
         """First confirmed face crossing of lines (o,u) with parameter in (t0, t1), walking in
         the sign of t1 - t0 (t1 may be ±inf): (t, piece, unresolved) with piece -1 where there
         is none and unresolved where the walk gave up after ``max_iter`` unconfirmed hits. The
-        lines are split among threads (core.workers)."""
-        parts = map_rows(lambda sl: self._first_crossing_rows(o[sl], u[sl], t0[sl], t1[sl], eps, step, max_iter),
-                         len(o), min_rows=4096)
-        return join_columns(parts)
+        lines are split among threads (core.workers), and walked in blocks of ``_ROWS`` (their
+        temporaries then fit the caches; each line walks on its own)."""
+        def part(sl):
+            return join_columns([self._first_crossing_rows(o[r], u[r], t0[r], t1[r], eps, step, max_iter)
+                                 for r in (slice(a, min(a + _ROWS, sl.stop)) for a in range(sl.start, sl.stop, _ROWS))])
+
+        return join_columns(map_rows(part, len(o), min_rows=4096))
 
     def _first_crossing_rows(self, o, u, t0, t1, eps, step, max_iter):
         sc = self.scene
@@ -1298,12 +1305,12 @@ def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=N
     report["non_isolated_quadruples"] = 0
     report["rejected_meet_or_graze"] = 0
     jobs = [(name, c0, cand, out) for name, cand, out in (("E4", e4, None), ("VEE", vee, vout), ("VV", vv, None))
-            for c0 in range(0, len(cand), _CHUNK)]
+            for c0 in range(0, len(cand), _SOLVE_CHUNK)]
 
     def solve(job):
         name, c0, cand, out = job
-        outs = out[c0:c0 + _CHUNK] if out is not None else None
-        return _solve_and_graze(G, name, cand[c0:c0 + _CHUNK], outs, eps, method)
+        outs = out[c0:c0 + _SOLVE_CHUNK] if out is not None else None
+        return _solve_and_graze(G, name, cand[c0:c0 + _SOLVE_CHUNK], outs, eps, method)
 
     parts = []
     for part, counts in map_items(solve, jobs, done=lambda f: tick(0.35 + 0.15 * f)):
