@@ -39,7 +39,7 @@ import numpy as np
 from .generators import _dot, _norm, _unit, expand_ranges, points_in_pieces, polygon_boxes, unique_rows
 from .skeleton import (_Faces, _cell_lines, _crossings_out, _far, _line_edge_closest, _line_segment_closest,
                        _maximal_segments_rows, _support_span, _touches, maximal_segments)
-from .workers import join_columns, map_blocks, map_items, map_rows
+from .workers import join_columns, map_blocks, map_items, map_rows, n_threads
 
 VE, EEE = 0, 1          # one_kind values, as VisibilitySkeleton.counts() names them
 
@@ -310,6 +310,18 @@ _REASON = {"FACE": 0, "CROSS": 1, "END": 2, "NEAR": 3, "": 4}
 _REASON_NAME = np.array(["FACE", "CROSS", "END", "NEAR", "END"])
 
 
+def _lexsort_by_family(last, mid, fam, F):
+    """``np.lexsort((last, mid, fam))`` for family ids fam in [0, F): the rows of contiguous
+    ranges of families are sorted on the threads, each range on its own (lexsort is stable, so
+    the order is the same)."""
+    k = n_threads()
+    if k <= 1 or len(fam) < (1 << 20):
+        return np.lexsort((last, mid, fam))
+    part = np.searchsorted(np.linspace(0, F, k + 1)[1:-1], fam, side="right")
+    rows = [np.flatnonzero(part == p_) for p_ in range(k)]
+    return np.concatenate(map_items(lambda i: i[np.lexsort((last[i], mid[i], fam[i]))], rows))
+
+
 def build_one_cells(G, sk, scene, eps, progress=None):
     """1-cells of the skeleton ``sk`` (its 0-cells, with generators ``G``). Returns a dict of
     arrays (see :class:`core.skeleton.VisibilitySkeleton` ``one_*``; ``blockers`` at each
@@ -441,7 +453,7 @@ def build_one_cells(G, sk, scene, eps, progress=None):
         progress(0.3)
     bf, bs, bz = np.concatenate(BF), np.concatenate(BS), np.concatenate(BZ)
     breason = np.concatenate(BR)
-    order = np.lexsort((bz < 0, bs, bf))
+    order = _lexsort_by_family(bz < 0, bs, bf, F)
     bf, bs, bz, breason = bf[order], bs[order], bz[order], breason[order]
     # merge breakpoints closer than the tolerance: a 0-cell wins over a closed-form limit, and
     # of two limits that coincide (an edge piercing a face of another generator's solid is

@@ -133,3 +133,18 @@ def test_threaded_build_is_the_serial_build(monkeypatch, make):
     assert [tuple(g) for g in serial.generators] == [tuple(g) for g in threaded.generators]
     assert serial.counts() == threaded.counts()
     assert serial.counts()["VE"] > 0
+
+
+@pytest.mark.parametrize("threads", ["1", "2", "3"])
+def test_breakpoints_sorted_by_family_ranges_on_threads_are_lexsorted(monkeypatch, threads):
+    """The 1-cells' breakpoints (family, parameter, whether a 0-cell) sorted in ranges of
+    families on the threads come in np.lexsort's order, ties (equal parameters, as at a
+    degenerate 0-cell) included."""
+    from core.one_cells import _lexsort_by_family
+    monkeypatch.setenv("VISIBILITY_SKELETON_THREADS", threads)
+    rng = np.random.default_rng(5)
+    n, F = 1_200_000, 300_000
+    fam = rng.integers(0, F, n)
+    mid = rng.integers(0, 50, n) / 49.0                     # many equal parameters
+    last = rng.random(n) < 0.5
+    assert np.array_equal(_lexsort_by_family(last, mid, fam, F), np.lexsort((last, mid, fam)))
