@@ -139,7 +139,8 @@ def test_inside_tests_of_pieces_are_the_signed_distances_to_their_sides():
             active = j < nv
             aj = pv[:, j]
             bj = pv[np.arange(len(pc)), (j + 1) % np.maximum(nv, 1)]
-            side = (np.cross(bj - aj, x - aj) * n).sum(1) / np.linalg.norm(bj - aj, axis=1)
+            with np.errstate(invalid="ignore", divide="ignore"):     # padding: a side of length 0
+                side = (np.cross(bj - aj, x - aj) * n).sum(1) / np.linalg.norm(bj - aj, axis=1)
             need = np.where(scene.piece_edge[pc, j] >= 0, tol, -tol)
             corner = np.linalg.norm(x - aj, axis=1)
             strict &= ~active | ((side > need) & (corner > tol))

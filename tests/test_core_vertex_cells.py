@@ -220,12 +220,18 @@ def test_vertices_of_interpenetrating_boxes_close_and_agree_with_ray_casting(v):
     chain's end and start are 4.5 ε apart, one on the other's line. Every chain closes now, and
     the faces agree with embree."""
     from scenes import random_boxes
-    scene = random_boxes(20)
+    closes_and_agrees_with_embree(random_boxes(20), v)
+
+
+def closes_and_agrees_with_embree(scene, v, min_free=0.0):
+    """Vertex v's V-cells leave no chain open, and on 20,000 directions (more than min_free of
+    them free) the face each names is embree's first hit on all but 1e-4 of them."""
     p = scene.vertices[v]
     vp = vertex_polyhedron(scene, p)
     assert not vp.open_chains
     d = directions(20_000, 3)
     free = vp.is_free(d)
+    assert free.mean() > min_free
     ref = embree_faces(scene, p, d[free], vp.own_faces)
     assert np.mean(vp.face_at(d[free]) == ref) >= 0.9999
 
@@ -240,12 +246,4 @@ def test_thin_occluders_left_out_leave_no_chain_open(v):
     than the gap is neither a cell nor a hole; every chain closes and the faces agree with
     embree."""
     from scenes import random_boxes
-    scene = random_boxes(40)
-    p = scene.vertices[v]
-    vp = vertex_polyhedron(scene, p)
-    assert not vp.open_chains
-    d = directions(20_000, 3)
-    free = vp.is_free(d)
-    assert free.mean() > 0.1
-    ref = embree_faces(scene, p, d[free], vp.own_faces)
-    assert np.mean(vp.face_at(d[free]) == ref) >= 0.9999
+    closes_and_agrees_with_embree(random_boxes(40), v, min_free=0.1)
