@@ -80,12 +80,13 @@ def contact_params(G, sup, o, u, kind):
     return out
 
 
-def valid_lines(G, faces, sup, o, u, eps, step, scene=None):
-    """(M,) bool: the lines meet their support inside (edges by more than ε from their ends),
-    graze it, and between the outer contacts cross no face and touch no feature they do not
-    graze. With ``scene``, also the blockers (M,2) of the valid lines' maximal free segments
-    (-1 elsewhere), as :func:`core.skeleton.maximal_segments` gives them: the features are
-    then touched up to the first crossings beyond the contacts, one query for both."""
+def valid_lines(G, faces, sup, o, u, eps, step):
+    """(valid (M,) bool, blockers (M,2)): the lines meet their support inside (edges by more
+    than ε from their ends), graze it, and between the outer contacts cross no face and touch
+    no feature they do not graze; and the blockers of the valid lines' maximal free segments
+    (-1 elsewhere), as :func:`core.skeleton.maximal_segments` gives them. The features are
+    touched up to the first crossings beyond the contacts: one query for both."""
+    scene = faces.scene
     E = G.n_edges
     M = len(o)
     ok = np.ones(M, bool)
@@ -118,17 +119,14 @@ def valid_lines(G, faces, sup, o, u, eps, step, scene=None):
     idx = np.flatnonzero(ok)
     blockers = np.full((M, 2), -1, np.int64)
     if len(idx):
-        crossings = None
-        t_range = (lo[idx], hi[idx])
-        if scene is not None:
-            crossings = _crossings_out(faces, scene, o[idx], u[idx], lo[idx], hi[idx], eps, step)
-            t_range = (crossings[0][:, 0] - step, crossings[0][:, 1] + step)
-        L, J, T, Gz = _touches(G, o[idx], u[idx], eps, t_range=t_range)
+        crossings = _crossings_out(faces, scene, o[idx], u[idx], lo[idx], hi[idx], eps, step)
+        L, J, T, Gz = _touches(G, o[idx], u[idx], eps,
+                               t_range=(crossings[0][:, 0] - step, crossings[0][:, 1] + step))
         inside = (T > lo[idx][L] + step) & (T < hi[idx][L] - step) & ~Gz
         bad = np.zeros(len(idx), bool)
         np.logical_or.at(bad, L[inside], True)
         ok[idx[bad]] = False
-        if scene is not None and (~bad).any():
+        if (~bad).any():
             keep = np.flatnonzero(~bad)
             remap = np.full(len(idx), -1)
             remap[keep] = np.arange(len(keep))
@@ -137,7 +135,7 @@ def valid_lines(G, faces, sup, o, u, eps, step, scene=None):
             _, blockers[i] = _maximal_segments_rows(
                 G, faces, scene, o[i], u[i], lo[i], hi[i], (remap[L[m]], J[m], T[m], Gz[m]), eps, step,
                 (crossings[0][keep], crossings[1][keep]), _far(scene, o[i]))
-    return ok if scene is None else (ok, blockers)
+    return ok, blockers
 
 
 def _csr(keys, n):
@@ -490,7 +488,7 @@ def build_one_cells(G, sk, scene, eps, progress=None):
             v = np.zeros(len(m), bool)
             b = np.full((len(m), 2), -1, np.int64)
             if ok.any():
-                v[ok], b[ok] = valid_lines(G, faces, supp[ok], o[ok], u[ok], eps, step, scene=scene)
+                v[ok], b[ok] = valid_lines(G, faces, supp[ok], o[ok], u[ok], eps, step)
             rows.append(m), vals.append(v), blks.append(b)
         return rows, vals, blks
 

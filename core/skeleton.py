@@ -148,8 +148,9 @@ class _Faces:
         lines are split among threads (core.workers), and walked in blocks of ``_ROWS`` (their
         temporaries then fit the caches; each line walks on its own)."""
         def part(sl):
+            blocks = [slice(a, min(a + _ROWS, sl.stop)) for a in range(sl.start, sl.stop, _ROWS)]
             return join_columns([self._first_crossing_rows(o[r], u[r], t0[r], t1[r], eps, step, max_iter)
-                                 for r in (slice(a, min(a + _ROWS, sl.stop)) for a in range(sl.start, sl.stop, _ROWS))])
+                                 for r in blocks])
 
         return join_columns(map_rows(part, len(o), min_rows=4096))
 
@@ -520,8 +521,8 @@ def _candidates_pruned(G, E, Qg, progress=None):
     (:class:`_BoxSets`), and those beyond a face plane of the pair's tetrahedron go
     (:func:`_within_faces`); for each point, the (inner, outer) pairs of the edges it sees
     (in whose tangent wedges it lies, and not wholly inside its solid cone or the opposite one:
-    :func:`_edge_outside_cone`) come from :func:`_may_meet_triangles`. The hull test runs on the rows left, the direction tests
-    last."""
+    :func:`_edge_outside_cone`) come from :func:`_may_meet_triangles`. The hull test runs on
+    the rows left, the direction tests last."""
     nE = len(E)
     C = _edge_compat(G, E)
     e4_rows = []
