@@ -38,7 +38,7 @@ import numpy as np
 
 from .generators import _dot, _norm, _unit, expand_ranges, points_in_pieces, polygon_boxes, unique_rows
 from .skeleton import (_Faces, _cell_lines, _crossings_out, _far, _line_edge_closest, _line_segment_closest,
-                       _maximal_segments_rows, _support_span, _touches, maximal_segments)
+                       _maximal_segments_rows, _ROWS, _support_span, _touches, maximal_segments)
 from .workers import join_columns, map_blocks, map_items, map_rows, n_threads
 
 VE, EEE = 0, 1          # one_kind values, as VisibilitySkeleton.counts() names them
@@ -949,7 +949,6 @@ def _end_face_of(kind, G, faces, scene, sup, s, side, eps, step):
 
 
 _PROBE = 0.5 * (3 - 5 ** 0.5)     # 0.382: where a probe between two parameters goes
-_ROWS = 25_000                    # cells whose first face exits are found at a time
 _NEAR = 1e-6                      # a face exit this close (in s) to a walk's start is at it
 
 

@@ -309,11 +309,12 @@ class VisibilityPolyhedron:
             gap = float(coincidence_tolerance(ext, self.scene.epsilon))
             loops, open_ = _form_loops(a2[idx], b2[idx], gap=gap)
             self.open_chains.extend(int(idx[i]) for c in open_ for i in c)
-            # a loop narrower than the gap (twice its area over its perimeter, as
-            # region.thin_polygons measures occluders) bounds no direction measurably: the
-            # sides of a thin occluder left out, or a piece shorter than the gap closed on
-            # itself. It is neither a cell nor a hole.
-            loops = [l for l in loops if 2 * _area(a2[idx[l]]) > gap * _perimeter(a2[idx[l]], b2[idx[l]])]
+            # a loop thin by the measure that leaves occluders out (region.thin_polygons:
+            # twice its area over its perimeter within the gap) bounds no direction
+            # measurably: the sides of a thin occluder left out, or a piece shorter than the
+            # gap closed on itself. It is neither a cell nor a hole.
+            loops = [l for l in loops
+                     if not thin_polygons(a2[idx[l]][None], np.array([len(l)]), np.array([gap]))[0]]
             if not loops:
                 continue
             L2 = [a2[idx[l]] for l in loops]
@@ -550,10 +551,6 @@ def _segment_sum(mask, seg, nseg):
 def _area(loop2):
     x, y = loop2[:, 0], loop2[:, 1]
     return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y)))
-
-
-def _perimeter(a2, b2):
-    return float(np.linalg.norm(b2 - a2, axis=1).sum())
 
 
 def _winding(loop2):

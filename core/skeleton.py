@@ -52,10 +52,10 @@ from .workers import join_columns, map_blocks, map_items, map_rows
 #: kinds are appended, so saved kind numbers keep their meaning)
 KINDS = ("E4", "VEE", "VV", "FACE", "END", "CROSS", "BLOCK", "NEAR")
 _CHUNK = 200_000
-# candidate sets solved at a time: the solves' (N,6,4) and (N,4,6) temporaries of two threads
-# then fit the caches (E4 solves 36 % faster than in chunks of 200,000)
-_SOLVE_CHUNK = 25_000
-_ROWS = 25_000            # lines walked to their first crossing at a time (the same reason)
+# rows taken at a time by the solves, the walks to the first crossings and the blocker walks'
+# first exits: the temporaries of two threads then fit the caches (E4 solves 36 % faster than
+# in blocks of 200,000)
+_ROWS = 25_000
 
 
 @dataclass
@@ -217,14 +217,14 @@ def _edge_outside_cone(G: Generators, q, e):
         return out
     q, e = q[r], e[r]
     p = G.point_pos[q]
-    n = np.where(G.sec_valid[q][..., None], G.sec_n[q] * G._convex_sign()[q][:, None, None], 0.0)
+    valid = G.sec_valid[q]
+    n = G.sec_n[q] * G._convex_sign()[q][:, None, None]
     y0, y1 = G.edge_a[e] - p, G.edge_b[e] - p
     f0, f1 = np.einsum("mkj,mj->mk", n, y0), np.einsum("mkj,mj->mk", n, y1)
     d = y1 - y0
     t = np.clip(-_dot(y0, d) / np.maximum(_dot(d, d), 1e-300), 0.0, 1.0)
     dmin = _norm(y0 + t[:, None] * d)
     m = ((4 * G.eps / np.maximum(dmin, 1e-300) + 1e-12) * np.maximum(_norm(y0), _norm(y1)))[:, None]
-    valid = G.sec_valid[q]
     into = (~valid | (np.maximum(f0, f1) < -m)).all(1) | (~valid | (np.minimum(f0, f1) > m)).all(1)
     out[r] = ~into
     return out
@@ -1306,12 +1306,12 @@ def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=N
     report["non_isolated_quadruples"] = 0
     report["rejected_meet_or_graze"] = 0
     jobs = [(name, c0, cand, out) for name, cand, out in (("E4", e4, None), ("VEE", vee, vout), ("VV", vv, None))
-            for c0 in range(0, len(cand), _SOLVE_CHUNK)]
+            for c0 in range(0, len(cand), _ROWS)]
 
     def solve(job):
         name, c0, cand, out = job
-        outs = out[c0:c0 + _SOLVE_CHUNK] if out is not None else None
-        return _solve_and_graze(G, name, cand[c0:c0 + _SOLVE_CHUNK], outs, eps, method)
+        outs = out[c0:c0 + _ROWS] if out is not None else None
+        return _solve_and_graze(G, name, cand[c0:c0 + _ROWS], outs, eps, method)
 
     parts = []
     for part, counts in map_items(solve, jobs, done=lambda f: tick(0.35 + 0.15 * f)):

@@ -705,7 +705,7 @@ def test_feature_touches_are_every_feature_within_eps(name):
     # the lines given by a point 3e4 scene sizes along them (a skeleton's own lines, whose
     # points are the closest to the origin, when the scene lies far from it): the candidates'
     # squared distances then cancel terms of (3e4 size)², and a float64 filter with no slack
-    # for that lost a third of such touches on the Cornell box
+    # for that lost a fifth of such touches on the moved Cornell box
     o_far = o + 3e4 * scene.size * u
     FL, FJ, _ = exact(o_far)
     got = _touches(G, o_far, u, eps)
