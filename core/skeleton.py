@@ -638,6 +638,105 @@ def _candidates_pruned(G, E, Qg, progress=None):
 
 
 # ---------------------------------------------------------------------------- solving
+def _cross3(x, y):
+    return (x[1] * y[2] - x[2] * y[1], x[2] * y[0] - x[0] * y[2], x[0] * y[1] - x[1] * y[0])
+
+
+def _dot3(x, y):
+    return x[0] * y[0] + x[1] * y[1] + x[2] * y[2]
+
+
+def _sub3(x, y):
+    return (x[0] - y[0], x[1] - y[1], x[2] - y[2])
+
+
+# bound on the relative error of the prefilter's chains of products (each a few roundings of
+# 1.1e-16 of the magnitudes it carries), with a margin of about a hundred
+_PRODUCT_ERROR = 1e-13
+
+
+def _e4_may_meet(G, e4, tol):
+    """(N,) bool, conservative: quadruple e4 (N,4) of feature edges (a, b, c, d) may have a
+    transversal line that passes within ``tol`` of all four segments. False only where no
+    transversal does, beyond the rounding, so the quadruples it drops are ones
+    :func:`_solve_e4` would solve for lines that the meet test then rejects (tol = 2ε leaves ε
+    for the solvers' own errors, which are far below it).
+
+    The lines through a(s) = a0 + s (a1 - a0) and d(t) = d0 + t (d1 - d0) that meet the line of
+    b satisfy a bilinear equation α + β s + γ t + δ s t = 0 (the triple product of d(t) - a(s),
+    a(s) - b0 and b1 - b0); with c's, eliminating t leaves a quadratic in s. Each of its real
+    roots gives one transversal, through a(s) and d(t). It misses a segment when the segment's
+    ends are on one side of it (for a and d: s or t outside [0, 1]) and both farther than tol.
+    A quadruple is kept, to be solved as before, wherever this is in doubt: a discriminant
+    within the rounding of zero (a double root, or a degenerate quadruple), or a root whose
+    error bound (from magnitude bounds of every coefficient) moves the line by more than
+    tol / 4 over the four segments' extent."""
+    AT, DT = G.edge_a.T, (G.edge_b - G.edge_a).T
+    P0 = [tuple(AT[c].take(e4[:, k]) for c in range(3)) for k in range(4)]
+    Ev = [tuple(DT[c].take(e4[:, k]) for c in range(3)) for k in range(4)]
+    Ln = [np.sqrt(_dot3(e, e)) for e in Ev]
+    a0, ea, d0, ed = P0[0], Ev[0], P0[3], Ev[3]
+    w = _sub3(d0, a0)
+    nw = np.sqrt(_dot3(w, w))
+    ext = np.maximum(nw + Ln[3], Ln[0])          # every segment end lies within ext of a0
+    co, mag = [], []
+    for k in (1, 2):
+        p, ek = _sub3(a0, P0[k]), Ev[k]
+        npk = np.sqrt(_dot3(p, p))
+        ext = np.maximum(ext, npk + Ln[k])
+        pxk, axk = _cross3(p, ek), _cross3(ea, ek)
+        co.append((_dot3(w, pxk), _dot3(w, axk) - _dot3(ea, pxk), _dot3(ed, pxk), _dot3(ed, axk)))
+        mag.append((nw * npk * Ln[k], (nw + npk) * Ln[0] * Ln[k], Ln[3] * npk * Ln[k], Ln[3] * Ln[0] * Ln[k]))
+    (ab, bb, gb, db), (ac, bc, gc, dc) = co              # α, β, γ, δ of b and of c
+    (mab, mbb, mgb, mdb), (mac, mbc, mgc, mdc) = mag     # and bounds on their magnitudes
+    A2 = bc * db - bb * dc
+    A1 = ac * db + bc * gb - ab * dc - bb * gc
+    A0 = ac * gb - ab * gc
+    M2 = mbc * mdb + mbb * mdc
+    M1 = mac * mdb + mbc * mgb + mab * mdc + mbb * mgc
+    M0 = mac * mgb + mab * mgc
+    U = _PRODUCT_ERROR
+    disc = A1 * A1 - 4 * A2 * A0
+    dm = U * (M1 * M1 + 4 * M2 * M0)
+    real = disc > dm                                     # two separate real roots
+    keep = (disc >= -dm) & ~real                         # in doubt; below -dm: no real root
+    sq = np.sqrt(np.maximum(disc, 0.0))
+    r = -0.5 * (A1 + np.copysign(sq, A1))
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for s in (r / A2, A0 / r):
+            den_b, den_c = gb + db * s, gc + dc * s
+            useb = np.abs(den_b) >= np.abs(den_c)
+            den = np.where(useb, den_b, den_c)
+            t = -np.where(useb, ab + bb * s, ac + bc * s) / den
+            sa = np.abs(s)
+            ds = U * (M2 * s * s + M1 * sa + M0) / sq                      # the root's error
+            mnum = np.where(useb, mab + mbb * sa, mac + mbc * sa)
+            mden = np.where(useb, mgb + mdb * sa, mgc + mdc * sa)
+            slope = np.where(useb, np.abs(bb) + np.abs(t * db), np.abs(bc) + np.abs(t * dc))
+            dt = (U * (mnum + np.abs(t) * mden) + ds * slope) / np.abs(den)
+            P = tuple(a0[c] + s * ea[c] for c in range(3))
+            v = tuple(d0[c] + t * ed[c] - P[c] for c in range(3))
+            vn = np.sqrt(_dot3(v, v))
+            err = (Ln[0] * ds + Ln[3] * dt) * (1.0 + (ext + sa * Ln[0]) / vn)
+            sure = real & (err <= 0.25 * tol)                # (False where err is nan)
+            keep |= real & ~sure
+            v = tuple(x / np.where(sure, vn, 1.0) for x in v)
+            ok = sure
+            for k in range(4):
+                q0 = _sub3(P0[k], P)
+                q1 = tuple(q0[c] + Ev[k][c] for c in range(3))
+                near = np.minimum(_dot3(q0, q0) - _dot3(q0, v) ** 2, _dot3(q1, q1) - _dot3(q1, v) ** 2) <= tol * tol
+                if k == 0:
+                    across = (s >= 0) & (s <= 1)
+                elif k == 3:
+                    across = (t >= 0) & (t <= 1)
+                else:                       # the ends on either side of the line, in their plane
+                    across = _dot3(_cross3(v, q0), _cross3(v, q1)) <= 0
+                ok = ok & (across | near)
+            keep |= ok
+    return keep
+
+
 def _solve_e4(G, e4):
     L = plucker(G.edge_a[e4], G.edge_b[e4])                   # (N,4,6)
     X, ok, deg = lines_through_four_batch(L)
@@ -1176,8 +1275,12 @@ def _solve_and_graze(G, name, cand, outer_in, eps, method):
     ((S (N,4) joint ids, -1 padded; o; u; t (N,4) along the line; valid (N,4)) or None, counts
     for the report)."""
     E = G.n_edges
-    counts = {"non_isolated_quadruples": 0, "rejected_meet_or_graze": 0}
+    counts = {"non_isolated_quadruples": 0, "rejected_meet_or_graze": 0, "culled_before_solving": 0}
     if name == "E4":
+        if method == "pruned":                 # (the reference solves every quadruple)
+            pre = np.flatnonzero(_e4_may_meet(G, cand, 2.0 * eps))
+            counts["culled_before_solving"] = len(cand) - len(pre)
+            cand = cand[pre]
         rows, o, d, ndeg = _solve_e4(G, cand)
         counts["non_isolated_quadruples"] = ndeg
         S = cand[rows]
@@ -1305,6 +1408,7 @@ def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=N
     # ---------------- solve, meet, graze: in chunks, so memory stays bounded and cancel is heard
     report["non_isolated_quadruples"] = 0
     report["rejected_meet_or_graze"] = 0
+    report["culled_before_solving"] = 0
     jobs = [(name, c0, cand, out) for name, cand, out in (("E4", e4, None), ("VEE", vee, vout), ("VV", vv, None))
             for c0 in range(0, len(cand), _ROWS)]
 

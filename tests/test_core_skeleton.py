@@ -591,6 +591,96 @@ def test_cone_cull_drops_only_edges_no_grazing_line_through_the_vertex_meets():
         assert not G.point_tangent(qq, d).any(), name
 
 
+def _e4_lines_meet(G, e4, eps):
+    """(N,) bool: a transversal of quadruple e4 that :func:`core.skeleton._solve_e4` solves for
+    meets all four segments, by the test :func:`core.skeleton._solve_and_graze` applies first
+    (within ε, more than ε inside each segment)."""
+    from core.skeleton import _line_edge_closest, _solve_e4
+    rows, o, d, _ = _solve_e4(G, e4)
+    u = d / np.linalg.norm(d, axis=1)[:, None]
+    o = o - (o * u).sum(1)[:, None] * u
+    ok = np.ones(len(rows), bool)
+    for k in range(4):
+        t, sp, dist = _line_edge_closest(G, o, u, e4[rows, k])
+        L = G.edge_len[e4[rows, k]]
+        ok &= (dist <= eps) & (sp * L > eps) & ((1 - sp) * L > eps)
+    out = np.zeros(len(e4), bool)
+    out[rows[ok]] = True
+    return out
+
+
+@pytest.mark.parametrize("name", list(SCENES))
+def test_e4_cull_before_solving_keeps_every_quadruple_whose_line_meets_its_segments(name):
+    """_e4_may_meet (the closed-form transversals of a quadruple, through a(s) and d(t))
+    drops a quadruple only where none of the lines the solver finds meets all four segments:
+    over the pruned candidates and 40,000 quadruples of any four generator edges. On aligned
+    scenes most quadruples hold parallel edges (a root at infinity, or a double one): in doubt,
+    they are kept and solved."""
+    from core.skeleton import _attach_joint_ids, _candidates_pruned, _e4_may_meet
+    scene = SCENES[name]()
+    eps = scene.epsilon
+    G = build_generators(scene, eps)
+    _attach_joint_ids(G, eps)
+    E, Qg = np.flatnonzero(G.edge_generator), np.flatnonzero(G.point_generator)
+    rng = np.random.default_rng(3)
+    anyq = np.array([rng.choice(E, 4, replace=False) for _ in range(40_000)])
+    n_meet = 0
+    for q in (_candidates_pruned(G, E, Qg)[0], anyq):
+        meet = _e4_lines_meet(G, q, eps)
+        assert not (meet & ~_e4_may_meet(G, q, 2 * eps)).any()
+        n_meet += meet.sum()
+    assert n_meet > 20
+
+
+def test_e4_cull_before_solving_drops_nearly_every_quadruple_that_has_no_line():
+    """In general position (tilted boxes) the cull is nearly exact: of the pruned candidates
+    whose lines all miss a segment, it keeps under 2 %, and none that has one."""
+    from core.skeleton import _attach_joint_ids, _candidates_pruned, _e4_may_meet
+    scene = tilted_boxes(20, 5)
+    G = build_generators(scene, scene.epsilon)
+    _attach_joint_ids(G, scene.epsilon)
+    q = _candidates_pruned(G, np.flatnonzero(G.edge_generator), np.flatnonzero(G.point_generator))[0]
+    meet, keep = _e4_lines_meet(G, q, scene.epsilon), _e4_may_meet(G, q, 2 * scene.epsilon)
+    assert meet.sum() > 1000 and not (meet & ~keep).any()
+    assert (keep & ~meet).sum() < 0.02 * (~meet).sum()
+
+
+def test_e4_cull_before_solving_at_the_ends_of_the_segments():
+    """Four short segments on a common transversal (the other transversal misses them), one
+    of them moved along itself so that the transversal crosses it f ε inside its end (f > 0)
+    or passes |f| ε from its end (f < 0): the cull keeps every quadruple whose line the meet
+    test keeps (f > 1), keeps the near misses within 2ε (its margin for the solvers'
+    rounding) and drops those farther out."""
+    from types import SimpleNamespace
+    from core.skeleton import _e4_may_meet
+    rng = np.random.default_rng(8)
+    eps = 1e-4
+    f = np.array([-4.0, -2.5, -1.9, -1.0, -0.5, 0.5, 0.99, 1.01, 1.5, 3.0, 10.0])
+    A, B, F = [], [], []
+    while len(F) < 60 * 4 * len(f):
+        x0, v = rng.normal(size=3), rng.normal(size=3)
+        v /= np.linalg.norm(v)
+        w = rng.normal(size=(4, 3))
+        w /= np.linalg.norm(w, axis=1)[:, None]
+        sin = np.linalg.norm(np.cross(w, v), axis=1)
+        if sin.min() < 0.3:
+            continue
+        x = x0 + np.array([0.0, 0.7, 1.3, 2.0])[:, None] * v
+        for k in range(4):
+            for fk in f:
+                a, b = x - 0.04 * w, x + 0.06 * w       # short: the other transversal
+                # inside: f ε along the segment; outside: the end |f| ε from the line
+                a[k] = x[k] - fk * eps * (1.0 if fk > 0 else 1.0 / sin[k]) * w[k]
+                b[k] = a[k] + 0.1 * w[k]
+                A.append(a), B.append(b), F.append(fk)
+    A, B, F = np.concatenate(A), np.concatenate(B), np.array(F)
+    G = SimpleNamespace(edge_a=A, edge_b=B, edge_len=np.linalg.norm(B - A, axis=1))
+    q = np.arange(len(A)).reshape(-1, 4)
+    keep, meet = _e4_may_meet(G, q, 2 * eps), _e4_lines_meet(G, q, eps)
+    assert meet[F > 1].all() and not meet[F < 1].any()
+    assert keep[F > -2].all() and not keep[F < -2].any()
+
+
 def test_face_culls_keep_every_row_the_hull_test_keeps():
     """Segments and points by about 2ε beyond a face of a pair's tetrahedron, and members of
     flat hulls, are culled only where the hull test rejects them."""
