@@ -36,7 +36,7 @@ from itertools import combinations
 
 import numpy as np
 
-from .generators import _dot, _norm, _unit, expand_ranges, points_in_pieces, polygon_boxes, unique_rows
+from .generators import _cross, _dot, _norm, _unit, expand_ranges, points_in_pieces, polygon_boxes, unique_rows
 from .skeleton import (_Faces, _cell_lines, _crossings_out, _far, _line_edge_closest, _line_segment_closest,
                        _maximal_segments_rows, _ROWS, _support_span, _touches, maximal_segments)
 from .workers import join_columns, map_blocks, map_items, map_rows, n_threads
@@ -51,9 +51,9 @@ def _ve_lines(G, q, e, s):
 
 def _eee_lines(G, e1, e2, e3, s):
     x = G.edge_a[e1] + s[:, None] * (G.edge_b[e1] - G.edge_a[e1])
-    n2 = np.cross(G.edge_a[e2] - x, G.edge_b[e2] - G.edge_a[e2])
-    n3 = np.cross(G.edge_a[e3] - x, G.edge_b[e3] - G.edge_a[e3])
-    u = np.cross(n2, n3)
+    n2 = _cross(G.edge_a[e2] - x, G.edge_b[e2] - G.edge_a[e2])
+    n3 = _cross(G.edge_a[e3] - x, G.edge_b[e3] - G.edge_a[e3])
+    u = _cross(n2, n3)
     ok = np.linalg.norm(u, axis=1) > 1e-12 * np.linalg.norm(n2, axis=1) * np.linalg.norm(n3, axis=1)
     return x, _unit(u), ok
 
@@ -402,7 +402,7 @@ def build_one_cells(G, sk, scene, eps, progress=None):
 
         def meet_e1_through(x, ej, rows):
             """s on e1 of the line through point x (M,3) meeting the line of edge ej."""
-            m = np.cross(G.edge_a[ej] - x, G.edge_b[ej] - x)
+            m = _cross(G.edge_a[ej] - x, G.edge_b[ej] - x)
             den = (m * (b[rows] - a[rows])).sum(1)
             with np.errstate(divide="ignore", invalid="ignore"):
                 return np.where(np.abs(den) > 1e-15, (m * (x - a[rows])).sum(1) / den, np.nan)
@@ -754,7 +754,7 @@ def _face_exits(G, scene, loops, contacts, q, e, face, side, s_from, s_to, eps):
 
     # the face's boundary edges
     rows, p0, p1 = _face_sides(loops, face)
-    n = np.cross(p0 - v[rows], p1 - v[rows])               # plane through q and the edge
+    n = _cross(p0 - v[rows], p1 - v[rows])               # plane through q and the edge
     den = (n * (b[rows] - a[rows])).sum(1)
     with np.errstate(divide="ignore", invalid="ignore"):
         s = np.where(np.abs(den) > 1e-300, (n * (v[rows] - a[rows])).sum(1) / den, np.nan)
@@ -869,15 +869,15 @@ def _eee_face_exits(G, scene, loops, contacts, sup, face, side, s_from, s_to, ep
     cm = []
     for e in (e2, e3):
         d = G.edge_b[e] - G.edge_a[e]
-        cm.append((np.cross(G.edge_a[e] - a1, d), np.cross(d1, d)))
+        cm.append((_cross(G.edge_a[e] - a1, d), _cross(d1, d)))
 
     def meets(rows, p, dl):
         """Every root: (its input position, family row, s, meeting point, its parameter along
         dl, ok)."""
         (c2, m2), (c3, m3) = ((c_[rows], m_[rows]) for c_, m_ in cm)
-        cl, ml = np.cross(p - a1[rows], dl), np.cross(d1[rows], dl)
+        cl, ml = _cross(p - a1[rows], dl), _cross(d1[rows], dl)
         # det[c2 - s m2, c3 - s m3, cl - s ml], each term a·(b × c)
-        x1, x2, x3, x4 = np.cross(c3, cl), np.cross(m3, cl), np.cross(c3, ml), np.cross(m3, ml)
+        x1, x2, x3, x4 = _cross(c3, cl), _cross(m3, cl), _cross(c3, ml), _cross(m3, ml)
         coef = np.stack([_dot(c2, x1),
                          -(_dot(m2, x1) + _dot(c2, x2) + _dot(c2, x3)),
                          _dot(m2, x2) + _dot(m2, x3) + _dot(c2, x4),
@@ -893,7 +893,7 @@ def _eee_face_exits(G, scene, loops, contacts, sup, face, side, s_from, s_to, ep
             tau = (b_ * _dot(w, u) - _dot(w, dl)) / den
         y = p + tau[:, None] * dl
         ok &= np.isfinite(tau) & (np.abs(den) > 1e-12 * dd)
-        ok &= _norm(np.cross(y - o, u)) <= 10 * eps           # a root, not an artefact
+        ok &= _norm(_cross(y - o, u)) <= 10 * eps           # a root, not an artefact
         # beyond the contacts on this side
         ty = _dot(y - o, u)
         tc = _eee_contact_t(G, o, u, sup[rows])
@@ -907,12 +907,12 @@ def _eee_face_exits(G, scene, loops, contacts, sup, face, side, s_from, s_to, ep
     # pieces of other faces that meet this one: the line where the two planes meet
     rows, g, fn, fo, gn, go = _contact_planes(scene, loops, contacts, face)
     if len(rows):
-        dl = np.cross(fn, gn)
+        dl = _cross(fn, gn)
         dd = _dot(dl, dl)
         good = dd > 1e-24
         rows, g, fn, fo, gn, go, dl, dd = (x[good] for x in (rows, g, fn, fo, gn, go, dl, dd))
         # the point of both planes nearest the origin
-        p = (np.cross(gn, dl) * fo[:, None] + np.cross(dl, fn) * go[:, None]) / dd[:, None]
+        p = (_cross(gn, dl) * fo[:, None] + _cross(dl, fn) * go[:, None]) / dd[:, None]
         pos, r, s_, y, _, ok = meets(rows, p, dl)
         ok &= nearest.between(r, s_)
         ok[ok] = points_in_pieces(scene, y[ok], g[pos][ok], 10 * eps)

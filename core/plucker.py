@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from .generators import _cross
+
 
 def plucker(p, q):
     """Plücker coordinates (…,6) = (d, m) of the lines through points p and q (…,3)."""
     p = np.asarray(p, float)
     q = np.asarray(q, float)
-    return np.concatenate([q - p, np.cross(p, q)], axis=-1)
+    return np.concatenate([q - p, _cross(p, q)], axis=-1)
 
 
 def side(a, b):
@@ -28,7 +30,7 @@ def line_point_direction(L):
     """(point closest to the origin, unit direction) of Plücker lines (…,6)."""
     d, m = L[..., :3], L[..., 3:]
     dd = (d * d).sum(-1, keepdims=True)
-    return np.cross(d, m) / dd, d / np.sqrt(dd)
+    return _cross(d, m) / dd, d / np.sqrt(dd)
 
 
 def lines_through_four(lines, rel_tol=1e-10):

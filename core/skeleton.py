@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import Cancelled, VisibilityError
-from .generators import (Generators, _dot, _norm, _unit, build_generators, expand_ranges,
+from .generators import (Generators, _cross, _dot, _norm, _unit, build_generators, expand_ranges,
                          inside_face_strictly, unique_rows)
 from .plucker import lines_through_four_batch, plucker
 from .rays import RayOracle
@@ -352,7 +352,7 @@ def _tetra_planes(G, ga, gb):
     a0, a1 = G.gen_seg(ga)
     b0, b1 = G.gen_seg(gb)
     tet = np.stack([a0, a1, b0, b1], 1)                       # (B,4,3)
-    vol = np.einsum("ij,ij->i", np.cross(a1 - a0, b0 - a0), b1 - a0)
+    vol = np.einsum("ij,ij->i", _cross(a1 - a0, b0 - a0), b1 - a0)
     ref = np.linalg.norm(a1 - a0, axis=1) * np.linalg.norm(b1 - b0, axis=1) * \
         np.linalg.norm(0.5 * (a0 + a1 - b0 - b1), axis=1)
     solid = np.abs(vol) > 1e-9 * np.maximum(ref, 1e-300)
@@ -360,7 +360,7 @@ def _tetra_planes(G, ga, gb):
     Cc = np.zeros((len(a0), 4))
     for i in range(4):
         o = [k for k in range(4) if k != i]
-        n = np.cross(tet[:, o[1]] - tet[:, o[0]], tet[:, o[2]] - tet[:, o[0]])
+        n = _cross(tet[:, o[1]] - tet[:, o[0]], tet[:, o[2]] - tet[:, o[0]])
         n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
         # orient outward: the opposite vertex is inside
         sgn = np.sign(np.einsum("ij,ij->i", n, tet[:, i] - tet[:, o[0]]))
@@ -428,7 +428,7 @@ def _meets_hull(G, ga, gb, gm, planes=None, rows=None):
 
 def _segment_meets_triangle(p, q0, q1, m0, m1, eps):
     """Conservative ε-test that segment m0->m1 meets triangle (p, q0, q1) (…,3)."""
-    n = np.cross(q0 - p, q1 - p)
+    n = _cross(q0 - p, q1 - p)
     nn = np.linalg.norm(n, axis=1)
     ok = nn > 1e-300
     n = n / np.where(ok, nn, 1.0)[:, None]
@@ -441,7 +441,7 @@ def _segment_meets_triangle(p, q0, q1, m0, m1, eps):
     x = m0 + s[:, None] * (m1 - m0)
     inside = np.ones(len(p), bool)
     for a, b in ((p, q0), (q0, q1), (q1, p)):
-        side = np.einsum("ij,ij->i", np.cross(b - a, x - a), n)
+        side = np.einsum("ij,ij->i", _cross(b - a, x - a), n)
         inside &= side >= -eps * np.maximum(np.linalg.norm(b - a, axis=1), 1e-300)
     return ~ok | coplanar | (~apart & inside)
 
@@ -460,7 +460,7 @@ def _may_meet_triangles(u0, u1, d, C, eps, slack, tile=256):
     normal, formed as the test forms it, is all but zero. slack (a length) absorbs the rounding
     of the products."""
     m = len(u0)
-    n = np.cross(u0, u1)
+    n = _cross(u0, u1)
     nn = np.linalg.norm(n, axis=1)
     n = n / np.where(nn > 1e-300, nn, 1.0)[:, None]
     nT, S = n.T.copy(), u0 + u1
@@ -486,7 +486,7 @@ def _may_meet_triangles(u0, u1, d, C, eps, slack, tile=256):
     inside = np.ones(len(i), bool)
     zero = np.zeros_like(u0)
     for a, ba in ((zero, u0), (u0, -d), (u1, -u1)):                  # sides (p, q0), (q0, q1), (q1, p)
-        w = np.cross(n, ba) / np.maximum(np.linalg.norm(ba, axis=1), 1e-300)[:, None]
+        w = _cross(n, ba) / np.maximum(np.linalg.norm(ba, axis=1), 1e-300)[:, None]
         c = (np.einsum("ij,ij->i", w, a) - e).take(j)
         w = w.T.take(j, 1)
         inside &= (np.einsum("ij,ij->j", w, x0) >= c) | (np.einsum("ij,ij->j", w, x1) >= c)
@@ -746,7 +746,7 @@ def _solve_e4(G, e4):
     rows, slot = np.nonzero(ok)
     Xs = X[rows, slot]
     d, m = Xs[:, :3], Xs[:, 3:]
-    o = np.cross(d, m)
+    o = _cross(d, m)
     return rows, o, d, int(deg.sum())
 
 
@@ -754,7 +754,7 @@ def _solve_vee(G, vee):
     q = G.point_pos[vee[:, 0]]
     a1, b1 = G.edge_a[vee[:, 1]], G.edge_b[vee[:, 1]]
     a2, b2 = G.edge_a[vee[:, 2]], G.edge_b[vee[:, 2]]
-    m = np.cross(a1 - q, b1 - q)
+    m = _cross(a1 - q, b1 - q)
     den = (m * (b2 - a2)).sum(1)
     mn = np.linalg.norm(m, axis=1) * np.linalg.norm(b2 - a2, axis=1)
     ok = (np.abs(den) > 1e-12 * np.maximum(mn, 1e-300)) & (np.linalg.norm(m, axis=1) > 0)
@@ -1064,7 +1064,7 @@ def _touch_blocks(G, eps, per=32):
     # each edge as a line, (m, d) about ref: a line (u, o) passes within ε of it only where
     # |u·m + (o × u)·d| <= ε |d| (points: m = d = 0)
     D = np.concatenate([G.edge_b - G.edge_a, np.zeros((G.n_points, 3))])
-    Mo = np.concatenate([np.cross(G.edge_a - ref, D[:G.n_edges]), np.zeros((G.n_points, 3))])
+    Mo = np.concatenate([_cross(G.edge_a - ref, D[:G.n_edges]), np.zeros((G.n_points, 3))])
     DN = _norm(D)
     f32 = np.float32
     blocks = []
@@ -1137,7 +1137,7 @@ def _touches_rows(G, o, u, eps, chunk=_TOUCH_PAIRS, t_range=None):
         # against (x, 1) of the group's features
         lu = np.concatenate([uu, -ou[:, None]], 1).astype(f32)
         lo2 = np.concatenate([-2 * oc, oo2[:, None]], 1).astype(f32)
-        lm = np.concatenate([uu, np.cross(oc, uu)], 1).astype(f32)
+        lm = np.concatenate([uu, _cross(oc, uu)], 1).astype(f32)
         slack32 = f32(slack)
         side_tol = f32(eps + 4e-6 * (np.sqrt(oo2.max(initial=0.0)) + R))
         I, J_ = [], []

@@ -1,14 +1,14 @@
 """Tangency at vertices of convex solids: the cone test (face normals only) agrees with the
 general star test (projected sectors and the nearest-feature solid test) it stands in for;
 the star test taken by sector count is the star test on every sector slot; the loops'
-single-vector cross product is numpy's; unique_rows is numpy's unique along rows;
+single-vector cross product and the rows' cross product are numpy's; unique_rows is numpy's unique along rows;
 expand_ranges lists every index of every range; the convex pieces' inside tests are the
 distances to their sides computed from scratch."""
 import numpy as np
 import trimesh
 
 import core
-from core.generators import _cross1, _unit, build_generators
+from core.generators import _cross, _cross1, _unit, build_generators
 from oracles import merge
 from test_core_skeleton import SCENES, l_block
 
@@ -43,6 +43,21 @@ def test_single_vector_cross_product_is_numpys_bit_for_bit():
     b = rng.normal(size=(20_000, 3))
     ref = np.cross(a, b)
     assert all(np.array_equal(_cross1(x, y), r) for x, y, r in zip(a, b, ref))
+
+
+def test_cross_product_of_rows_is_numpys_bit_for_bit():
+    """_cross stands in for np.cross on (…,3) arrays: the same bits and dtype, over
+    coordinates from 1e-8 to 1e8, broadcast rows against one vector and (P,1,3) against
+    (P,K,3), float32 and integers."""
+    rng = np.random.default_rng(2)
+    a = rng.normal(size=(20_000, 3)) * 10.0 ** rng.uniform(-8, 8, (20_000, 1))
+    b = rng.normal(size=(20_000, 3))
+    cases = [(a, b), (a, b[0]), (b[0], a), (a[:500, None, :], b[:4000].reshape(500, 8, 3)),
+             (a.astype(np.float32), b.astype(np.float32)), (a.astype(np.float32), b),
+             (rng.integers(-9, 9, (100, 3)), rng.integers(-9, 9, (100, 3)))]
+    for x, y in cases:
+        got, ref = _cross(x, y), np.cross(x, y)
+        assert got.dtype == ref.dtype and got.shape == ref.shape and np.array_equal(got, ref)
 
 
 def test_star_test_by_sector_count_is_the_star_test_on_every_slot():
