@@ -53,8 +53,8 @@ from .workers import join_columns, map_blocks, map_items, map_rows
 KINDS = ("E4", "VEE", "VV", "FACE", "END", "CROSS", "BLOCK", "NEAR")
 # (line, feature group) pairs the touch kernel tests at a time: its inner loop runs once per
 # group and block of lines, so large blocks keep the loop's own Python (which holds the GIL and
-# so runs one thread at a time) small against the work (1.7x faster on two threads than 400,000)
-_TOUCH_PAIRS = 2_000_000
+# so runs one thread at a time) small against the work (2x faster on two threads than 400,000)
+_TOUCH_PAIRS = 4_000_000
 # rows taken at a time by the solves, the walks to the first crossings and the blocker walks'
 # first exits: the temporaries of two threads then fit the caches (E4 solves 36 % faster than
 # in blocks of 200,000)
@@ -1031,11 +1031,11 @@ def _touch_blocks(G, eps, per=32):
     ``per`` to a group, each group with a bounding sphere of its features' spheres (middle,
     half-length + 2ε), as :func:`_touches_rows` uses them, about the middle ``ref`` of the
     features' box: (ref, group centers (K,3), their squared norms, radii², radii, per group
-    (members, (4,n) their middles with a row of ones, their squared norms − radii², (6,n) the
-    members' lines (m, d) about ref, zero for points, and |d|), and R, a bound on the norm of
-    every middle, center and edge end). The centers, their norms and the groups' arrays are
-    float32: they only propose candidates, within a slack (see
-    :func:`_touches_rows`). Cached on G (``G._touch_blocks``; :func:`_move` clears it)."""
+    (its edges, (6,n) their lines (m, d) about ref and |d|; its points, (4,n) their positions
+    with a row of ones and their squared norms − (2ε)²), and R, a bound on the norm of every
+    middle, center and edge end). The centers, their norms and the groups' arrays are
+    float32: they only propose candidates, within a slack (see :func:`_touches_rows`).
+    Cached on G (``G._touch_blocks``; :func:`_move` clears it)."""
     key = (eps, per)
     cached = getattr(G, "_touch_blocks", None)
     if cached is not None and cached[0] == key:
@@ -1062,17 +1062,18 @@ def _touch_blocks(G, eps, per=32):
     np.maximum.at(r, grp, np.linalg.norm(X[order] - center[grp], axis=1) + rad[order])
     XX = _dot(X, X)
     # each edge as a line, (m, d) about ref: a line (u, o) passes within ε of it only where
-    # |u·m + (o × u)·d| <= ε |d| (points: m = d = 0)
-    D = np.concatenate([G.edge_b - G.edge_a, np.zeros((G.n_points, 3))])
-    Mo = np.concatenate([_cross(G.edge_a - ref, D[:G.n_edges]), np.zeros((G.n_points, 3))])
+    # |u·m + (o × u)·d| <= ε |d|
+    D = G.edge_b - G.edge_a
+    Mo = _cross(G.edge_a - ref, D)
     DN = _norm(D)
     f32 = np.float32
     blocks = []
     for k in range(K):
         fj = order[ptr[k]:ptr[k + 1]]
-        blocks.append((fj, np.ascontiguousarray(np.concatenate([X[fj].T, np.ones((1, len(fj)))]), f32),
-                       (XX[fj] - rad[fj] ** 2).astype(f32),
-                       np.ascontiguousarray(np.concatenate([Mo[fj].T, D[fj].T]), f32), DN[fj].astype(f32)))
+        fe, fp = fj[fj < G.n_edges], fj[fj >= G.n_edges]
+        blocks.append((fe, np.ascontiguousarray(np.concatenate([Mo[fe].T, D[fe].T]), f32), DN[fe].astype(f32),
+                       fp, np.ascontiguousarray(np.concatenate([X[fp].T, np.ones((1, len(fp)))]), f32),
+                       (XX[fp] - rad[fp] ** 2).astype(f32)))
     CC = _dot(center, center)
     R = float(np.sqrt(max(CC.max(initial=0.0), XX.max(initial=0.0)))) + float(r.max(initial=0.0))
     out = (ref, np.ascontiguousarray(center, f32), CC.astype(f32), r * r, r, blocks, R)
@@ -1095,19 +1096,24 @@ def _touches(G, o, u, eps, chunk=_TOUCH_PAIRS, t_range=None):
 
 
 def _touches_rows(G, o, u, eps, chunk=_TOUCH_PAIRS, t_range=None):
-    """:func:`_touches` on one thread's lines. Candidates come from the distance of each
-    feature's middle to the line, computed in dense blocks: the lines that pass a
-    group's bounding sphere (:func:`_touch_blocks`, within the range) against that group's
-    features; the exact test runs on those. The distances are expanded about the features'
-    middle, not the origin, so that a scene far from the origin loses no digits to them.
-    The candidates' squared distances are formed in float32, from terms of at most (R_o + R)²
-    (R_o the largest |o - ref| of a block of lines), so their error stays below some 35
-    float32 ulps of that; a slack of 1e-5 (R_o + R)², over four times as much, is added to
-    every squared radius (and its root to every range). An edge must also pass the side
-    product of the two lines: a line within ε of the edge is within ε of its line, so
-    |u·m + (o × u)·d| = dist |u × d| <= ε |d|. Its terms are at most (R_o + R) |d|, and in float32
-    its error stays below 10 ulps of that; a slack of 4e-6 (R_o + R) |d|, over six times as
-    much, is added. So no feature within ε is left out: the float64 exact test decides alone."""
+    """:func:`_touches` on one thread's lines. Candidates come in dense blocks: the lines that
+    pass a group's bounding sphere (:func:`_touch_blocks`, within the range), against that
+    group's features; the exact test runs on those.
+
+    The group spheres and a point's own sphere (radius 2ε) are tested by the distance of
+    their centers to the line, expanded about the features' middle, not the origin, so that a
+    scene far from the origin loses no digits to them. These squared distances are formed in
+    float32, from terms of at most (R_o + R)² (R_o the largest |o - ref| of a block of lines),
+    so their error stays below some 35 float32 ulps of that; a slack of 1e-5 (R_o + R)², over
+    four times as much, is added to every squared radius (and its root to every range).
+
+    An edge is tested by the side product of the two lines instead: a line within ε of the
+    edge is within ε of its line, so |u·m + (o × u)·d| = dist |u × d| <= ε |d|. Its terms are at
+    most (R_o + R) |d|, and in float32 its error stays below 10 ulps of that; a slack of
+    4e-6 (R_o + R) |d|, over six times as much, is added.
+
+    So no feature within ε is left out: the float64 exact test decides alone. The candidates
+    keep the order of one pass over the groups, edges and then points, row by row."""
     E = G.n_edges
     L, J, T = [], [], []
     ref, center, CC, cr2, cr, blocks, R = _touch_blocks(G, eps)
@@ -1133,40 +1139,38 @@ def _touches_rows(G, o, u, eps, chunk=_TOUCH_PAIRS, t_range=None):
             rr = (cr + np.sqrt(slack)).astype(f32)[:, None]
             hit &= wu + rr >= t_range[0][s:s + step].astype(f32)[None]
             hit &= wu - rr <= t_range[1][s:s + step].astype(f32)[None]
-        # per line: (u, -o·u) gives (x - o)·u and (-2 o, o·o) gives |x - o|² - x·x, both
-        # against (x, 1) of the group's features
+        # per line: (u, o × u) against the edges' (m, d); (u, -o·u) gives (x - o)·u and
+        # (-2 o, o·o) gives |x - o|² - x·x, both against the points' (x, 1)
+        lm = np.concatenate([uu, _cross(oc, uu)], 1).astype(f32)
         lu = np.concatenate([uu, -ou[:, None]], 1).astype(f32)
         lo2 = np.concatenate([-2 * oc, oo2[:, None]], 1).astype(f32)
-        lm = np.concatenate([uu, _cross(oc, uu)], 1).astype(f32)
         slack32 = f32(slack)
         side_tol = f32(eps + 4e-6 * (np.sqrt(oo2.max(initial=0.0)) + R))
-        I, J_ = [], []
+        IE, JE, IP, JP = [], [], [], []
         for k in np.flatnonzero(hit.any(1)):
             li = np.flatnonzero(hit[k])
-            fj, XT, cst, PT, dn = blocks[k]
-            a = lu[li] @ XT
-            b = lo2[li] @ XT
-            a *= a
-            b -= a
-            b += cst                                    # squared distance - radius²
-            c = lm[li] @ PT                             # the edges' lines' side products
-            np.abs(c, out=c)
-            near = b <= slack32
-            near &= c <= side_tol * dn
-            ii, jj = np.nonzero(near)
-            I.append(li[ii]), J_.append(fj[jj])
-        if not I:
-            continue
-        i, j = np.concatenate(I), np.concatenate(J_)
-        e = j < E
-        ie, je = i[e], j[e]
-        if len(ie):
+            fe, PT, dn, fp, XT, cst = blocks[k]
+            if len(fe):
+                c = lm[li] @ PT                             # the side products
+                np.abs(c, out=c)
+                ii, jj = np.nonzero(c <= side_tol * dn)
+                IE.append(li[ii]), JE.append(fe[jj])
+            if len(fp):
+                a = lu[li] @ XT
+                b = lo2[li] @ XT
+                a *= a
+                b -= a
+                b += cst                                    # squared distance - (2ε)²
+                ii, jj = np.nonzero(b <= slack32)
+                IP.append(li[ii]), JP.append(fp[jj])
+        if IE:
+            ie, je = np.concatenate(IE), np.concatenate(JE)
             t, sp, dist = _line_edge_closest(G, oo[ie], uu[ie], je)
             lenm = G.edge_len[je]
             ok = (sp * lenm > eps) & ((1 - sp) * lenm > eps) & (dist <= eps)
             L.append(ie[ok] + s), J.append(je[ok]), T.append(t[ok])
-        ip, jp = i[~e], j[~e] - E
-        if len(ip):
+        if IP:
+            ip, jp = np.concatenate(IP), np.concatenate(JP) - E
             w = G.point_pos[jp] - oo[ip]
             tp = _dot(w, uu[ip])
             dp = _norm(w - tp[:, None] * uu[ip])
