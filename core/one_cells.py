@@ -1071,7 +1071,10 @@ def blocker_splits(G, sk, scene, faces, eps, step, kind=VE, max_steps=256):
                 stopped += len(act)
         return out_c, out_s, stopped
 
-    parts = map_rows(lambda sl: walks(np.arange(sl.start, sl.stop)), len(cells), min_rows=2048, per_thread=1)
+    # a part per thread, the cells dealt out in turn: a walk's cost is uneven along the cells
+    # (long walks bunch up), and the cuts are sorted below, so any split gives the same result
+    k = max(1, min(n_threads(), len(cells) // 2048))
+    parts = map_items(walks, [np.arange(i, len(cells), k) for i in range(k)])
     out_c = [x for p_ in parts for x in p_[0]]
     out_s = [x for p_ in parts for x in p_[1]]
     stopped = sum(p_[2] for p_ in parts)
