@@ -39,7 +39,7 @@ import numpy as np
 from .generators import _cross, _dot, _norm, _unit, expand_ranges, points_in_pieces, polygon_boxes, unique_rows
 from .skeleton import (_Faces, _cell_lines, _crossings_out, _far, _line_edge_closest, _line_segment_closest,
                        _maximal_segments_rows, _ROWS, _support_span, _touches, maximal_segments)
-from .workers import join_columns, map_blocks, map_items, map_rows, n_threads
+from .workers import join_columns, map_blocks, map_dealt, map_items, map_rows, n_threads
 
 VE, EEE = 0, 1          # one_kind values, as VisibilitySkeleton.counts() names them
 
@@ -1073,8 +1073,7 @@ def blocker_splits(G, sk, scene, faces, eps, step, kind=VE, max_steps=256):
 
     # a part per thread, the cells dealt out in turn: a walk's cost is uneven along the cells
     # (long walks bunch up), and the cuts are sorted below, so any split gives the same result
-    k = max(1, min(n_threads(), len(cells) // 2048))
-    parts = map_items(walks, [np.arange(i, len(cells), k) for i in range(k)])
+    parts = map_dealt(walks, len(cells), min_rows=2048)
     out_c = [x for p_ in parts for x in p_[0]]
     out_s = [x for p_ in parts for x in p_[1]]
     stopped = sum(p_[2] for p_ in parts)

@@ -192,6 +192,17 @@ def join_columns(parts: list, empty=None):
     return tuple(np.concatenate(x) for x in zip(*parts))
 
 
+def map_dealt(fn, n: int, min_rows: int = 1024) -> list:
+    """``[fn(rows) for one index array per thread]``, the rows 0..n-1 dealt out in turn (part
+    i holds i, i + k, i + 2k, ...), so that rows whose cost bunches up along their order are
+    shared evenly; none smaller than ``min_rows``, with the threads and nesting rule of
+    :func:`map_rows`. For callers whose result does not depend on the split."""
+    parts = max(1, min(n_threads(), n // max(int(min_rows * _ROW_SCALE), 1)))
+    if parts == 1 or getattr(_local, "inside", False):
+        return [fn(np.arange(n))]
+    return map_items(fn, [np.arange(i, n, parts) for i in range(parts)])
+
+
 def map_items(fn, items: list, done=None) -> list:
     """``[fn(x) for x in items]`` in order, one item per task (items of similar cost, e.g.
     chunks of candidates), with the same threads, nesting rule and ``done`` as :func:`map_rows`."""

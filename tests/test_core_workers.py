@@ -49,6 +49,18 @@ def test_map_blocks_gives_every_block_in_order(monkeypatch):
     assert workers.join_columns([], "none") == "none"
 
 
+def test_map_dealt_deals_the_rows_out_in_turn_to_a_part_per_thread(monkeypatch):
+    monkeypatch.setenv("VISIBILITY_SKELETON_THREADS", "3")
+    parts = workers.map_dealt(lambda rows: rows, 10_000, min_rows=100)
+    assert [p[:3].tolist() for p in parts] == [[0, 3, 6], [1, 4, 7], [2, 5, 8]]
+    assert np.array_equal(np.sort(np.concatenate(parts)), np.arange(10_000))
+    assert len(workers.map_dealt(lambda rows: rows, 250, min_rows=100)) == 2
+    assert [p.tolist() for p in workers.map_dealt(lambda rows: rows, 5, min_rows=100)] == [[0, 1, 2, 3, 4]]
+    inner = workers.map_rows(lambda sl: len(workers.map_dealt(lambda r: r, 10_000, min_rows=10)),
+                             10_000, min_rows=10)
+    assert inner == [1] * len(inner)                        # nested: serial in the worker
+
+
 def test_small_maps_nested_maps_and_one_thread_run_serially(monkeypatch):
     monkeypatch.setenv("VISIBILITY_SKELETON_THREADS", "2")
     assert len(workers.map_rows(lambda sl: sl, 1000, min_rows=1024)) == 1
