@@ -308,6 +308,12 @@ class VisibilityPolyhedron:
             ext = float(np.ptp(np.concatenate([a2[idx], b2[idx]]), axis=0).max())
             gap = float(coincidence_tolerance(ext, self.scene.epsilon))
             loops, open_ = _form_loops(a2[idx], b2[idx], gap=gap)
+            # an open chain of two or more pieces that its own closure (its last end back to
+            # its first start) makes a thin loop is the same: the sides of a sliver narrower
+            # than the gap, of which the union kept one for both (see _form_loops)
+            open_ = [c for c in open_ if len(c) < 2 or not thin_polygons(
+                np.concatenate([a2[idx[c]], b2[idx[c[-1:]]]])[None], np.array([len(c) + 1]),
+                np.array([gap]))[0]]
             self.open_chains.extend(int(idx[i]) for c in open_ for i in c)
             # a loop thin by the measure that leaves occluders out (region.thin_polygons:
             # twice its area over its perimeter within the gap) bounds no direction
@@ -564,7 +570,8 @@ def _winding(loop2):
 def _form_loops(a, b, gap=0.0):
     """FormLoops: chain pieces (a_i -> b_i) by matching each end to a start.
 
-    Returns (loops, open_chains) as lists of index lists. Where several pieces start at the
+    Returns (loops, open_chains) as lists of index lists, each open chain whole, in order from
+    its first piece (the one no end leads to). Where several pieces start at the
     point where one ends (a degenerate 0-cell), the next one is the first clockwise from the
     reverse of the incoming direction, which keeps the region on the left; ties fall back to
     the lowest index, so the map from incoming to outgoing pieces is a bijection (§5.2).
@@ -634,7 +641,9 @@ def _form_loops(a, b, gap=0.0):
                     taken[starts[j]] = True
     seen = np.zeros(n, bool)
     loops, open_ = [], []
-    for s in range(n):
+    # an open chain whole, from its piece that no end leads to; then the loops (no open chain
+    # runs into a loop: each piece is the next of at most one)
+    for s in np.concatenate([np.flatnonzero(~taken), np.arange(n)]):
         if seen[s]:
             continue
         chain, i = [], s

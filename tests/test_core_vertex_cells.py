@@ -208,6 +208,21 @@ def test_form_loops_joins_a_corner_split_within_the_coincidence_tolerance():
     assert _form_loops(a, b)[1] and not _form_loops(a, b, gap=g)[1]
 
 
+def test_form_loops_gives_each_open_chain_whole_and_the_loops_as_before():
+    """An open chain whose pieces come in any order is one chain, from its first piece to its
+    last (it came out in two parts before), next to a loop found as before (from the piece of
+    it that comes first in the input)."""
+    from core.polyhedron import _form_loops
+    pts = np.array([[0, 0], [1, 0], [2, 0], [3, 0]], float)        # open: 0 -> 1 -> 2 -> 3
+    sq = 10 + np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)    # a loop
+    a = np.concatenate([pts[:3], sq])
+    b = np.concatenate([pts[1:], np.roll(sq, -1, 0)])
+    order = np.array([5, 2, 0, 6, 4, 1, 3])                        # scrambled
+    loops, open_ = _form_loops(a[order], b[order])
+    assert [order[c].tolist() for c in open_] == [[0, 1, 2]]
+    assert [order[c].tolist() for c in loops] == [[5, 6, 3, 4]]
+
+
 @pytest.mark.parametrize("v", [26, 70, 105, 143, 156, 158])
 def test_vertices_of_interpenetrating_boxes_close_and_agree_with_ray_casting(v):
     """Vertices of interpenetrating random boxes where occluders pierce the blocker faces. At
@@ -236,14 +251,16 @@ def closes_and_agrees_with_embree(scene, v, min_free=0.0):
     assert np.mean(vp.face_at(d[free]) == ref) >= 0.9999
 
 
-@pytest.mark.parametrize("v", [18, 20, 23])
+@pytest.mark.parametrize("v", [18, 20, 23, 97])
 def test_thin_occluders_left_out_leave_no_chain_open(v):
     """Vertices of 40 interpenetrating random boxes next to an occluder the union leaves out as
     thin (narrower than its tolerance). At 20 a box face seen 0.005° from edge-on is a sliver
     1.65 ε wide at its tip: the pieces along its two neighbours' edges end 1.65 ε apart, each
     that far off the other's line. At 18 and 23 all that is left of one is a piece 1.2 and
     1.3 ε long, closed on itself. The first is joined (within two gaps), and a loop narrower
-    than the gap is neither a cell nor a hole; every chain closes and the faces agree with
-    embree."""
+    than the gap is neither a cell nor a hole. At 97 the sky between a box's edge and the
+    horizon is a sliver 14 ε long and under 1 ε wide, whose two long sides the union took as
+    one: its other two pieces, closed by their own end back to their start, are such a loop.
+    Every chain closes and the faces agree with embree."""
     from scenes import random_boxes
     closes_and_agrees_with_embree(random_boxes(40), v, min_free=0.1)
