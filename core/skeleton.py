@@ -1294,7 +1294,8 @@ def _maximal_segments_rows(G, faces, scene, o, u, t_lo, t_hi, touches, eps, step
 
 def _solve_and_graze(G, name, cand, outer_in, eps, method):
     """Lines of one chunk of candidate sets, kept where they meet and graze every generator
-    (and, for the pruned sets, where the assumed outer pair is the actual one). Returns
+    (and, for the pruned sets, where the assumed outer pair is the actual one; their E4
+    quadruples are culled by :func:`_e4_may_meet` before solving). Returns
     ((S (N,4) joint ids, -1 padded; o; u; t (N,4) along the line; valid (N,4)) or None, counts
     for the report)."""
     E = G.n_edges
