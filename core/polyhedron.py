@@ -127,8 +127,10 @@ class VisibilityPolyhedron:
 
     Attributes: point (3,), normal (3,) or None, upface (own face, or -1 in free space),
     vcells (list of VCell, each once), oriented_cells (a free point's cells from both ends),
-    halfcells (all VE half-cells), open_chains (half-cells that did not close; empty unless
-    the input is broken), frames {face: (origin, u, v, n)}.
+    halfcells (all VE half-cells), open_chains (ids of the half-cells in chains that did not
+    close, left out of the cells: 3 of 320 vertices of 40 interpenetrating random boxes have
+    one; a chain that closed on itself would be a loop narrower than ε is dropped as such
+    loops are), frames {face: (origin, u, v, n)}.
     """
 
     def __init__(self, scene, point, normal=None, include_lights=True):
