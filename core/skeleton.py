@@ -656,14 +656,18 @@ def _sub3(x, y):
 # bound on the relative error of the prefilter's chains of products (each a few roundings of
 # 1.1e-16 of the magnitudes it carries), with a margin of about a hundred
 _PRODUCT_ERROR = 1e-13
+# a discriminant down to this fraction below zero (of the terms it is the difference of) may
+# still be solved as a double root by lines_through_four_batch
+_DOUBLE_ROOT_BAND = 1e-6
 
 
 def _e4_may_meet(G, e4, tol):
     """(N,) bool, conservative: quadruple e4 (N,4) of feature edges (a, b, c, d) may have a
     transversal line that passes within ``tol`` of all four segments. False only where no
     transversal does, beyond the rounding, so the quadruples it drops are ones
-    :func:`_solve_e4` would solve for lines that the meet test then rejects (tol = 2ε leaves ε
-    for the solvers' own errors, which are far below it).
+    :func:`_solve_e4` would solve for lines that the meet test then rejects (with tol = 2ε, a
+    root this trusts moves the line by at most ε/2, which leaves ε/2 for the solver's own
+    error, far below it away from a double root).
 
     The lines through a(s) = a0 + s (a1 - a0) and d(t) = d0 + t (d1 - d0) that meet the line of
     b satisfy a bilinear equation α + β s + γ t + δ s t = 0 (the triple product of d(t) - a(s),
@@ -671,9 +675,11 @@ def _e4_may_meet(G, e4, tol):
     roots gives one transversal, through a(s) and d(t). It misses a segment when the segment's
     ends are on one side of it (for a and d: s or t outside [0, 1]) and both farther than tol.
     A quadruple is kept, to be solved as before, wherever this is in doubt: a discriminant
-    within the rounding of zero (a double root, or a degenerate quadruple), or a root whose
-    error bound (from magnitude bounds of every coefficient) moves the line by more than
-    tol / 4 over the four segments' extent."""
+    within the rounding of zero (a double root, or a degenerate quadruple) or a little below
+    it (``_DOUBLE_ROOT_BAND``: a complex pair the solver may take for a double root), or a
+    root whose error bound (from magnitude bounds of every coefficient, the coordinates'
+    own rounding included) moves the line by more than tol / 4 over the four segments'
+    extent."""
     AT, DT = G.edge_a.T, (G.edge_b - G.edge_a).T
     P0 = [tuple(AT[c].take(e4[:, k]) for c in range(3)) for k in range(4)]
     Ev = [tuple(DT[c].take(e4[:, k]) for c in range(3)) for k in range(4)]
@@ -682,14 +688,22 @@ def _e4_may_meet(G, e4, tol):
     w = _sub3(d0, a0)
     nw = np.sqrt(_dot3(w, w))
     ext = np.maximum(nw + Ln[3], Ln[0])          # every segment end lies within ext of a0
+    # the differences of coordinates (w, p, the edge vectors) carry an absolute error of a few
+    # ulps of the coordinates, however short they are: the magnitude bounds take their norms
+    # plus kappa, which that error stays below U times (so a small detail far from the origin,
+    # whose differences lose digits, is bounded as such)
+    X = max(float(np.abs(G.edge_a).max(initial=0.0)), float(np.abs(G.edge_b).max(initial=0.0)))
+    kappa = 8 * np.finfo(float).eps * X / _PRODUCT_ERROR
+    mw, mL = nw + kappa, [x + kappa for x in Ln]
     co, mag = [], []
     for k in (1, 2):
         p, ek = _sub3(a0, P0[k]), Ev[k]
         npk = np.sqrt(_dot3(p, p))
         ext = np.maximum(ext, npk + Ln[k])
+        mp = npk + kappa
         pxk, axk = _cross3(p, ek), _cross3(ea, ek)
         co.append((_dot3(w, pxk), _dot3(w, axk) - _dot3(ea, pxk), _dot3(ed, pxk), _dot3(ed, axk)))
-        mag.append((nw * npk * Ln[k], (nw + npk) * Ln[0] * Ln[k], Ln[3] * npk * Ln[k], Ln[3] * Ln[0] * Ln[k]))
+        mag.append((mw * mp * mL[k], (mw + mp) * mL[0] * mL[k], mL[3] * mp * mL[k], mL[3] * mL[0] * mL[k]))
     (ab, bb, gb, db), (ac, bc, gc, dc) = co              # α, β, γ, δ of b and of c
     (mab, mbb, mgb, mdb), (mac, mbc, mgc, mdc) = mag     # and bounds on their magnitudes
     A2 = bc * db - bb * dc
@@ -702,7 +716,11 @@ def _e4_may_meet(G, e4, tol):
     disc = A1 * A1 - 4 * A2 * A0
     dm = U * (M1 * M1 + 4 * M2 * M0)
     real = disc > dm                                     # two separate real roots
-    keep = (disc >= -dm) & ~real                         # in doubt; below -dm: no real root
+    # in doubt: within the rounding of zero, or a complex pair so near the real line that the
+    # solver takes it for a double root (it accepts a discriminant down to -1e-10 of its own
+    # terms, in its own basis of the pencil; here that came to -1.9e-8 at most on near-tangent
+    # quadruples, and the band kept is 50 times wider)
+    keep = ~real & (disc >= -np.maximum(dm, _DOUBLE_ROOT_BAND * (A1 * A1 + 4 * np.abs(A2 * A0))))
     sq = np.sqrt(np.maximum(disc, 0.0))
     r = -0.5 * (A1 + np.copysign(sq, A1))
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
@@ -728,13 +746,14 @@ def _e4_may_meet(G, e4, tol):
             for k in range(4):
                 q0 = _sub3(P0[k], P)
                 q1 = tuple(q0[c] + Ev[k][c] for c in range(3))
-                near = np.minimum(_dot3(q0, q0) - _dot3(q0, v) ** 2, _dot3(q1, q1) - _dot3(q1, v) ** 2) <= tol * tol
+                c0, c1 = _cross3(v, q0), _cross3(v, q1)           # |v × q| is q's distance
+                near = np.minimum(_dot3(c0, c0), _dot3(c1, c1)) <= tol * tol
                 if k == 0:
                     across = (s >= 0) & (s <= 1)
                 elif k == 3:
                     across = (t >= 0) & (t <= 1)
                 else:                       # the ends on either side of the line, in their plane
-                    across = _dot3(_cross3(v, q0), _cross3(v, q1)) <= 0
+                    across = _dot3(c0, c1) <= 0
                 ok = ok & (across | near)
             keep |= ok
     return keep

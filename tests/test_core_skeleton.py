@@ -634,7 +634,7 @@ def test_e4_cull_before_solving_keeps_every_quadruple_whose_line_meets_its_segme
 
 def test_e4_cull_before_solving_drops_nearly_every_quadruple_that_has_no_line():
     """In general position (tilted boxes) the cull is nearly exact: of the pruned candidates
-    whose lines all miss a segment, it keeps under 2 %, and none that has one."""
+    whose lines all miss a segment, it keeps under 1 % (0.41 %), and none that has one."""
     from core.skeleton import _attach_joint_ids, _candidates_pruned, _e4_may_meet
     scene = tilted_boxes(20, 5)
     G = build_generators(scene, scene.epsilon)
@@ -642,7 +642,57 @@ def test_e4_cull_before_solving_drops_nearly_every_quadruple_that_has_no_line():
     q = _candidates_pruned(G, np.flatnonzero(G.edge_generator), np.flatnonzero(G.point_generator))[0]
     meet, keep = _e4_lines_meet(G, q, scene.epsilon), _e4_may_meet(G, q, 2 * scene.epsilon)
     assert meet.sum() > 1000 and not (meet & ~keep).any()
-    assert (keep & ~meet).sum() < 0.02 * (~meet).sum()
+    assert (keep & ~meet).sum() < 0.01 * (~meet).sum()
+
+
+def _near_tangent_quadruples(rng, n_scenes):
+    """Quadruples close to tangency, where the solver's roots are least accurate: three
+    rulings b, c, d of the hyperboloid x² + y² − z² = 1 and a segment a of a line tangent to
+    it at (1, 0, 0), pushed off by δ from 1e-14 to 1e-8 (either way: two real transversals
+    close together, or a complex pair the solver may take for a double root), all 24 orders,
+    scaled by 1e-2 to 1e3 and moved as far as 100 sizes from the origin. Yields (G, eps)."""
+    from types import SimpleNamespace
+
+    def ruling(th):
+        p, d = np.array([np.cos(th), np.sin(th), 0.0]), np.array([-np.sin(th), np.cos(th), 1.0])
+        # where it meets the other family's ruling through (1, 0, 0)
+        x = np.linalg.lstsq(np.stack([[0.0, -1.0, 1.0], -d], 1), p - [1.0, 0, 0], rcond=None)[0]
+        return p + x[1] * d, d / np.linalg.norm(d)
+
+    made = 0
+    while made < n_scenes:
+        segs = []
+        for th in rng.uniform(0.3, 2 * np.pi - 0.3, 3):
+            x, d = ruling(th)
+            segs.append((x - rng.uniform(0.05, 1) * d, x + rng.uniform(0.05, 1) * d))
+        ang = rng.uniform(-0.8, 0.8)
+        if abs(abs(np.sin(ang)) - abs(np.cos(ang))) < 0.05:     # (not along a ruling)
+            continue
+        da = np.array([0.0, np.cos(ang), np.sin(ang)])
+        scale = 10 ** rng.uniform(-2, 3)
+        off = rng.normal(size=3) * 10 ** rng.uniform(-1, 2) * scale
+        made += 1
+        for delta in 10.0 ** np.arange(-14, -7.9, 0.5):
+            for sg in (1, -1):
+                a0 = np.array([1 + sg * delta, 0, 0]) - rng.uniform(0.05, 1) * da
+                A = np.array([a0] + [x[0] for x in segs]) * scale + off
+                B = np.array([a0 + rng.uniform(1, 2) * da] + [x[1] for x in segs]) * scale + off
+                yield SimpleNamespace(edge_a=A, edge_b=B, edge_len=np.linalg.norm(B - A, axis=1)), 3e-6 * scale
+
+
+def test_e4_cull_before_solving_keeps_the_quadruples_near_tangency():
+    """Near tangency (_near_tangent_quadruples) the solver's lines pass the meet test on
+    some of the quadruples, in both of its cases (two close roots, and a complex pair taken
+    for a double root): the cull keeps every one of them."""
+    from itertools import permutations
+    from core.skeleton import _e4_may_meet
+    q = np.array(list(permutations(range(4))))
+    n_meet = 0
+    for G, eps in _near_tangent_quadruples(np.random.default_rng(0), 40):
+        meet = _e4_lines_meet(G, q, eps)
+        assert not (meet & ~_e4_may_meet(G, q, 2 * eps)).any()
+        n_meet += meet.sum()
+    assert n_meet > 1000
 
 
 def test_e4_cull_before_solving_at_the_ends_of_the_segments():
@@ -739,7 +789,8 @@ def test_pick_blockers_takes_the_face_most_against_the_walk():
 
 @pytest.mark.parametrize("name", ["cornell", "boxes-5", "mixed-30"])
 def test_feature_touches_are_every_feature_within_eps(name):
-    """The features _touches finds (culled by group spheres, then each feature's sphere) are
+    """The features _touches finds (culled by group spheres, then each edge's side product
+    with the line and each vertex's sphere) are
     exactly those the exact test keeps over every (line, feature) pair: lines through pairs of
     vertices (along the Cornell box's edges), through points on edges within 1.5 ε, and nearly
     parallel to an edge (1e-12 to 1e-3 rad) within 1.5 ε of it; with and without a range along
