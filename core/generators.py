@@ -57,7 +57,11 @@ def _cross(a, b):
     differences, so the same bits, without np.cross's axis moves and temporaries (about four
     times faster on 25,000 rows)."""
     a, b = np.asarray(a), np.asarray(b)
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape), np.result_type(a, b))
+    if a.shape[-1:] != (3,) or b.shape[-1:] != (3,):
+        raise ValueError(f"_cross takes (…,3) arrays, not {a.shape} and {b.shape}")
+    dt = np.result_type(a, b)          # (np.cross promotes both first, whatever their shapes)
+    a, b = a.astype(dt, copy=False), b.astype(dt, copy=False)
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape), dt)
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
     np.subtract(a1 * b2, a2 * b1, out=out[..., 0])

@@ -5,6 +5,7 @@ single-vector cross product and the rows' cross product are numpy's; unique_rows
 expand_ranges lists every index of every range; the convex pieces' inside tests are the
 distances to their sides computed from scratch."""
 import numpy as np
+import pytest
 import trimesh
 
 import core
@@ -54,10 +55,14 @@ def test_cross_product_of_rows_is_numpys_bit_for_bit():
     b = rng.normal(size=(20_000, 3))
     cases = [(a, b), (a, b[0]), (b[0], a), (a[:500, None, :], b[:4000].reshape(500, 8, 3)),
              (a.astype(np.float32), b.astype(np.float32)), (a.astype(np.float32), b),
-             (rng.integers(-9, 9, (100, 3)), rng.integers(-9, 9, (100, 3)))]
+             (a.astype(np.float32), b[0]), (b[0].astype(np.float32), a),
+             (rng.integers(-9, 9, (100, 3)), rng.integers(-9, 9, (100, 3))),
+             (rng.integers(-9, 9, (100, 3)), b[0])]
     for x, y in cases:
         got, ref = _cross(x, y), np.cross(x, y)
         assert got.dtype == ref.dtype and got.shape == ref.shape and np.array_equal(got, ref)
+    with pytest.raises(ValueError, match="3"):
+        _cross(a[:, :2], b[:, :2])
 
 
 def test_star_test_by_sector_count_is_the_star_test_on_every_slot():
