@@ -310,12 +310,7 @@ class VisibilityPolyhedron:
             ext = float(np.ptp(np.concatenate([a2[idx], b2[idx]]), axis=0).max())
             gap = float(coincidence_tolerance(ext, self.scene.epsilon))
             loops, open_ = _form_loops(a2[idx], b2[idx], gap=gap)
-            # an open chain of two or more pieces that its own closure (its last end back to
-            # its first start) makes a thin loop is the same: the sides of a sliver narrower
-            # than the gap, of which the union kept one for both (see _form_loops)
-            open_ = [c for c in open_ if len(c) < 2 or not thin_polygons(
-                np.concatenate([a2[idx[c]], b2[idx[c[-1:]]]])[None], np.array([len(c) + 1]),
-                np.array([gap]))[0]]
+            open_ = [c for c in open_ if not _closes_thin(a2[idx[c]], b2[idx[c]], gap)]
             self.open_chains.extend(int(idx[i]) for c in open_ for i in c)
             # a loop thin by the measure that leaves occluders out (region.thin_polygons:
             # twice its area over its perimeter within the gap) bounds no direction
@@ -567,6 +562,20 @@ def _winding(loop2):
     d2 = np.roll(d, -1, 0)
     ang = np.arctan2(d[:, 0] * d2[:, 1] - d[:, 1] * d2[:, 0], (d * d2).sum(1))
     return int(np.round(ang.sum() / (2 * np.pi)))
+
+
+def _closes_thin(a, b, gap):
+    """Whether the open chain of pieces a_i -> b_i (in order) is a thin loop left open: two or
+    more pieces whose last end lies within the join distance of FormLoops (100 gaps) of the
+    first start, and which, closed there, are narrower than the gap by region.thin_polygons.
+    Those are the sides of a sliver of which the union kept one for both (its long sides
+    within the gap of each other, see :func:`_form_loops`); like a thin loop, such a chain
+    bounds no direction measurably. A lone piece, or a chain whose ends lie farther apart, is
+    missing pieces: it stays open."""
+    if len(a) < 2 or np.linalg.norm(b[-1] - a[0]) > 100 * gap:
+        return False
+    closure = np.concatenate([a, b[-1:]])
+    return bool(thin_polygons(closure[None], np.array([len(closure)]), np.array([gap]))[0])
 
 
 def _form_loops(a, b, gap=0.0):

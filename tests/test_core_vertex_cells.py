@@ -223,6 +223,22 @@ def test_form_loops_gives_each_open_chain_whole_and_the_loops_as_before():
     assert [order[c].tolist() for c in loops] == [[5, 6, 3, 4]]
 
 
+def test_an_open_chain_is_dropped_only_where_it_closes_into_a_thin_loop():
+    """A sliver's two remaining sides (out along a line, back 0.98 gaps off it, 14 gaps long,
+    as at vertex 97 of 40 boxes) close into a thin loop; the same 1.4 gaps wide does not, nor
+    does a chain whose end is more than 100 gaps from its start (a long straight boundary
+    broken in two), nor a lone piece."""
+    from core.polyhedron import _closes_thin
+    g = 1e-3
+    A, B, C = np.array([0.0, 0.0]), np.array([14 * g, 0.0]), np.array([4.2 * g, 0.98 * g])
+    assert _closes_thin(np.array([C, A]), np.array([A, B]), g)
+    C2 = np.array([4.2 * g, 3.0 * g])                     # a triangle 1.4 gaps wide on average
+    assert not _closes_thin(np.array([C2, A]), np.array([A, B]), g)
+    X, Y, Z = np.zeros(2), np.array([60 * g, 0.0]), np.array([150 * g, 0.0])
+    assert not _closes_thin(np.array([X, Y]), np.array([Y, Z]), g)
+    assert not _closes_thin(np.array([A]), np.array([B]), g)
+
+
 @pytest.mark.parametrize("v", [26, 70, 105, 143, 156, 158])
 def test_vertices_of_interpenetrating_boxes_close_and_agree_with_ray_casting(v):
     """Vertices of interpenetrating random boxes where occluders pierce the blocker faces. At
