@@ -128,9 +128,10 @@ class VisibilityPolyhedron:
     Attributes: point (3,), normal (3,) or None, upface (own face, or -1 in free space),
     vcells (list of VCell, each once), oriented_cells (a free point's cells from both ends),
     halfcells (all VE half-cells), open_chains (ids of the half-cells in chains that did not
-    close, left out of the cells: 3 of 320 vertices of 40 interpenetrating random boxes have
+    close, left out of the cells: 2 of 320 vertices of 40 interpenetrating random boxes have
     one; a chain that closed on itself would be a loop narrower than ε is dropped as such
-    loops are), frames {face: (origin, u, v, n)}.
+    loops are, and so is one that copies pieces already there), frames {face: (origin, u, v,
+    n)}.
     """
 
     def __init__(self, scene, point, normal=None, include_lights=True):
@@ -310,7 +311,8 @@ class VisibilityPolyhedron:
             ext = float(np.ptp(np.concatenate([a2[idx], b2[idx]]), axis=0).max())
             gap = float(coincidence_tolerance(ext, self.scene.epsilon))
             loops, open_ = _form_loops(a2[idx], b2[idx], gap=gap)
-            open_ = [c for c in open_ if not _closes_thin(a2[idx[c]], b2[idx[c]], gap)]
+            open_ = [c for c in open_ if not _closes_thin(a2[idx[c]], b2[idx[c]], gap)
+                     and not _copies_other_pieces(a2[idx], b2[idx], c, gap)]
             self.open_chains.extend(int(idx[i]) for c in open_ for i in c)
             # a loop thin by the measure that leaves occluders out (region.thin_polygons:
             # twice its area over its perimeter within the gap) bounds no direction
@@ -562,6 +564,30 @@ def _winding(loop2):
     d2 = np.roll(d, -1, 0)
     ang = np.arctan2(d[:, 0] * d2[:, 1] - d[:, 1] * d2[:, 0], (d * d2).sum(1))
     return int(np.round(ang.sum() / (2 * np.pi)))
+
+
+def _copies_other_pieces(a, b, chain, gap):
+    """Whether every piece of the open ``chain`` (indices into pieces a_i -> b_i of one
+    blocker pair) lies, both ends, within ``gap`` of another piece of the pair outside the
+    chain that runs the same way: a copy of boundary that is already there (two edges in one
+    plane through the point, both taken where the union should have taken one for both). The
+    region on the left of both would be bounded twice along it, which no region is."""
+    others = np.setdiff1d(np.arange(len(a)), chain)
+    if not len(others):
+        return False
+    pa, pb = a[others], b[others]
+    d = pb - pa
+    dd = np.maximum((d * d).sum(1), 1e-300)
+
+    def near(x):                                  # (k,) x within gap of each other piece
+        t = np.clip(((x - pa) * d).sum(1) / dd, 0.0, 1.0)
+        return np.linalg.norm(pa + t[:, None] * d - x, axis=1) <= gap
+
+    for i in chain:
+        same_way = (d * (b[i] - a[i])).sum(1) > 0
+        if not (near(a[i]) & near(b[i]) & same_way).any():
+            return False
+    return True
 
 
 def _closes_thin(a, b, gap):
