@@ -311,8 +311,9 @@ class VisibilityPolyhedron:
             ext = float(np.ptp(np.concatenate([a2[idx], b2[idx]]), axis=0).max())
             gap = float(coincidence_tolerance(ext, self.scene.epsilon))
             loops, open_ = _form_loops(a2[idx], b2[idx], gap=gap)
+            in_loops = np.array([i for l in loops for i in l], np.int64)
             open_ = [c for c in open_ if not _closes_thin(a2[idx[c]], b2[idx[c]], gap)
-                     and not _copies_other_pieces(a2[idx], b2[idx], c, gap)]
+                     and not _copies_other_pieces(a2[idx], b2[idx], c, in_loops, gap)]
             self.open_chains.extend(int(idx[i]) for c in open_ for i in c)
             # a loop thin by the measure that leaves occluders out (region.thin_polygons:
             # twice its area over its perimeter within the gap) bounds no direction
@@ -566,13 +567,14 @@ def _winding(loop2):
     return int(np.round(ang.sum() / (2 * np.pi)))
 
 
-def _copies_other_pieces(a, b, chain, gap):
+def _copies_other_pieces(a, b, chain, others, gap):
     """Whether every piece of the open ``chain`` (indices into pieces a_i -> b_i of one
-    blocker pair) lies, both ends, within ``gap`` of another piece of the pair outside the
-    chain that runs the same way: a copy of boundary that is already there (two edges in one
-    plane through the point, both taken where the union should have taken one for both). The
-    region on the left of both would be bounded twice along it, which no region is."""
-    others = np.setdiff1d(np.arange(len(a)), chain)
+    blocker pair) lies, both ends (so all of it), within ``gap`` of one of the pieces
+    ``others`` (those of the pair's closed loops) that runs the same way: a copy of boundary
+    that is already there (two edges in one plane through the point, both taken where the
+    union should have taken one for both). The region on the left of both would be bounded
+    twice along it, which no region is. Two open chains that copy each other stay open."""
+    others = np.asarray(others, np.int64)
     if not len(others):
         return False
     pa, pb = a[others], b[others]

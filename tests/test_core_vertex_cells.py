@@ -240,10 +240,11 @@ def test_an_open_chain_is_dropped_only_where_it_closes_into_a_thin_loop():
 
 
 def test_an_open_chain_that_copies_other_pieces_is_dropped():
-    """A piece lying along the end of another piece of the pair, the same way, within the gap
+    """A piece lying along the end of a loop's piece of the pair, the same way, within the gap
     (as at vertex 290 of 40 boxes: the last 1,158 ε of a piece put once more, along a second
     edge in the same plane through the vertex) is a copy; run the other way, 1.5 gaps off it,
-    or half past its end, it is not, nor is a chain only one piece of which is a copy."""
+    or half past its end, it is not, nor is a chain only one piece of which is a copy, nor a
+    copy of a piece that is in no loop."""
     from core.polyhedron import _copies_other_pieces
     g = 1e-3
     a = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
@@ -253,17 +254,19 @@ def test_an_open_chain_that_copies_other_pieces_is_dropped():
         return np.concatenate([a, [p0]]), np.concatenate([b, [p1]])
 
     aa, bb = with_piece([0.4, 0.0], [1.0, 0.0])
-    assert _copies_other_pieces(aa, bb, [4], g)
+    assert _copies_other_pieces(aa, bb, [4], [0, 1, 2, 3], g)
     aa, bb = with_piece([0.4, 0.3 * g], [1.0, -0.2 * g])     # within the gap of piece 0
-    assert _copies_other_pieces(aa, bb, [4], g)
+    assert _copies_other_pieces(aa, bb, [4], [0, 1, 2, 3], g)
     aa, bb = with_piece([1.0, 0.0], [0.4, 0.0])             # the other way
-    assert not _copies_other_pieces(aa, bb, [4], g)
+    assert not _copies_other_pieces(aa, bb, [4], [0, 1, 2, 3], g)
     aa, bb = with_piece([0.4, 1.5 * g], [1.0, 1.5 * g])     # off it by more than the gap
-    assert not _copies_other_pieces(aa, bb, [4], g)
+    assert not _copies_other_pieces(aa, bb, [4], [0, 1, 2, 3], g)
     aa, bb = with_piece([0.8, 0.0], [1.5, 0.0])             # half of it past piece 0's end
-    assert not _copies_other_pieces(aa, bb, [4], g)
+    assert not _copies_other_pieces(aa, bb, [4], [0, 1, 2, 3], g)
     aa, bb = np.concatenate([a, [[0.4, 0.0], [1.0, 0.0]]]), np.concatenate([b, [[1.0, 0.0], [1.0, -0.5]]])
-    assert not _copies_other_pieces(aa, bb, [4, 5], g)      # its second piece is new
+    assert not _copies_other_pieces(aa, bb, [4, 5], [0, 1, 2, 3], g)      # its second is new
+    aa, bb = with_piece([0.4, 0.0], [1.0, 0.0])
+    assert not _copies_other_pieces(aa, bb, [4], [1, 2, 3], g)   # piece 0 is in no loop
 
 
 def test_a_piece_put_twice_leaves_no_chain_open():
