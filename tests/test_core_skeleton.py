@@ -623,7 +623,7 @@ def test_e4_cull_before_solving_keeps_every_quadruple_whose_line_meets_its_segme
     _attach_joint_ids(G, eps)
     E, Qg = np.flatnonzero(G.edge_generator), np.flatnonzero(G.point_generator)
     rng = np.random.default_rng(3)
-    anyq = np.array([rng.choice(E, 4, replace=False) for _ in range(40_000)])
+    anyq = E[np.argsort(rng.random((40_000, len(E))), 1)[:, :4]]     # four distinct edges
     n_meet = 0
     for q in (_candidates_pruned(G, E, Qg)[0], anyq):
         meet = _e4_lines_meet(G, q, eps)
