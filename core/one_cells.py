@@ -36,9 +36,10 @@ from itertools import combinations
 
 import numpy as np
 
-from .generators import _cross, _dot, _norm, _unit, expand_ranges, points_in_pieces, polygon_boxes, unique_rows
+from .generators import (_cross, _dot, _norm, _piece_sides, _unit, expand_ranges, points_in_pieces, polygon_boxes,
+                         unique_rows)
 from .skeleton import (_Faces, _cell_lines, _crossings_out, _far, _line_edge_closest, _line_segment_closest,
-                       _maximal_segments_rows, _ROWS, _support_span, _touches, maximal_segments)
+                       _maximal_segments_rows, _pick_blockers, _ROWS, _support_span, _touches, maximal_segments)
 from .workers import join_columns, map_blocks, map_dealt, map_items, map_rows, n_threads
 
 VE, EEE = 0, 1          # one_kind values, as VisibilitySkeleton.counts() names them
@@ -650,13 +651,15 @@ def _face_contacts(scene, tol, walk):
 
 class _NearestExits:
     """:class:`_NearestExit` towards each of several limits from one s_from (the two ways
-    from a cell's middle): offered parameters go to each; ``out`` is the tuple of theirs."""
+    from a cell's middle): offered parameters go to each; ``out`` is the tuple of theirs,
+    ``at_start`` as each part's (they share s_from)."""
 
     def __init__(self, s_from, s_tos):
         self.parts = [_NearestExit(s_from, t) for t in s_tos]
 
     def between(self, rows, s):
-        """Where s lies strictly between the row's s_from and one of its limits."""
+        """Where s may be offered: strictly between the row's s_from and one of its limits, or
+        at s_from (within the margin)."""
         ok = self.parts[0].between(rows, s)
         for p_ in self.parts[1:]:
             ok |= p_.between(rows, s)
@@ -670,29 +673,44 @@ class _NearestExits:
     def out(self):
         return tuple(p_.out for p_ in self.parts)
 
+    @property
+    def at_start(self):
+        return self.parts[0].at_start
+
 
 def _nearest(s_from, s_to):
     """A :class:`_NearestExits` when s_to is a tuple of limits, else a :class:`_NearestExit`."""
     return _NearestExits(s_from, s_to) if isinstance(s_to, tuple) else _NearestExit(s_from, s_to)
 
 
+_AT = 1e-9                        # an exit this close (in s) to where a walk starts is at it
+
+
 class _NearestExit:
     """Per row, the nearest offered parameter strictly between s_from and s_to (NaN for none),
-    as the face exits collect them."""
+    as the face exits collect them; ``at_start``, an offered one within ``_AT`` of s_from (NaN
+    for none): the end is on the face's rim there (a cell's middle line through an edge)."""
 
     def __init__(self, s_from, s_to):
         self.s_from, self.s_to = s_from, s_to
         self.dirn = np.sign(s_to - s_from)
         self.best = np.full(len(s_from), np.inf)
         self.out = np.full(len(s_from), np.nan)
+        self.at_start = np.full(len(s_from), np.nan)
+
+    def _strictly(self, rows, s):
+        dirn = self.dirn[rows]
+        return ((s - self.s_from[rows]) * dirn > _AT) & ((self.s_to[rows] - s) * dirn > _AT)
 
     def between(self, rows, s):
-        """Where s lies strictly between the row's s_from and s_to (NaN does not)."""
-        dirn = self.dirn[rows]
-        return ((s - self.s_from[rows]) * dirn > 1e-9) & ((self.s_to[rows] - s) * dirn > 1e-9)
+        """Where s may be offered: strictly between the row's s_from and s_to, or within
+        ``_AT`` of s_from (NaN is neither)."""
+        return self._strictly(rows, s) | (np.abs(s - self.s_from[rows]) <= _AT)
 
     def offer(self, rows, s, ok):
-        ok = ok & self.between(rows, s)
+        at = ok & (np.abs(s - self.s_from[rows]) <= _AT)
+        self.at_start[rows[at]] = s[at]
+        ok = ok & self._strictly(rows, s)
         rows, s = rows[ok], s[ok]
         d = (s - self.s_from[rows]) * self.dirn[rows]
         np.minimum.at(self.best, rows, d)
@@ -728,7 +746,7 @@ def _eee_contact_t(G, o, u, sup):
                                           for e in (sup[:, 1], sup[:, 2])], 1)
 
 
-def _face_exits(G, scene, loops, contacts, q, e, face, side, s_from, s_to, eps):
+def _face_exits(G, scene, loops, contacts, q, e, face, side, s_from, s_to, eps, rim=False):
     """For VE families (point q, edge e) and the walk polygon ``face`` (a piece index, in
     ``loops`` from :func:`_walk_polygons`) at the ``side`` end (0: behind q, 1: beyond e), the
     nearest s strictly between s_from and s_to where the end of the line through q and e(s),
@@ -776,7 +794,16 @@ def _face_exits(G, scene, loops, contacts, q, e, face, side, s_from, s_to, eps):
         ok = np.isfinite(s) & on_side(lam) & np.isfinite(y).all(1) & nearest.between(rows, s)
         ok[ok] = points_in_pieces(scene, y[ok], g[ok], 10 * eps)
         nearest.offer(rows, s, ok)
-    return nearest.out
+    return _exits_out(nearest, rim)
+
+
+def _exits_out(nearest, rim):
+    """The face exits' result: ``nearest.out``, and with ``rim`` its ``at_start`` after it
+    (one more column)."""
+    if not rim:
+        return nearest.out
+    out = nearest.out
+    return (*out, nearest.at_start) if isinstance(out, tuple) else (out, nearest.at_start)
 
 
 def _cubic_roots_between(c, lo, hi, split=None, iters=64):
@@ -848,7 +875,7 @@ def _cubic_roots_between(c, lo, hi, split=None, iters=64):
     return np.concatenate(rows), np.concatenate(roots)
 
 
-def _eee_face_exits(G, scene, loops, contacts, sup, face, side, s_from, s_to, eps):
+def _eee_face_exits(G, scene, loops, contacts, sup, face, side, s_from, s_to, eps, rim=False):
     """:func:`_face_exits` for EEE families sup (M,3) edges: the line through e1(s) meeting
     e2 and e3 meets a fourth line (a boundary edge of the face, or the line where the face's
     plane meets the plane of a piece that meets it) where the planes through e1(s) and e2, e3
@@ -917,15 +944,15 @@ def _eee_face_exits(G, scene, loops, contacts, sup, face, side, s_from, s_to, ep
         ok &= nearest.between(r, s_)
         ok[ok] = points_in_pieces(scene, y[ok], g[pos][ok], 10 * eps)
         nearest.offer(r, s_, ok)
-    return nearest.out
+    return _exits_out(nearest, rim)
 
 
-def _face_exits_of(kind, G, scene, loops, contacts, sup, face, side, s_from, s_to, eps):
+def _face_exits_of(kind, G, scene, loops, contacts, sup, face, side, s_from, s_to, eps, rim=False):
     """:func:`_face_exits` (VE) or :func:`_eee_face_exits` (EEE) for families sup (M,3)."""
     if kind == VE:
         return _face_exits(G, scene, loops, contacts, sup[:, 0] - G.n_edges, sup[:, 1], face, side,
-                           s_from, s_to, eps)
-    return _eee_face_exits(G, scene, loops, contacts, sup, face, side, s_from, s_to, eps)
+                           s_from, s_to, eps, rim)
+    return _eee_face_exits(G, scene, loops, contacts, sup, face, side, s_from, s_to, eps, rim)
 
 
 def _end_face_of(kind, G, faces, scene, sup, s, side, eps, step):
@@ -941,11 +968,47 @@ def _end_face_of(kind, G, faces, scene, sup, s, side, eps, step):
         o, u, _ = _eee_lines(G, sup[:, 0], sup[:, 1], sup[:, 2], s)
         tc = _eee_contact_t(G, o, u, sup)
         t_lo, t_hi = tc.min(1), tc.max(1)
-    if side == 1:
-        _, pc, _ = faces.first_crossing(o, u, t_hi, np.full(len(o), np.inf), eps, step)
-    else:
-        _, pc, _ = faces.first_crossing(o, u, t_lo, np.full(len(o), -np.inf), eps, step)
+    sgn = 1.0 if side == 1 else -1.0
+    t0 = t_hi if side == 1 else t_lo
+    tc, pc, _, skip = faces.first_crossing(o, u, t0, np.full(len(o), sgn * np.inf), eps, step, skipped=True)
+    # a hit stepped over before the crossing may be an edge the line goes through without
+    # grazing it: the end is on that edge (as maximal_segments ends it), its blocker the
+    # edge's face most against the line (a symmetric mesh's end can run along such an edge)
+    i = np.flatnonzero(np.isfinite(skip))
+    if len(i):
+        tend = np.where(np.isfinite(tc[i]), tc[i], sgn * _far(scene, o[i]))
+        lo_, hi_ = np.minimum(t0[i], tend), np.maximum(t0[i], tend)
+        L, J, T, Gz = _touches(G, o[i], u[i], eps, t_range=(lo_ - step, hi_ + step))
+        on = ((T - t0[i][L]) * sgn > step) & ((tend[L] - T) * sgn > 0) & ~Gz
+        L, J, T = L[on], J[on], T[on]
+        if len(L):
+            order = np.lexsort((T * sgn, L))
+            first = order[np.concatenate([[True], L[order][1:] != L[order][:-1]])]
+            r, j, t = L[first], J[first], T[first]
+            face = _pick_blockers(G, j, sgn * u[i[r]], scene)
+            has = face >= 0
+            r, face, t = r[has], face[has], t[has]
+            pc[i[r]] = _piece_of_face_at(scene, face, o[i[r]] + t[:, None] * u[i[r]])
     return pc
+
+
+def _piece_of_face_at(scene, face, x):
+    """(M,) the convex piece of each ``face`` that point x (M,3), on or near it, lies deepest
+    in (the largest of its least distances inside the piece's sides)."""
+    corner, normal = _piece_sides(scene)
+    pf = scene.piece_face
+    order = np.argsort(pf, kind="stable")
+    ptr = np.searchsorted(pf[order], np.arange(scene.n_faces + 1))
+    row, k = expand_ranges(ptr[face], ptr[face + 1])
+    p = order[k]
+    d = ((x[row][:, None, :] - corner[p]) * normal[p]).sum(2)
+    real = np.arange(corner.shape[1])[None, :] < scene.piece_nv[p][:, None]
+    depth = np.where(real, d, np.inf).min(1)
+    best = np.lexsort((-depth, row))
+    first = best[np.concatenate([[True], row[best][1:] != row[best][:-1]])]
+    out = np.full(len(face), -1, np.int64)
+    out[row[first]] = p[first]
+    return out
 
 
 _PROBE = 0.5 * (3 - 5 ** 0.5)     # 0.382: where a probe between two parameters goes
@@ -1033,17 +1096,20 @@ def blocker_splits(G, sk, scene, faces, eps, step, kind=VE, max_steps=256):
             face0 = start_pieces(base, side)
             # the first exit each way from the middle: where one lies within _NEAR of it, the
             # middle's end is on the rim of its face (within ε: the middle line's face is
-            # either one), and the walk the other way starts past that exit instead
+            # either one), and the walk the other way starts past that exit instead; where one
+            # lies at the middle itself (within _AT: the middle line runs through an edge of
+            # its face, as a symmetric mesh's middle lines can), both ways start past it
             # (in blocks of rows whose temporaries fit the caches; each row is on its own)
             first = join_columns([
                 _face_exits_of(kind, G, scene, loops, contacts, sup_all[b], face0[r:r + _ROWS], side, mid[b],
-                               (s0_all[b], s1_all[b]), eps)
+                               (s0_all[b], s1_all[b]), eps, rim=True)
                 for r in range(0, len(base), _ROWS) for b in [base[r:r + _ROWS]]])
             for k, lim in enumerate((s0_all, s1_all)):
                 act, cur, face, x = base, mid[base].copy(), face0.copy(), first[k].copy()
-                rim = np.flatnonzero(np.abs(first[1 - k] - mid[base]) <= _NEAR)
+                xr = np.where(np.abs(first[1 - k] - mid[base]) <= _NEAR, first[1 - k], first[2])
+                rim = np.flatnonzero(np.isfinite(xr))
                 if len(rim):
-                    xr = first[1 - k][rim]
+                    xr = xr[rim]
                     nxt = past(act[rim], xr, face[rim], lim, side)
                     change = (nxt >= 0) & (cut_face[np.maximum(nxt, 0)] != cut_face[face[rim]])
                     out_c.append(cells[act[rim][change]]), out_s.append(xr[change])

@@ -144,16 +144,21 @@ class _Faces:
             free[i] = ~np.isfinite(tc) & ~unres
         return free
 
-    def first_crossing(self, o, u, t0, t1, eps, step, max_iter=48):
+    def first_crossing(self, o, u, t0, t1, eps, step, max_iter=48, skipped=False):
         """First confirmed face crossing of lines (o,u) with parameter in (t0, t1), walking in
         the sign of t1 - t0 (t1 may be ±inf): (t, piece, unresolved) with piece -1 where there
-        is none and unresolved where the walk gave up after ``max_iter`` unconfirmed hits. The
-        lines are split among threads (core.workers), and walked in blocks of ``_ROWS`` (their
-        temporaries then fit the caches; each line walks on its own)."""
+        is none and unresolved where the walk gave up after ``max_iter`` unconfirmed hits.
+        skipped: also the t of the first hit stepped over unconfirmed (within ε of a piece's
+        edge or corner) farther than ``step`` from t0, NaN for none; a line that crosses the
+        surface there, through an edge it does not graze, ends on that edge (a feature of
+        :func:`_touches`), which this walk does not see. The lines are split among threads
+        (core.workers), and walked in blocks of ``_ROWS`` (their temporaries then fit the
+        caches; each line walks on its own)."""
         def part(sl):
             blocks = [slice(a, min(a + _ROWS, sl.stop)) for a in range(sl.start, sl.stop, _ROWS)]
-            return join_columns([self._first_crossing_rows(o[r], u[r], t0[r], t1[r], eps, step, max_iter)
-                                 for r in blocks])
+            out = join_columns([self._first_crossing_rows(o[r], u[r], t0[r], t1[r], eps, step, max_iter)
+                                for r in blocks])
+            return out if skipped else out[:3]
 
         return join_columns(map_rows(part, len(o), min_rows=4096))
 
@@ -166,6 +171,7 @@ class _Faces:
         cur = t0.astype(float).copy()
         res_t = np.full(M, np.inf) * sgn
         res_p = np.full(M, -1, np.int64)
+        res_skip = np.full(M, np.nan)
         active = np.ones(M, bool)
         unresolved = np.zeros(M, bool)
         for it in range(max_iter):
@@ -193,10 +199,12 @@ class _Faces:
             res_p[cand[conf]] = pc[conf]
             active[cand[conf]] = False
             nxt = cand[~conf]
+            first = np.isnan(res_skip[nxt]) & ((tt[~conf] - t0[nxt]) * sgn[nxt] > step)
+            res_skip[nxt[first]] = tt[~conf][first]
             cur[nxt] = tt[~conf] + sgn[nxt] * step
             if it == max_iter - 1:
                 unresolved[nxt] = True
-        return res_t, res_p, unresolved
+        return res_t, res_p, unresolved, res_skip
 
 
 # ---------------------------------------------------------------------------- candidates

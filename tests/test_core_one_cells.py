@@ -331,7 +331,9 @@ def brute_force_disagreements(scene, sk, G):
     lets it pass a face's rim, where the exact geometry does not), or where a face is crossed
     within 2 steps of the contact (the exact hit, or the recorded blocker, which the caster
     starting a step out does not see: the construction resolves the crossings at a contact,
-    its CROSS 0-cells, to within a step)."""
+    its CROSS 0-cells, to within a step); a span's far contact likewise (a line within ε of
+    that edge at a shallow angle to its face crosses the face a few ε before it: on Suzanne
+    3 to 16 ε before, along one EEE cell)."""
     from oracles import brute_first_hit, face_crossing, nearest_edge_distance
     from test_core_skeleton import generator_params
     eps = scene.epsilon
@@ -373,6 +375,8 @@ def brute_force_disagreements(scene, sk, G):
                                  np.minimum(t[bad], span[bad]) + tiny, skip_within=2 * eps)
     t_rec, inside_rec = face_crossing(scene, want[bad], O[bad], D[bad])
     close = (t[bad] <= 2 * tiny) | ((t_rec > 0) & (t_rec <= 2 * tiny) & (inside_rec >= -2 * eps))
+    with np.errstate(invalid="ignore"):                  # (a blocker ray's span is inf)
+        close |= free[bad] & (span[bad] - t[bad] <= 2 * tiny)
     return np.bincount(kind, minlength=3), bad, (near <= 2 * eps) | close, kind[bad]
 
 
@@ -394,11 +398,14 @@ def test_blockers_agree_with_brute_force_float64_ray_casting(interpenetrating):
 def test_non_planar_suzanne_against_brute_force_ray_casting():
     """Suzanne: most of its quads are not flat, and its head is open at the eyes. Every 0-cell
     ray and every span between the contacts of lines inside 1-cells agrees with float64 ray
-    casting (or ε explains it), and all but 30 of 506,800 of the 1-cells' blocker rays. This
-    bounds the blockers at 1e-4. With the creases inside its quads no generators they were
-    0.43 % off, and 0.75 % of the spans were blocked; before that 1.0 % while the back of an
-    open surface counted as solid, and 0.68 % while the blocker walks followed a split face's
-    mean plane instead of its pieces."""
+    casting (or ε explains it), and all but 6 of 506,960 of the 1-cells' blocker rays (on 4
+    EEE cells). This bounds the blockers at 2e-5. There were 30 of 506,800 (on 16 cells)
+    while the walks left out an exit at a cell's middle (the mirror-symmetric head puts
+    middle lines through edges) and their probes went through the surface where it is
+    crossed on an edge. With the creases inside its quads no generators they were 0.43 % off,
+    and 0.75 % of the spans were blocked; before that 1.0 % while the back of an open surface
+    counted as solid, and 0.68 % while the blocker walks followed a split face's mean plane
+    instead of its pieces."""
     from core.skeleton import build_skeleton
     from scenes import suzanne
     scene = suzanne()
@@ -409,7 +416,7 @@ def test_non_planar_suzanne_against_brute_force_ray_casting():
     assert sk.report["nonplanar_faces_split"] == 454 and sk.report["crease_edges"] > 400
     assert n[0] > 30_000 and n[1] > 450_000 and n[2] > 180_000
     assert un[0] == 0 and un[2] == 0
-    assert un[1] <= 1e-4 * n[1]
+    assert un[1] <= 2e-5 * n[1]
 
 
 def _tent(split=False):
@@ -502,3 +509,70 @@ def test_a_walk_that_starts_on_its_face_rim_still_cuts():
     face, _ = brute_first_hit(scene, o + lo[:, None] * u, -u, np.full(len(s), 10 * scene.epsilon))
     assert {139, 141, 128} <= set(face.tolist())
     assert np.array_equal(face, sk.one_blockers[owner, 0])
+
+
+def _mirrored_floor():
+    """A floor of two tiles meeting along x = 0, a small card whose corner q = (0, 0, 3) lies
+    in that plane, and a bar across it at z = 1.5 from x = -0.5 to 0.5: the scene is its own
+    mirror image in x = 0, so the VE family of q and the bar's long edges has its middle line
+    (s = 0.5) in that plane, ending exactly on the seam between the tiles."""
+    import core
+    from oracles import merge
+    floor = (np.array([[-2, -2, 0], [0, -2, 0], [0, 2, 0], [-2, 2, 0], [2, -2, 0], [2, 2, 0]], float),
+             [[0, 1, 2, 3], [1, 4, 5, 2]])
+    card = (np.array([[0, 0, 3], [-0.3, 0.4, 3.3], [0.3, 0.4, 3.3]], float), [[0, 1, 2]])
+    bar = (np.array([[-0.5, -0.05, 1.5], [0.5, -0.05, 1.5], [0.5, 0.05, 1.5], [-0.5, 0.05, 1.5]], float),
+           [[0, 1, 2, 3]])
+    return core.Scene.from_polygons(*merge(floor, card, bar), lights=[])
+
+
+def test_a_cell_whose_middle_line_ends_on_an_edge_is_cut_there():
+    """On a mirrored scene the middle line of a VE cell ends exactly on the seam between two
+    floor tiles: its recorded blocker is one of them, and the other is the blocker on one
+    side of the middle. The walks start past such an exit both ways (it lies at the middle,
+    which a walk's exits leave out), so the cell is cut at the seam: the blockers along every
+    VE cell agree with float64 ray casting on both sides. Before, two cells kept one tile
+    across the seam (10 of 21 rays off each)."""
+    from core.skeleton import _cell_lines, _support_span, build_skeleton
+    from oracles import brute_first_hit
+    scene = _mirrored_floor()
+    sk = build_skeleton(scene)
+    G = sk._generators
+    ve = np.flatnonzero(sk.one_kind == VE)
+    # the cells of q and the bar's two long edges are cut at s = 0.5
+    q = next(k for k, p in enumerate(G.point_pos) if np.allclose(p, [0, 0, 3]))
+    mine = ve[sk.one_support[ve, 0] == G.n_edges + q]
+    on_bar = mine[np.isin(sk.one_support[mine, 1],
+                          [e for e in range(G.n_edges) if abs(G.edge_a[e][2] - 1.5) < 1e-12
+                           and abs(G.edge_a[e][0] + G.edge_b[e][0]) < 1e-12 and abs(G.edge_a[e][0]) == 0.5])]
+    assert len(on_bar) == 4
+    assert np.allclose(sorted(set(np.round(sk.one_s[on_bar].ravel(), 12))), [0.0, 0.5, 1.0])
+    s = np.concatenate([np.linspace(a, b, 23)[1:-1] for a, b in sk.one_s[ve]])
+    owner = np.repeat(ve, 21)
+    o, u, sup = _cell_lines(G, np.full(len(s), VE), sk.one_support[owner], s)
+    lo, hi = _support_span(G, sup, o, u)
+    tiny = np.full(len(s), 10 * scene.epsilon)
+    for side, org, d in ((1, o + hi[:, None] * u, u), (0, o + lo[:, None] * u, -u)):
+        face, _ = brute_first_hit(scene, org, d, tiny)
+        assert np.array_equal(face, sk.one_blockers[owner, side]), (side, int((face != sk.one_blockers[owner, side]).sum()))
+
+
+def test_the_face_an_end_is_on_when_the_line_goes_through_an_edge():
+    """The line of the mirrored scene's family at s = 0.5 meets the floor on the seam between
+    its tiles, within ε of both and confirmed on neither: the walks' probe takes the end
+    there, on the edge it goes through without grazing it (one of the two tiles, as
+    maximal_segments ends the line), not on what lies behind the floor (-1 before)."""
+    from core.one_cells import _end_face_of
+    from core.skeleton import _Faces, build_skeleton
+    scene = _mirrored_floor()
+    sk = build_skeleton(scene)
+    G = sk._generators
+    q = next(k for k, p in enumerate(G.point_pos) if np.allclose(p, [0, 0, 3]))
+    bar = [e for e in range(G.n_edges) if abs(G.edge_a[e][2] - 1.5) < 1e-12 and abs(G.edge_a[e][0]) == 0.5
+           and abs(G.edge_a[e][0] + G.edge_b[e][0]) < 1e-12]
+    eps = scene.epsilon
+    sup = np.array([[G.n_edges + q, e, -1] for e in bar])
+    faces = _Faces(scene)
+    for s, want in ((0.5, {0, 1}), (0.25, {0}), (0.75, {1})):
+        pc = _end_face_of(VE, G, faces, scene, sup, np.full(len(bar), s), 1, eps, 10 * eps)
+        assert set(scene.piece_face[pc].tolist()) <= want and (pc >= 0).all(), (s, pc)
