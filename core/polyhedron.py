@@ -128,10 +128,10 @@ class VisibilityPolyhedron:
     Attributes: point (3,), normal (3,) or None, upface (own face, or -1 in free space),
     vcells (list of VCell, each once), oriented_cells (a free point's cells from both ends),
     halfcells (all VE half-cells), open_chains (ids of the half-cells in chains that did not
-    close, left out of the cells: 2 of 320 vertices of 40 interpenetrating random boxes have
+    close, left out of the cells: 1 of 320 vertices of 40 interpenetrating random boxes has
     one; a chain that closed on itself would be a loop narrower than ε is dropped as such
-    loops are, and so is one that copies pieces already there), frames {face: (origin, u, v,
-    n)}.
+    loops are, and so is one that copies pieces already there; one whose end and start lie
+    on one scene edge seen from P is closed along it), frames {face: (origin, u, v, n)}.
     """
 
     def __init__(self, scene, point, normal=None, include_lights=True):
@@ -303,6 +303,45 @@ class VisibilityPolyhedron:
         fwd[have] = (me * mp).sum(1) >= 0
         return fwd
 
+    def _closing_piece(self, upf, f, end, start, gap):
+        """The VE half-cell from an open chain's ``end`` to its ``start`` (3-D, on face f)
+        along a scene edge that both lie on seen from P, or None: each within ``gap`` of the
+        line where the plane through P and the edge meets f's plane, inside the edge's angle
+        at P, with the edge no farther from P than the face there. Of several such edges
+        the nearest to both (then the lowest half-edge)."""
+        scene, P = self.scene, self.point
+        if np.linalg.norm(start - end) <= gap:
+            return None
+        n = self.frames[f][3]
+        mesh = scene.mesh
+        A, B = scene.vertices[mesh.start] - P, scene.vertices[mesh.end] - P
+        m = np.cross(A, B)
+        mn = np.linalg.norm(m, axis=1)
+        sin = np.linalg.norm(np.cross(m, n), axis=1)
+        la, lb = np.linalg.norm(A, axis=1), np.linalg.norm(B, axis=1)
+        ok = (mn > 0) & (sin > 1e-9 * np.maximum(mn, 1e-300)) & (la > 0) & (lb > 0)
+        worst = np.zeros(len(A))
+        for G in (end - P, start - P):
+            dist = np.abs(m @ G) / np.where(ok, sin, 1.0)
+            # inside the edge's angle at P: G's distances from the lines P + A, P + B (in
+            # the plane through P and the edge, positive inside) at least -gap
+            den = np.where(ok, mn, 1.0)
+            wa = (np.cross(A, G) * m).sum(1) / (den * np.where(ok, la, 1.0))
+            wb = (np.cross(G, B) * m).sum(1) / (den * np.where(ok, lb, 1.0))
+            ok &= (dist <= 2 * gap) & (wa >= -2 * gap) & (wb >= -2 * gap)
+            # the edge is in front of the face along P -> G: the ray meets its line at λ <= 1
+            w = np.cross(A - B, G)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                lam = (np.cross(A, B - A) * w).sum(1) / (w * w).sum(1)
+            ok &= np.isfinite(lam) & (lam > 0) & (lam <= 1 + gap / np.linalg.norm(G))
+            worst = np.maximum(worst, dist)
+        cand = np.flatnonzero(ok)
+        if not len(cand):
+            return None
+        h = int(cand[np.lexsort((cand, worst[cand]))[0]])
+        fwd = bool(self._forward(np.array([h]), end[None], start[None])[0])
+        return VEHalfCell(upf, P, h, f, end.copy(), start.copy(), fwd, len(self.halfcells))
+
     def _form_vcells(self, down, up, a2, b2):
         self.oriented_cells, self.open_chains = [], []
         pairs = np.unique(np.stack([up, down], 1), axis=0) if len(down) else np.zeros((0, 2), np.int64)
@@ -314,6 +353,23 @@ class VisibilityPolyhedron:
             in_loops = np.array([i for l in loops for i in l], np.int64)
             open_ = [c for c in open_ if not _closes_thin(a2[idx[c]], b2[idx[c]], gap)
                      and not _copies_other_pieces(a2[idx], b2[idx], c, in_loops, gap)]
+            # a chain whose end and start lie on one scene edge seen from P is closed along it
+            # (the union took each of two near-coincident copies of that boundary inside the
+            # other's polygon, and kept neither)
+            still = []
+            for c in open_:
+                hc = self._closing_piece(int(upf), int(f), self.halfcells[int(idx[c[-1]])].end,
+                                         self.halfcells[int(idx[c[0]])].start, gap)
+                if hc is None:
+                    still.append(c)
+                    continue
+                self.halfcells.append(hc)
+                O, U, W, _ = self.frames[int(f)]
+                a2 = np.concatenate([a2, [[(hc.start - O) @ U, (hc.start - O) @ W]]])
+                b2 = np.concatenate([b2, [[(hc.end - O) @ U, (hc.end - O) @ W]]])
+                idx = np.append(idx, hc.id)
+                loops.append(list(c) + [len(idx) - 1])
+            open_ = still
             self.open_chains.extend(int(idx[i]) for c in open_ for i in c)
             # a loop thin by the measure that leaves occluders out (region.thin_polygons:
             # twice its area over its perimeter within the gap) bounds no direction

@@ -386,7 +386,7 @@ def test_blockers_agree_with_brute_force_float64_ray_casting(interpenetrating):
     ray caster over every face can: the first face hit each way from the contacts is the
     recorded blocker, and a 0-cell's spans are free, except where ε explains the difference
     (:func:`brute_force_disagreements`); so are the 1-cells' spans between their contacts.
-    Every disagreement must be explained (at 120 polygons 12 rays of 311,299 differ; at 240,
+    Every disagreement must be explained (at 120 polygons 13 rays of 311,338 differ; at 240,
     103 of 980,911 blockers)."""
     n, bad, explained, _ = brute_force_disagreements(*interpenetrating)
     print(f"rays disagreeing with float64 ray casting: {len(bad)} of {n.sum()} {n}")

@@ -277,6 +277,62 @@ def test_a_piece_put_twice_leaves_no_chain_open():
     closes_and_agrees_with_embree(random_boxes(40), 290, min_free=0.1)
 
 
+def test_a_chain_whose_ends_lie_on_one_edge_is_closed_along_it():
+    """Vertex 301 of 40 interpenetrating random boxes lies 9 ε off the plane of a box face
+    (108), which it sees edge-on: the face is a sliver the union leaves out, and its two long
+    sides (edges of the neighbouring faces 111 and 113) are within 1.5 ε of each other along
+    10,000 ε, each inside the other's polygon by the coincidence rules, so the union kept
+    neither. The chain of face 11 (nothing behind) was left open there, its end and start on
+    those edges seen from the vertex. It is closed along the nearest of them: no chain is
+    open and the faces agree with embree on 100,000 directions."""
+    from scenes import random_boxes
+    scene = random_boxes(40)
+    p = scene.vertices[301]
+    vp = vertex_polyhedron(scene, p)
+    assert not vp.open_chains
+    m = scene.mesh
+    rim = np.flatnonzero(m.left == 108)                 # face 108's edges, either half-edge
+    rim = {int(h) for h in np.concatenate([rim, m.opp[rim]])}
+    closing = [h for h in vp.halfcells if h.downface == 11 and h.upface == -1 and h.e in rim]
+    assert len(closing) == 1
+    assert np.linalg.norm(closing[0].end - closing[0].start) > 9_000 * scene.epsilon
+    d = directions(100_000, 3)
+    free = vp.is_free(d)
+    ref = embree_faces(scene, p, d[free], vp.own_faces)
+    assert np.mean(vp.face_at(d[free]) == ref) >= 0.9999
+
+
+def test_a_closing_piece_needs_both_ends_on_the_edge():
+    """The closing piece of vertex 301's chain is there only while the chain's end and start
+    both lie within 2 gaps of one scene edge seen from the vertex, inside its angle and not
+    behind the face: moved 3 gaps off it, or past the edge's end, there is none."""
+    from scenes import random_boxes
+    scene = random_boxes(40)
+    vp = vertex_polyhedron(scene, scene.vertices[301])
+    m = scene.mesh
+    rim = np.flatnonzero(m.left == 108)
+    rim = {int(h) for h in np.concatenate([rim, m.opp[rim]])}
+    h = next(h for h in vp.halfcells if h.downface == 11 and h.upface == -1 and h.e in rim)
+    eps, P, n = scene.epsilon, scene.vertices[301], scene.face_normals[11]
+    end, start = h.start, h.end                       # the chain's end and start
+    assert vp._closing_piece(-1, 11, end, start, eps) is not None
+    side = np.cross(n, start - end)
+    side /= np.linalg.norm(side)
+    assert vp._closing_piece(-1, 11, end, start + 3 * eps * side, eps) is None
+    assert vp._closing_piece(-1, 11, end + 3 * eps * side, start, eps) is None
+    # where the edges along that line end, seen from the vertex on face 11: past the farthest
+    # end of any of them the start is on none
+    u = (start - end) / np.linalg.norm(start - end)
+
+    def on_face(x):                                   # x seen from P, on face 11's plane
+        return P + (scene.face_offsets[11] - n @ P) / (n @ (x - P)) * (x - P)
+
+    ends = [on_face(scene.vertices[v]) for k in rim for v in (m.start[k], m.end[k])]
+    reach = max((x - end) @ u for x in ends)
+    assert vp._closing_piece(-1, 11, end, end + (reach + 10 * eps) * u, eps) is None
+    assert vp._closing_piece(-1, 11, end, 0.5 * (end + start), eps) is not None
+
+
 @pytest.mark.parametrize("v", [26, 70, 105, 143, 156, 158])
 def test_vertices_of_interpenetrating_boxes_close_and_agree_with_ray_casting(v):
     """Vertices of interpenetrating random boxes where occluders pierce the blocker faces. At
