@@ -988,17 +988,22 @@ def _end_face_of(kind, G, faces, scene, sup, s, side, eps, step):
             face = _pick_blockers(G, j, sgn * u[i[r]], scene)
             has = face >= 0
             r, face, t = r[has], face[has], t[has]
-            pc[i[r]] = _piece_of_face_at(scene, face, o[i[r]] + t[:, None] * u[i[r]])
+            piece = _piece_of_face_at(scene, face, o[i[r]] + t[:, None] * u[i[r]])
+            pc[i[r[piece >= 0]]] = piece[piece >= 0]
     return pc
 
 
 def _piece_of_face_at(scene, face, x):
     """(M,) the convex piece of each ``face`` that point x (M,3), on or near it, lies deepest
-    in (the largest of its least distances inside the piece's sides)."""
+    in (the largest of its least distances inside the piece's sides); -1 for a face without
+    pieces. The faces' pieces are a table cached on the scene."""
     corner, normal = _piece_sides(scene)
-    pf = scene.piece_face
-    order = np.argsort(pf, kind="stable")
-    ptr = np.searchsorted(pf[order], np.arange(scene.n_faces + 1))
+    cached = getattr(scene, "_pieces_by_face", None)
+    if cached is None or cached[0] is not scene.piece_face:
+        pf = scene.piece_face
+        order = np.argsort(pf, kind="stable")
+        cached = scene._pieces_by_face = (pf, order, np.searchsorted(pf[order], np.arange(scene.n_faces + 1)))
+    _, order, ptr = cached
     row, k = expand_ranges(ptr[face], ptr[face + 1])
     p = order[k]
     d = ((x[row][:, None, :] - corner[p]) * normal[p]).sum(2)
@@ -1012,7 +1017,8 @@ def _piece_of_face_at(scene, face, x):
 
 
 _PROBE = 0.5 * (3 - 5 ** 0.5)     # 0.382: where a probe between two parameters goes
-_NEAR = 1e-6                      # a face exit this close (in s) to a walk's start is at it
+_NEAR = 1e-6                      # a first exit this close (in s) to a cell's middle, on one side of
+                                  # it, puts the middle's end on its face's rim
 
 
 def blocker_splits(G, sk, scene, faces, eps, step, kind=VE, max_steps=256):
@@ -1028,7 +1034,7 @@ def blocker_splits(G, sk, scene, faces, eps, step, kind=VE, max_steps=256):
     face changes. A walk stops where no face is found past an exit; the ones examined (on the
     10-triangle test scene and at 240 random-box polygons, one each) lie within 3e-6 in s of
     the cell's end 0-cell, where the end jumps and the exit's closed form and the 0-cell's
-    parameter differ by more than the 1e-9 margin."""
+    parameter differ by more than the ``_AT`` margin."""
     cells = np.flatnonzero(sk.one_kind == kind)
     if not len(cells):
         return np.zeros(0, np.int64), np.zeros(0), 0

@@ -128,16 +128,16 @@ class VisibilityPolyhedron:
     Attributes: point (3,), normal (3,) or None, upface (own face, or -1 in free space),
     vcells (list of VCell, each once), oriented_cells (a free point's cells from both ends),
     halfcells (all VE half-cells), open_chains (ids of the half-cells in chains that did not
-    close, left out of the cells: none of the 320 vertices of 40 interpenetrating random
-    boxes has one; a chain that closed on itself would be a loop narrower than ε is dropped
-    as such loops are, and so is one that copies pieces already there; one whose end and
-    start lie on one scene edge seen from P is closed along it, and one whose start lies on
-    its last piece's line ahead of its end by running that piece on), frames {face: (origin,
-    u, v, n)}.
+    close, left out of the cells: 1 of the 320 vertices of 40 interpenetrating random boxes
+    has one; a chain that closed on itself would be a loop narrower than ε is dropped as such
+    loops are, and so is one that copies pieces already there; one of two pieces or more
+    whose end and start lie on one scene edge seen from P is closed along it where rays just
+    inside see its faces), frames {face: (origin, u, v, n)}.
     """
 
     def __init__(self, scene, point, normal=None, include_lights=True):
         self.scene = scene
+        self.include_lights = include_lights
         self.point = P = np.asarray(point, np.float64).reshape(3)
         own = own_faces(scene, P)
         if normal is None and len(own):
@@ -307,10 +307,11 @@ class VisibilityPolyhedron:
 
     def _closing_piece(self, upf, f, end, start, gap):
         """The VE half-cell from an open chain's ``end`` to its ``start`` (3-D, on face f)
-        along a scene edge that both lie on seen from P, or None: each within ``gap`` of the
-        line where the plane through P and the edge meets f's plane, inside the edge's angle
-        at P, with the edge no farther from P than the face there. Of several such edges
-        the nearest to both (then the lowest half-edge)."""
+        along a scene edge that both lie on seen from P, or None: each within 2 ``gap`` of
+        the line where the plane through P and the edge meets f's plane and inside the edge's
+        angle at P (by 2 ``gap``), with the edge no farther from P than the face there. Of
+        several such edges the nearest to both (then the lowest half-edge). Two gaps as in
+        FormLoops: an occluder the union leaves out as thin is up to twice the gap wide."""
         scene, P = self.scene, self.point
         if np.linalg.norm(start - end) <= gap:
             return None
@@ -344,24 +345,45 @@ class VisibilityPolyhedron:
         fwd = bool(self._forward(np.array([h]), end[None], start[None])[0])
         return VEHalfCell(upf, P, h, f, end.copy(), start.copy(), fwd, len(self.halfcells))
 
-    def _continuing_piece(self, first, last, gap):
-        """The VE half-cell that closes an open chain by running its last piece on to its
-        first piece's start, when that start lies within 2 ``gap`` of the last piece's line
-        and ahead of its end (or the first piece back to the last end, the other way round),
-        or None: the union cut that piece short (an occluder's line through the face, cut
-        1,112 ε short at one vertex of 40 boxes)."""
-        for piece, x, ahead in ((last, first.start, True), (first, last.end, False)):
-            d = piece.end - piece.start
-            L = np.linalg.norm(d)
-            if L <= gap:
-                continue
-            u = d / L
-            w = x - (piece.end if ahead else piece.start)
-            along = w @ u if ahead else -(w @ u)
-            if along > gap and np.linalg.norm(w - (w @ u) * u) <= 2 * gap:
-                return VEHalfCell(piece.upface, self.point, piece.e, piece.downface, last.end.copy(),
-                                  first.start.copy(), piece.forward, len(self.halfcells))
-        return None
+    def _closure_seen(self, upf, f, starts2, hc, gap):
+        """Whether a closing piece hc of the chain with piece starts ``starts2`` (2-D, on face
+        f) bounds the pair's cell: closed by it the loop is not thin, and from P, along the
+        directions just on its left (inside the loop, by half the loop's mean width and at
+        most 2 gaps) at a quarter, half and three quarters of its length, embree meets face f
+        first, and behind P what the pair's up blocker says (v's own solid for ``OWN``; on a
+        surface point, its own face, not cast)."""
+        O, U, W, n = self.frames[f]
+        loop = np.concatenate([starts2, [[(hc.start - O) @ U, (hc.start - O) @ W]]])
+        if thin_polygons(loop[None], np.array([len(loop)]), np.array([gap]))[0]:
+            return False
+        per = np.linalg.norm(np.roll(loop, -1, 0) - loop, axis=1).sum()
+        step = min(2.0 * gap, _area(loop) / per)              # half the mean width 2A/L
+        t = hc.end - hc.start
+        left = np.cross(n, t / np.linalg.norm(t))
+        x = hc.start + np.array([0.25, 0.5, 0.75])[:, None] * t + step * left
+        d = x - self.point
+        d /= np.linalg.norm(d, axis=1)[:, None]
+        if hasattr(self, "is_free") and not self.is_free(d).all():
+            return False
+        if not np.all(self._seen(d) == f):
+            return False
+        if self.normal is not None:
+            return True
+        if upf == -4:                                          # vertex_cells.OWN
+            return not self.is_free(-d).any()
+        return bool(np.all(self._seen(-d) == upf))
+
+    def _seen(self, d):
+        """Face embree meets first from P along directions d (lights as faces n_faces + l when
+        the cells include them; -1 for none), P's own faces left out."""
+        if getattr(self, "_own_rays", None) is None:
+            from .rays import RayOracle
+            tris, owner = self.scene.triangles(self.include_lights)
+            keep = ~np.isin(owner, np.asarray(self.own_faces, np.int64))
+            self._own_rays = (RayOracle(tris[keep]), owner[keep])
+        oracle, owner = self._own_rays
+        tri, _ = oracle.first_hit(self.point + 1e-7 * self.scene.size * d, d)
+        return np.where(tri >= 0, owner[np.maximum(tri, 0)], -1)
 
     def _form_vcells(self, down, up, a2, b2):
         self.oriented_cells, self.open_chains = [], []
@@ -377,13 +399,14 @@ class VisibilityPolyhedron:
             # a chain whose end and start lie on one scene edge seen from P is closed along it
             # (the union took each of two near-coincident copies of that boundary inside the
             # other's polygon, and kept neither)
+            # (two pieces or more, the loop not thin, and only where rays from P just inside
+            # the new piece see the pair's faces: a chain missing more than that piece, or a
+            # lone piece on its own edge, stays open)
             still = []
             for c in open_:
                 first, last = self.halfcells[int(idx[c[0]])], self.halfcells[int(idx[c[-1]])]
-                hc = self._closing_piece(int(upf), int(f), last.end, first.start, gap)
-                if hc is None:
-                    hc = self._continuing_piece(first, last, gap)
-                if hc is None:
+                hc = self._closing_piece(int(upf), int(f), last.end, first.start, gap) if len(c) >= 2 else None
+                if hc is None or not self._closure_seen(int(upf), int(f), a2[idx[c]], hc, gap):
                     still.append(c)
                     continue
                 self.halfcells.append(hc)

@@ -120,6 +120,7 @@ class VertexPolyhedron(VisibilityPolyhedron):
 
     def __init__(self, scene, point, include_lights=True):
         self.scene = scene
+        self.include_lights = include_lights
         self.point = P = np.asarray(point, np.float64).reshape(3)
         self.normal = None
         eps = scene.epsilon

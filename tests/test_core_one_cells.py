@@ -575,4 +575,4 @@ def test_the_face_an_end_is_on_when_the_line_goes_through_an_edge():
     faces = _Faces(scene)
     for s, want in ((0.5, {0, 1}), (0.25, {0}), (0.75, {1})):
         pc = _end_face_of(VE, G, faces, scene, sup, np.full(len(bar), s), 1, eps, 10 * eps)
-        assert set(scene.piece_face[pc].tolist()) <= want and (pc >= 0).all(), (s, pc)
+        assert (pc >= 0).all() and set(scene.piece_face[pc].tolist()) <= want, (s, pc)

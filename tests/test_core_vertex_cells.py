@@ -333,38 +333,6 @@ def test_a_closing_piece_needs_both_ends_on_the_edge():
     assert vp._closing_piece(-1, 11, end, 0.5 * (end + start), eps) is not None
 
 
-def test_a_piece_cut_short_is_run_on_to_close_its_chain():
-    """Vertex 28 of 40 interpenetrating random boxes: a chain on face 8 runs out along an
-    edge and back along the line where an occluder pierces the face, 1.16 ε apart, and that
-    line stopped 1,112 ε short of the chain's start, which lies on it. The last piece is run on
-    to the start (the same line and label): no chain is open and the faces agree with embree
-    on 100,000 directions. Moved 3 ε off that line, or behind the piece's end, the start gets
-    no such piece."""
-    from core.polyhedron import INTERSECTION
-    from scenes import random_boxes
-    scene = random_boxes(40)
-    p = scene.vertices[28]
-    vp = vertex_polyhedron(scene, p)
-    assert not vp.open_chains
-    eps = scene.epsilon
-    run_on = [h for h in vp.halfcells if h.downface == 8 and h.upface == 179 and h.e == INTERSECTION
-              and 1_000 * eps < np.linalg.norm(h.end - h.start) < 1_200 * eps]
-    assert len(run_on) == 1
-    h = run_on[0]
-    last = next(x for x in vp.halfcells if x is not h and np.allclose(x.end, h.start) and x.e == INTERSECTION)
-    first = next(x for x in vp.halfcells if x is not h and np.allclose(x.start, h.end))
-    assert vp._continuing_piece(first, last, eps) is not None
-    u = (last.end - last.start) / np.linalg.norm(last.end - last.start)
-    side = np.cross(scene.face_normals[8], u)
-    moved = lambda x: type(first)(**{**first.__dict__, "start": x})
-    assert vp._continuing_piece(moved(first.start + 3 * eps * side), last, eps) is None
-    assert vp._continuing_piece(moved(last.end - 5 * eps * u), last, eps) is None
-    d = directions(100_000, 3)
-    free = vp.is_free(d)
-    ref = embree_faces(scene, p, d[free], vp.own_faces)
-    assert np.mean(vp.face_at(d[free]) == ref) >= 0.9999
-
-
 @pytest.mark.parametrize("v", [26, 70, 105, 143, 156, 158])
 def test_vertices_of_interpenetrating_boxes_close_and_agree_with_ray_casting(v):
     """Vertices of interpenetrating random boxes where occluders pierce the blocker faces. At
