@@ -305,7 +305,8 @@ def test_a_chain_whose_ends_lie_on_one_edge_is_closed_along_it():
 def test_a_closing_piece_needs_both_ends_on_the_edge():
     """The closing piece of vertex 301's chain is there only while the chain's end and start
     both lie within 2 gaps of one scene edge seen from the vertex, inside its angle and not
-    behind the face: moved 3 gaps off it, or past the edge's end, there is none."""
+    behind the face: moved 3 gaps off it, or past the edges' reach, there is none. Rays just
+    inside it see the chain's face and up blocker; the piece run the other way fails that."""
     from scenes import random_boxes
     scene = random_boxes(40)
     vp = vertex_polyhedron(scene, scene.vertices[301])
@@ -331,6 +332,14 @@ def test_a_closing_piece_needs_both_ends_on_the_edge():
     reach = max((x - end) @ u for x in ends)
     assert vp._closing_piece(-1, 11, end, end + (reach + 10 * eps) * u, eps) is None
     assert vp._closing_piece(-1, 11, end, 0.5 * (end + start), eps) is not None
+    # the check by rays: just inside the closing piece the vertex sees face 11 with nothing
+    # behind; run the other way (inside on the box's side) it sees the box
+    loop = next(lp for c in vp.oriented_cells for lp in c.boundaries if any(x is h for x in lp))
+    O, U, W, _ = vp.frames[11]
+    starts2 = np.array([[(x.start - O) @ U, (x.start - O) @ W] for x in loop if x is not h])
+    assert vp._closure_seen(-1, 11, starts2, h, eps)
+    back = type(h)(**{**h.__dict__, "start": h.end, "end": h.start})
+    assert not vp._closure_seen(-1, 11, starts2[::-1], back, eps)
 
 
 @pytest.mark.parametrize("v", [26, 70, 105, 143, 156, 158])
