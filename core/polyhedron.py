@@ -28,6 +28,8 @@ from .shaft import CLIP_SHAFT, OccluderPool, ProjectedOccluders, project_occlude
 
 #: special values of VEHalfCell.e (scene half-edges are >= 0; light edges follow them)
 DIAGONAL = -1          # seam between convex pieces of one face (never a boundary)
+#: up blocker of a vertex's segments that start at it (its own solid behind; core.vertex_cells)
+OWN = -4
 HORIZON = -2           # the plane of P's own face: the up blocker's own boundary
 INTERSECTION = -3      # an occluder passing through the blocker face
 
@@ -132,7 +134,7 @@ class VisibilityPolyhedron:
     has one; a chain that closed on itself would be a loop narrower than ε is dropped as such
     loops are, and so is one that copies pieces already there; one of two pieces or more
     whose end and start lie on one scene edge seen from P is closed along it where rays just
-    inside see its faces), frames {face: (origin, u, v, n)}.
+    inside, every 8 gaps along it, see its faces), frames {face: (origin, u, v, n)}.
     """
 
     def __init__(self, scene, point, normal=None, include_lights=True):
@@ -347,11 +349,14 @@ class VisibilityPolyhedron:
 
     def _closure_seen(self, upf, f, starts2, hc, gap):
         """Whether a closing piece hc of the chain with piece starts ``starts2`` (2-D, on face
-        f) bounds the pair's cell: closed by it the loop is not thin, and from P, along the
-        directions just on its left (inside the loop, by half the loop's mean width and at
-        most 2 gaps) at a quarter, half and three quarters of its length, embree meets face f
-        first, and behind P what the pair's up blocker says (v's own solid for ``OWN``; on a
-        surface point, its own face, not cast)."""
+        f) looks like a boundary of the pair's cell (a check by rays, not a proof): closed by
+        it the loop is not thin, and from P, along the directions just on its left (the
+        region's side: inside an outer loop, outside a hole; by half the loop's mean width, at
+        most 2 gaps) at every 8 gaps along it (3 at least), embree meets face f first, and
+        behind P what the pair's up blocker says (v's own solid for ``OWN``; on a surface
+        point, its own face, not cast). The step stays clear of embree's float32 noise at
+        the piece (at vertex 301 of 40 boxes rays 0.1 to 0.5 ε inside still hit the sliver
+        the union left out; 1 ε is clean)."""
         O, U, W, n = self.frames[f]
         loop = np.concatenate([starts2, [[(hc.start - O) @ U, (hc.start - O) @ W]]])
         if thin_polygons(loop[None], np.array([len(loop)]), np.array([gap]))[0]:
@@ -359,19 +364,26 @@ class VisibilityPolyhedron:
         per = np.linalg.norm(np.roll(loop, -1, 0) - loop, axis=1).sum()
         step = min(2.0 * gap, _area(loop) / per)              # half the mean width 2A/L
         t = hc.end - hc.start
-        left = np.cross(n, t / np.linalg.norm(t))
-        x = hc.start + np.array([0.25, 0.5, 0.75])[:, None] * t + step * left
+        L = np.linalg.norm(t)
+        left = np.cross(n, t / L)
+        k = max(3, int(np.ceil(L / (8.0 * gap))))
+        x = hc.start + ((np.arange(k) + 0.5) / k)[:, None] * t + step * left
         d = x - self.point
         d /= np.linalg.norm(d, axis=1)[:, None]
-        if hasattr(self, "is_free") and not self.is_free(d).all():
+        if not self._leaves_freely(d).all():
             return False
         if not np.all(self._seen(d) == f):
             return False
         if self.normal is not None:
             return True
-        if upf == -4:                                          # vertex_cells.OWN
-            return not self.is_free(-d).any()
+        if upf == OWN:
+            return not self._leaves_freely(-d).any()
         return bool(np.all(self._seen(-d) == upf))
+
+    def _leaves_freely(self, d):
+        """(M,) bool: directions d leave P without entering a solid of its own (always, for
+        a point that is no vertex: its own face is below its horizon, not in a cell)."""
+        return np.ones(len(d), bool)
 
     def _seen(self, d):
         """Face embree meets first from P along directions d (lights as faces n_faces + l when
@@ -442,6 +454,7 @@ class VisibilityPolyhedron:
             for k, members in cells.items():
                 self.oriented_cells.append(VCell(int(upf), self.point, int(f),
                                                  [[self.halfcells[int(idx[i])] for i in loops[m]] for m in members]))
+        self._own_rays = None                           # (the closing check's ray oracle, if made)
         # a free point's cell (A, P, B) is also traced from the other side as (B, P, A)
         self.vcells = [c for c in self.oriented_cells
                        if self.normal is not None or c.upface < 0 or c.upface < c.downface]

@@ -17,10 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from .polygons import plane_frame
-from .polyhedron import HORIZON, VisibilityPolyhedron, own_faces, targets_and_pool
-
-#: up blocker of the segments that start at the vertex (its own solid behind it)
-OWN = -4
+from .polyhedron import HORIZON, OWN, VisibilityPolyhedron, own_faces, targets_and_pool
 #: seam labels: -SEAM - i for the plane of star plane i
 SEAM = 100
 
@@ -149,6 +146,9 @@ class VertexPolyhedron(VisibilityPolyhedron):
         for st in self.solid_stars:
             free &= ~enters_solid(st, d)
         return free
+
+    def _leaves_freely(self, d):
+        return self.is_free(d)
 
     def _cones(self):
         """[(signs, representative direction)] of every cell of the planes' arrangement."""

@@ -306,7 +306,8 @@ def test_a_closing_piece_needs_both_ends_on_the_edge():
     """The closing piece of vertex 301's chain is there only while the chain's end and start
     both lie within 2 gaps of one scene edge seen from the vertex, inside its angle and not
     behind the face: moved 3 gaps off it, or past the edges' reach, there is none. Rays just
-    inside it see the chain's face and up blocker; the piece run the other way fails that."""
+    inside it see the chain's face and nothing behind; another up blocker, v's own solid, or
+    the piece run the other way fail that."""
     from scenes import random_boxes
     scene = random_boxes(40)
     vp = vertex_polyhedron(scene, scene.vertices[301])
@@ -335,11 +336,35 @@ def test_a_closing_piece_needs_both_ends_on_the_edge():
     # the check by rays: just inside the closing piece the vertex sees face 11 with nothing
     # behind; run the other way (inside on the box's side) it sees the box
     loop = next(lp for c in vp.oriented_cells for lp in c.boundaries if any(x is h for x in lp))
+    assert loop[-1] is h and h is vp.halfcells[-1]      # the piece added last, closing its loop
     O, U, W, _ = vp.frames[11]
-    starts2 = np.array([[(x.start - O) @ U, (x.start - O) @ W] for x in loop if x is not h])
+    two_d = lambda pts: np.array([[(x - O) @ U, (x - O) @ W] for x in pts])
+    chain = loop[:-1]
+    starts2 = two_d([x.start for x in chain])
     assert vp._closure_seen(-1, 11, starts2, h, eps)
+    # behind the vertex nothing is hit there: another up blocker fails, v's own solid too
+    assert not vp._closure_seen(113, 11, starts2, h, eps)
+    assert not vp._closure_seen(OWN, 11, starts2, h, eps)
+    # the chain run the other way, closed by the piece reversed: inside is the box's side
     back = type(h)(**{**h.__dict__, "start": h.end, "end": h.start})
-    assert not vp._closure_seen(-1, 11, starts2[::-1], back, eps)
+    assert not vp._closure_seen(-1, 11, two_d([x.end for x in chain[::-1]]), back, eps)
+
+
+def test_a_lone_piece_on_its_own_edge_stays_open():
+    """A chain of one piece has its end and start on its own edge: it is no closed loop (a
+    zero-area pair with its reverse) and stays open, as a missing boundary should."""
+    from scenes import random_boxes
+    scene = random_boxes(40)
+    vp = vertex_polyhedron(scene, scene.vertices[301])
+    h = next(x for x in vp.halfcells if x.e == 46)
+    assert vp._closing_piece(h.upface, h.downface, h.end, h.start, scene.epsilon) is not None
+    lone = type(h)(**{**h.__dict__, "id": 0})
+    vp.halfcells = [lone]
+    O, U, W, _ = vp.frames[h.downface]
+    a2 = np.array([[(h.start - O) @ U, (h.start - O) @ W]])
+    b2 = np.array([[(h.end - O) @ U, (h.end - O) @ W]])
+    vp._form_vcells(np.array([h.downface]), np.array([h.upface]), a2, b2)
+    assert vp.open_chains == [0] and not vp.oriented_cells
 
 
 @pytest.mark.parametrize("v", [26, 70, 105, 143, 156, 158])
