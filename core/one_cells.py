@@ -39,7 +39,8 @@ import numpy as np
 from .generators import (_cross, _dot, _norm, _piece_sides, _unit, expand_ranges, points_in_pieces, polygon_boxes,
                          unique_rows)
 from .skeleton import (_Faces, _cell_lines, _crossings_out, _far, _line_edge_closest, _line_segment_closest,
-                       _maximal_segments_rows, _pick_blockers, _ROWS, _support_span, _touches, maximal_segments)
+                       _first_ungrazed, _maximal_segments_rows, _pick_blockers, _ROWS, _support_span, _touches,
+                       maximal_segments)
 from .workers import join_columns, map_blocks, map_dealt, map_items, map_rows, n_threads
 
 VE, EEE = 0, 1          # one_kind values, as VisibilitySkeleton.counts() names them
@@ -973,18 +974,16 @@ def _end_face_of(kind, G, faces, scene, sup, s, side, eps, step):
     tc, pc, _, skip = faces.first_crossing(o, u, t0, np.full(len(o), sgn * np.inf), eps, step, skipped=True)
     # a hit stepped over before the crossing may be an edge the line goes through without
     # grazing it: the end is on that edge (as maximal_segments ends it), its blocker the
-    # edge's face most against the line (a symmetric mesh's end can run along such an edge)
+    # edge's face most against the line (a symmetric mesh's end can run along such an edge).
+    # Only such lines are looked at: a line within ε of an edge it does not graze meets a
+    # face within ε of that edge, a hit the walk steps over unconfirmed
     i = np.flatnonzero(np.isfinite(skip))
     if len(i):
         tend = np.where(np.isfinite(tc[i]), tc[i], sgn * _far(scene, o[i]))
         lo_, hi_ = np.minimum(t0[i], tend), np.maximum(t0[i], tend)
-        L, J, T, Gz = _touches(G, o[i], u[i], eps, t_range=(lo_ - step, hi_ + step))
-        on = ((T - t0[i][L]) * sgn > step) & ((tend[L] - T) * sgn > 0) & ~Gz
-        L, J, T = L[on], J[on], T[on]
-        if len(L):
-            order = np.lexsort((T * sgn, L))
-            first = order[np.concatenate([[True], L[order][1:] != L[order][:-1]])]
-            r, j, t = L[first], J[first], T[first]
+        touches = _touches(G, o[i], u[i], eps, t_range=(lo_ - step, hi_ + step))
+        r, j, t = _first_ungrazed(touches, t0[i], tend, sgn, step)
+        if len(r):
             face = _pick_blockers(G, j, sgn * u[i[r]], scene)
             has = face >= 0
             r, face, t = r[has], face[has], t[has]

@@ -1287,6 +1287,19 @@ def maximal_segments(G, faces, scene, o, u, t_lo, t_hi, touches, eps, step, cros
     return join_columns(parts)
 
 
+def _first_ungrazed(touches, t0, t_stop, sgn, step):
+    """The first feature each line touches without grazing it, farther than ``step`` beyond
+    t0 along sgn and before t_stop: flat (line, joint id, t), one per line that has one.
+    touches: :func:`_touches` of the lines (line, joint id, t, grazed)."""
+    L, J, T, Gz = touches
+    beyond = ((T - t0[L]) * sgn > step) & ((t_stop[L] - T) * sgn > 0) & ~Gz
+    li, ti, ji = L[beyond], T[beyond], J[beyond]
+    order = np.lexsort((ti * sgn, li))
+    li, ti, ji = li[order], ti[order], ji[order]
+    first = np.concatenate([[True], li[1:] != li[:-1]]) if len(li) else np.zeros(0, bool)
+    return li[first], ji[first], ti[first]
+
+
 def _maximal_segments_rows(G, faces, scene, o, u, t_lo, t_hi, touches, eps, step, crossings, far):
     if crossings is None:
         crossings = _crossings_out(faces, scene, o, u, t_lo, t_hi, eps, step, far)
@@ -1301,16 +1314,11 @@ def _maximal_segments_rows(G, faces, scene, o, u, t_lo, t_hi, touches, eps, step
         t0 = t_lo if side == 0 else t_hi
         tcross, bface = tcs[:, side], bfaces[:, side]
         # the nearest non-grazed feature beyond t0 (before the crossing) ends the segment first
-        beyond = ((T - t0[L]) * sgn > step) & ((tcross[L] - T) * sgn > 0) & ~Gz
         tend = tcross.copy()
         fend = np.full(N, -1, np.int64)
-        if beyond.any():
-            li, ti, ji = L[beyond], T[beyond], J[beyond]
-            order = np.lexsort((ti * sgn, li))
-            li, ti, ji = li[order], ti[order], ji[order]
-            first = np.concatenate([[True], li[1:] != li[:-1]])
-            tend[li[first]] = ti[first]
-            fend[li[first]] = ji[first]
+        li, ji, ti = _first_ungrazed(touches, t0, tcross, sgn, step)
+        tend[li] = ti
+        fend[li] = ji
         ends[:, side] = tend
         blk = bface.copy()
         i = np.flatnonzero(fend >= 0)
