@@ -350,6 +350,19 @@ def test_a_closing_piece_needs_both_ends_on_the_edge():
     assert not vp._closure_seen(-1, 11, two_d([x.end for x in chain[::-1]]), back, eps)
 
 
+def test_every_vertex_of_20_interpenetrating_boxes_closes():
+    """All 160 vertices of 20 interpenetrating random boxes leave no chain open (the README's
+    count; at 40 boxes 319 of 320 do, vertex 28 the one left, which a scan measures, not this
+    test: it takes four minutes). A guard: the rules of FormLoops closed these before this
+    test was written."""
+    from scenes import random_boxes
+    scene = random_boxes(20)
+    verts = np.unique(np.concatenate(scene.faces))
+    assert len(verts) == 160
+    open_at = [int(v) for v in verts if vertex_polyhedron(scene, scene.vertices[v]).open_chains]
+    assert open_at == []
+
+
 def test_a_lone_piece_on_its_own_edge_stays_open():
     """A chain of one piece has its end and start on its own edge: it is no closed loop (a
     zero-area pair with its reverse) and stays open, as a missing boundary should."""
