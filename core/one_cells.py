@@ -755,7 +755,9 @@ def _face_exits(G, scene, loops, contacts, q, e, face, side, s_from, s_to, eps, 
     boundary (the ray meets the line of a boundary edge at a point of that edge), or a piece
     of another face that meets this one (the end on the polygon's plane reaches the piece's
     plane at a point of the piece). s_to may be a tuple of limits (both ways from s_from):
-    then the result is the tuple of each one's nearest exit, found in one pass."""
+    then the result is the tuple of each one's nearest exit, found in one pass. rim: one more
+    column, an exit within ``_AT`` of s_from (NaN for none), which the nearest exits leave
+    out (the end is on the face's rim at s_from)."""
     v = G.point_pos[q]
     a, b = G.edge_a[e], G.edge_b[e]
     nearest = _nearest(s_from, s_to)

@@ -28,10 +28,12 @@ from .shaft import CLIP_SHAFT, OccluderPool, ProjectedOccluders, project_occlude
 
 #: special values of VEHalfCell.e (scene half-edges are >= 0; light edges follow them)
 DIAGONAL = -1          # seam between convex pieces of one face (never a boundary)
-#: up blocker of a vertex's segments that start at it (its own solid behind; core.vertex_cells)
-OWN = -4
 HORIZON = -2           # the plane of P's own face: the up blocker's own boundary
 INTERSECTION = -3      # an occluder passing through the blocker face
+
+#: a VEHalfCell.upface value (not an e label): the up blocker of a vertex's segments that
+#: start at it, its own solid behind it (core.vertex_cells)
+OWN = -4
 
 
 @dataclass
@@ -386,16 +388,11 @@ class VisibilityPolyhedron:
         return np.ones(len(d), bool)
 
     def _seen(self, d):
-        """Face embree meets first from P along directions d (lights as faces n_faces + l when
-        the cells include them; -1 for none), P's own faces left out."""
-        if getattr(self, "_own_rays", None) is None:
-            from .rays import RayOracle
-            tris, owner = self.scene.triangles(self.include_lights)
-            keep = ~np.isin(owner, np.asarray(self.own_faces, np.int64))
-            self._own_rays = (RayOracle(tris[keep]), owner[keep])
-        oracle, owner = self._own_rays
-        tri, _ = oracle.first_hit(self.point + 1e-7 * self.scene.size * d, d)
-        return np.where(tri >= 0, owner[np.maximum(tri, 0)], -1)
+        """Face the scene's ray oracle meets first from P along directions d (lights as faces
+        n_faces + l when the cells include them; -1 for none). The rays start a little off P,
+        so P's own faces, planes through P, are met only by a ray along one of them (and
+        then the check that asks fails, which keeps the chain open)."""
+        return self.scene.first_face(self.point + 1e-7 * self.scene.size * d, d, self.include_lights)
 
     def _form_vcells(self, down, up, a2, b2):
         self.oriented_cells, self.open_chains = [], []
@@ -408,12 +405,11 @@ class VisibilityPolyhedron:
             in_loops = np.array([i for l in loops for i in l], np.int64)
             open_ = [c for c in open_ if not _closes_thin(a2[idx[c]], b2[idx[c]], gap)
                      and not _copies_other_pieces(a2[idx], b2[idx], c, in_loops, gap)]
-            # a chain whose end and start lie on one scene edge seen from P is closed along it
-            # (the union took each of two near-coincident copies of that boundary inside the
-            # other's polygon, and kept neither)
-            # (two pieces or more, the loop not thin, and only where rays from P just inside
-            # the new piece see the pair's faces: a chain missing more than that piece, or a
-            # lone piece on its own edge, stays open)
+            # a chain of two pieces or more whose end and start lie on one scene edge seen from
+            # P is closed along it (the union took each of two near-coincident copies of that
+            # boundary inside the other's polygon, and kept neither), where the loop is not thin
+            # and rays from P just inside the new piece see the pair's faces; a chain missing
+            # more than that piece, or a lone piece on its own edge, stays open
             still = []
             for c in open_:
                 first, last = self.halfcells[int(idx[c[0]])], self.halfcells[int(idx[c[-1]])]
@@ -454,7 +450,6 @@ class VisibilityPolyhedron:
             for k, members in cells.items():
                 self.oriented_cells.append(VCell(int(upf), self.point, int(f),
                                                  [[self.halfcells[int(idx[i])] for i in loops[m]] for m in members]))
-        self._own_rays = None                           # (the closing check's ray oracle, if made)
         # a free point's cell (A, P, B) is also traced from the other side as (B, P, A)
         self.vcells = [c for c in self.oriented_cells
                        if self.normal is not None or c.upface < 0 or c.upface < c.downface]

@@ -526,6 +526,15 @@ def _mirrored_floor():
     return core.Scene.from_polygons(*merge(floor, card, bar), lights=[])
 
 
+def _mirrored_family(G):
+    """Point q = (0, 0, 3) of the mirrored floor and the bar's two long edges (from x = -0.5
+    to 0.5 at z = 1.5): (q's point index, [edge indices])."""
+    q = next(k for k, p in enumerate(G.point_pos) if np.allclose(p, [0, 0, 3]))
+    bar = [e for e in range(G.n_edges) if abs(G.edge_a[e][2] - 1.5) < 1e-12 and abs(G.edge_a[e][0]) == 0.5
+           and abs(G.edge_a[e][0] + G.edge_b[e][0]) < 1e-12]
+    return q, bar
+
+
 def test_a_cell_whose_middle_line_ends_on_an_edge_is_cut_there():
     """On a mirrored scene the middle line of a VE cell ends exactly on the seam between two
     floor tiles: its recorded blocker is one of them, and the other is the blocker on one
@@ -540,11 +549,9 @@ def test_a_cell_whose_middle_line_ends_on_an_edge_is_cut_there():
     G = sk._generators
     ve = np.flatnonzero(sk.one_kind == VE)
     # the cells of q and the bar's two long edges are cut at s = 0.5
-    q = next(k for k, p in enumerate(G.point_pos) if np.allclose(p, [0, 0, 3]))
+    q, bar = _mirrored_family(G)
     mine = ve[sk.one_support[ve, 0] == G.n_edges + q]
-    on_bar = mine[np.isin(sk.one_support[mine, 1],
-                          [e for e in range(G.n_edges) if abs(G.edge_a[e][2] - 1.5) < 1e-12
-                           and abs(G.edge_a[e][0] + G.edge_b[e][0]) < 1e-12 and abs(G.edge_a[e][0]) == 0.5])]
+    on_bar = mine[np.isin(sk.one_support[mine, 1], bar)]
     assert len(on_bar) == 4
     assert np.allclose(sorted(set(np.round(sk.one_s[on_bar].ravel(), 12))), [0.0, 0.5, 1.0])
     s = np.concatenate([np.linspace(a, b, 23)[1:-1] for a, b in sk.one_s[ve]])
@@ -567,9 +574,8 @@ def test_the_face_an_end_is_on_when_the_line_goes_through_an_edge():
     scene = _mirrored_floor()
     sk = build_skeleton(scene)
     G = sk._generators
-    q = next(k for k, p in enumerate(G.point_pos) if np.allclose(p, [0, 0, 3]))
-    bar = [e for e in range(G.n_edges) if abs(G.edge_a[e][2] - 1.5) < 1e-12 and abs(G.edge_a[e][0]) == 0.5
-           and abs(G.edge_a[e][0] + G.edge_b[e][0]) < 1e-12]
+    q, bar = _mirrored_family(G)
+    assert len(bar) == 2
     eps = scene.epsilon
     sup = np.array([[G.n_edges + q, e, -1] for e in bar])
     faces = _Faces(scene)

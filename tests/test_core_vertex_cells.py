@@ -2,6 +2,8 @@
 V-cell claims is the face embree hits first; directions into a closed solid are the vertex's
 own; every chain closes; and every 0-cell of the skeleton through the vertex is a corner of
 its V-cell boundaries (two independent constructions meeting)."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -277,7 +279,22 @@ def test_a_piece_put_twice_leaves_no_chain_open():
     closes_and_agrees_with_embree(random_boxes(40), 290, min_free=0.1)
 
 
-def test_a_chain_whose_ends_lie_on_one_edge_is_closed_along_it():
+@pytest.fixture(scope="module")
+def vertex_301():
+    """Vertex 301 of 40 interpenetrating random boxes and its V-cells (read only)."""
+    from scenes import random_boxes
+    scene = random_boxes(40)
+    return scene, vertex_polyhedron(scene, scene.vertices[301])
+
+
+def _rim_108(scene):
+    """Both half-edges of every edge of face 108 (the face vertex 301 sees edge-on)."""
+    m = scene.mesh
+    rim = np.flatnonzero(m.left == 108)
+    return {int(h) for h in np.concatenate([rim, m.opp[rim]])}
+
+
+def test_a_chain_whose_ends_lie_on_one_edge_is_closed_along_it(vertex_301):
     """Vertex 301 of 40 interpenetrating random boxes lies 9 ε off the plane of a box face
     (108), which it sees edge-on: the face is a sliver the union leaves out, and its two long
     sides (edges of the neighbouring faces 111 and 113) are within 1.5 ε of each other along
@@ -285,14 +302,10 @@ def test_a_chain_whose_ends_lie_on_one_edge_is_closed_along_it():
     neither. The chain of face 11 (nothing behind) was left open there, its end and start on
     those edges seen from the vertex. It is closed along the nearest of them: no chain is
     open and the faces agree with embree on 100,000 directions."""
-    from scenes import random_boxes
-    scene = random_boxes(40)
+    scene, vp = vertex_301
     p = scene.vertices[301]
-    vp = vertex_polyhedron(scene, p)
     assert not vp.open_chains
-    m = scene.mesh
-    rim = np.flatnonzero(m.left == 108)                 # face 108's edges, either half-edge
-    rim = {int(h) for h in np.concatenate([rim, m.opp[rim]])}
+    rim = _rim_108(scene)
     closing = [h for h in vp.halfcells if h.downface == 11 and h.upface == -1 and h.e in rim]
     assert len(closing) == 1
     assert np.linalg.norm(closing[0].end - closing[0].start) > 9_000 * scene.epsilon
@@ -302,18 +315,14 @@ def test_a_chain_whose_ends_lie_on_one_edge_is_closed_along_it():
     assert np.mean(vp.face_at(d[free]) == ref) >= 0.9999
 
 
-def test_a_closing_piece_needs_both_ends_on_the_edge():
+def test_a_closing_piece_needs_both_ends_on_the_edge(vertex_301):
     """The closing piece of vertex 301's chain is there only while the chain's end and start
     both lie within 2 gaps of one scene edge seen from the vertex, inside its angle and not
     behind the face: moved 3 gaps off it, or past the edges' reach, there is none. Rays just
     inside it see the chain's face and nothing behind; another up blocker, v's own solid, or
     the piece run the other way fail that."""
-    from scenes import random_boxes
-    scene = random_boxes(40)
-    vp = vertex_polyhedron(scene, scene.vertices[301])
-    m = scene.mesh
-    rim = np.flatnonzero(m.left == 108)
-    rim = {int(h) for h in np.concatenate([rim, m.opp[rim]])}
+    scene, vp = vertex_301
+    m, rim = scene.mesh, _rim_108(scene)
     h = next(h for h in vp.halfcells if h.downface == 11 and h.upface == -1 and h.e in rim)
     eps, P, n = scene.epsilon, scene.vertices[301], scene.face_normals[11]
     end, start = h.start, h.end                       # the chain's end and start
@@ -346,7 +355,7 @@ def test_a_closing_piece_needs_both_ends_on_the_edge():
     assert not vp._closure_seen(113, 11, starts2, h, eps)
     assert not vp._closure_seen(OWN, 11, starts2, h, eps)
     # the chain run the other way, closed by the piece reversed: inside is the box's side
-    back = type(h)(**{**h.__dict__, "start": h.end, "end": h.start})
+    back = dataclasses.replace(h, start=h.end, end=h.start)
     assert not vp._closure_seen(-1, 11, two_d([x.end for x in chain[::-1]]), back, eps)
 
 
@@ -371,7 +380,7 @@ def test_a_lone_piece_on_its_own_edge_stays_open():
     vp = vertex_polyhedron(scene, scene.vertices[301])
     h = next(x for x in vp.halfcells if x.e == 46)
     assert vp._closing_piece(h.upface, h.downface, h.end, h.start, scene.epsilon) is not None
-    lone = type(h)(**{**h.__dict__, "id": 0})
+    lone = dataclasses.replace(h, id=0)
     vp.halfcells = [lone]
     O, U, W, _ = vp.frames[h.downface]
     a2 = np.array([[(h.start - O) @ U, (h.start - O) @ W]])
