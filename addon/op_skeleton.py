@@ -21,7 +21,7 @@ import time
 
 import bpy
 import numpy as np
-from bpy.props import StringProperty
+from bpy.props import BoolProperty, StringProperty
 
 from .. import core
 from . import reporting, scene_io
@@ -127,8 +127,9 @@ class SkeletonJob:
     progress tick (core.Cancelled); ``error`` holds what the thread raised.
     """
 
-    def __init__(self, context, epsilon: float = 0.0, filepath: str = ""):
+    def __init__(self, context, epsilon: float = 0.0, filepath: str = "", vertex_cells: bool = False):
         self.t0 = time.perf_counter()
+        self.vertex_cells = bool(vertex_cells)
         self.scene_name = context.scene.name
         self.path = output_path(filepath)
         self.scene, self.messages = read_geometry(context, epsilon if epsilon > 0 else None)
@@ -154,7 +155,8 @@ class SkeletonJob:
             if progress is not None:
                 progress(fraction)
 
-        self.skeleton = core.build_skeleton(self.scene, progress=tick, cancel=self.cancelled)
+        self.skeleton = core.build_skeleton(self.scene, progress=tick, cancel=self.cancelled,
+                                            vertex_cells=self.vertex_cells)
         self.fraction = 1.0
 
     def _thread_main(self) -> None:
@@ -204,13 +206,17 @@ class SkeletonJob:
             out.face, out.end, out.cross = counts["FACE"], counts["END"], counts["CROSS"]
             out.near, out.block = counts["NEAR"], counts["BLOCK"]
             out.ve, out.eee = counts["VE"], counts["EEE"]
+            out.ve_v, out.corner = counts["VE_V"], counts["CORNER"]
             out.polygons = self.scene.n_faces
             out.seconds = seconds
             out.epsilon = skeleton.epsilon
             out.valid = True
         text = (f"Skeleton: {counts['E4']} E4, {counts['VEE']} VEE, {counts['VV']} VV 0-cells "
                 f"({counts['degenerate']} degenerate), {counts['VE']} VE and {counts['EEE']} EEE "
-                f"1-cells in {seconds:.3g} s, {self.scene.n_faces} polygons")
+                f"1-cells")
+        if self.vertex_cells:
+            text += f", {counts['VE_V']} VE_V 1-cells of the vertices' V-cells ({counts['CORNER']} CORNER 0-cells)"
+        text += f" in {seconds:.3g} s, {self.scene.n_faces} polygons"
         if self.path:
             text += f"; saved to '{self.path}'"
         return text
@@ -228,6 +234,11 @@ class VISIBILITY_OT_compute_skeleton(reporting.ModalProgress, bpy.types.Operator
     filepath: StringProperty(
         name="File", subtype='FILE_PATH', default="", options={'SKIP_SAVE'},
         description="Also save the skeleton to this .npz file (empty: do not save)")
+    vertex_cells: BoolProperty(
+        name="Vertex Cells", default=False,
+        description="Also add the VE cells of every vertex's V-cells that are not grazing VE cells "
+                    "(segments ending on the vertex or on the edge, the self-occlusion case) and their "
+                    "CORNER 0-cells; builds every vertex's V-cells, so it takes longer")
 
     @staticmethod
     def _epsilon(context) -> float:
@@ -248,7 +259,7 @@ class VISIBILITY_OT_compute_skeleton(reporting.ModalProgress, bpy.types.Operator
     def execute(self, context):
         reporting.begin()
         try:
-            job = SkeletonJob(context, self._epsilon(context), self.filepath)
+            job = SkeletonJob(context, self._epsilon(context), self.filepath, self.vertex_cells)
             reporting.report_all(self, job.messages)
             self._run_with_progress(context, job)
             return self._finish(job)
@@ -262,7 +273,7 @@ class VISIBILITY_OT_compute_skeleton(reporting.ModalProgress, bpy.types.Operator
             return self.execute(context)
         reporting.begin()
         try:
-            self._job = SkeletonJob(context, self._epsilon(context), self.filepath)
+            self._job = SkeletonJob(context, self._epsilon(context), self.filepath, self.vertex_cells)
         except Exception as exc:  # noqa: BLE001
             return self._fail(exc)
         reporting.report_all(self, self._job.messages)

@@ -50,13 +50,16 @@ def draw_skeleton(layout, context):
     counts = context.scene.visibility.skeleton
     box = layout.box()
     box.label(text="Visibility Skeleton", icon='MESH_DATA')
-    box.operator(VISIBILITY_OT_compute_skeleton.bl_idname, icon='PLAY')
+    settings = context.scene.visibility
+    box.prop(settings, "vertex_cells")
+    box.operator(VISIBILITY_OT_compute_skeleton.bl_idname, icon='PLAY').vertex_cells = settings.vertex_cells
     if counts.valid:
         col = box.column(align=True)
         col.label(text=f"0-cells: {counts.e4} E4, {counts.vee} VEE, {counts.vv} VV")
         col.label(text=f"Degenerate: {counts.degenerate}; boundary: {counts.face + counts.end + counts.cross + counts.near}; "
                        f"blocker cuts: {counts.block}")
-        col.label(text=f"1-cells: {counts.ve} VE, {counts.eee} EEE")
+        col.label(text=f"1-cells: {counts.ve} VE, {counts.eee} EEE"
+                       + (f", {counts.ve_v} VE_V ({counts.corner} corners)" if counts.ve_v else ""))
         col.label(text=f"{counts.polygons} polygons, {counts.seconds:.3g} s")
     else:
         box.label(text="Not computed yet")

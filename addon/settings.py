@@ -60,6 +60,10 @@ class SkeletonCounts(bpy.types.PropertyGroup):
                                                         "end of its segments leaves its blocker face")
     ve: IntProperty(name="VE", min=0, description="1-cells through a vertex grazing an edge")
     eee: IntProperty(name="EEE", min=0, description="1-cells grazing three edges")
+    ve_v: IntProperty(name="VE_V", min=0, description="1-cells of the vertices' V-cells that are not "
+                                                      "grazing VE cells (segments ending on the vertex or "
+                                                      "on the edge); 0 unless Vertex Cells was on")
+    corner: IntProperty(name="CORNER", min=0, description="0-cells where those 1-cells end on no other 0-cell")
     polygons: IntProperty(name="Polygons", min=0, description="Faces of the scene it was built from")
     seconds: FloatProperty(name="Seconds", min=0.0, precision=3,
                            description="Time the construction took")
@@ -72,6 +76,10 @@ class VisibilitySettings(bpy.types.PropertyGroup):
     """Options shown in the sidebar; the bake button passes them to the operator."""
 
     skeleton: PointerProperty(type=SkeletonCounts)
+    vertex_cells: BoolProperty(name="Vertex Cells", default=False,
+                               description="Compute Skeleton also adds every vertex's VE cells that end on "
+                                           "the vertex or on their edge (VE_V) and their CORNER 0-cells; "
+                                           "it builds every vertex's V-cells, so it takes longer")
 
 
 BAKE_OPTION_NAMES = ("attribute_name", "domain", "include_albedo", "selected_only",

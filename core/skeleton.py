@@ -48,9 +48,10 @@ from .workers import join_columns, map_blocks, map_items, map_rows
 #: 0-cells where a 1-cell ends without another generator (see core.one_cells); BLOCK where a
 #: VE or EEE 1-cell is cut because an end of its segments leaves its blocker face (across an edge of
 #: it, or onto a face that meets it); NEAR where a 1-cell ends on a line grazing one more
-#: generator that is no 0-cell, because a feature it does not graze lies within ε of it (new
-#: kinds are appended, so saved kind numbers keep their meaning)
-KINDS = ("E4", "VEE", "VV", "FACE", "END", "CROSS", "BLOCK", "NEAR")
+#: generator that is no 0-cell, because a feature it does not graze lies within ε of it; CORNER
+#: where a VE_V 1-cell of a vertex's V-cells ends on no other 0-cell (core.vertex_one_cells)
+#: (new kinds are appended, so saved kind numbers keep their meaning)
+KINDS = ("E4", "VEE", "VV", "FACE", "END", "CROSS", "BLOCK", "NEAR", "CORNER")
 # (line, feature group) pairs the touch kernel tests at a time: its inner loop runs once per
 # group and block of lines, so large blocks keep the loop's own Python (which holds the GIL and
 # so runs one thread at a time) small against the work (2x faster on two threads than 400,000)
@@ -809,7 +810,19 @@ class VisibilitySkeleton:
     point, edge, -1); ``one_s`` (C,2) the family parameter at the two ends, along the VE edge or
     the first EEE edge; ``one_ends`` (C,2) the 0-cells there; ``one_orientation`` (C,2) the EEE
     signs sgn(de2/de1), sgn(de3/de1); ``one_blockers`` (C,2) the faces behind and beyond
-    (constant along each 1-cell). :meth:`ve_half_cell` gives a VE cell as the paper's half-cell."""
+    (constant along each 1-cell). :meth:`ve_half_cell` gives a VE cell as the paper's half-cell.
+
+    ``one_kind`` 2 = VE_V: the VE cells of the vertices' V-cells that are not grazing VE 1-cells
+    (segments ending on v or on e, the self-occlusion case, ...; :meth:`add_vertex_cells`). For
+    them ``one_vertex`` is the mesh vertex, ``one_edge`` the V-cell piece's label (a mesh
+    half-edge, or HORIZON / INTERSECTION of core.polyhedron), ``one_points`` (C,3,3) the vertex
+    and the piece's start and end on its down blocker, ``one_piece`` its index in the vertex's
+    ``vertex_polyhedron(scene, v, include_lights=False).halfcells``, ``one_reason`` the index
+    into ``core.vertex_one_cells.REASONS``; ``one_support`` is (v's point or -1, e's feature edge
+    or -1, -1), ``one_s`` (0, 1): s runs along the piece from its start to its end (the lines
+    from v through its points), ``one_blockers`` (up, down) with ``OWN`` = -4 for v's own solid.
+    These columns are -1 (NaN) on the other 1-cells. ``cell_vertices`` lists the mesh vertices
+    whose VE_V cells have been added (one of each set of duplicates merged into one point)."""
 
     kind: np.ndarray
     generators: list
@@ -832,6 +845,12 @@ class VisibilitySkeleton:
     one_blockers: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
     feature_edge_ends: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 3)))
     point_pos: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    one_vertex: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    one_edge: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    one_piece: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    one_reason: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    one_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 3)))
+    cell_vertices: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
 
     # ---------------------------------------------------------------- counts and lookups
     @property
@@ -840,12 +859,13 @@ class VisibilitySkeleton:
 
     def counts(self) -> dict:
         """Number of cells by kind: 0-cells E4, VEE, VV (and how many of them are degenerate),
-        the boundary 0-cells FACE, END, CROSS and NEAR, the BLOCK cuts of 1-cells, and the
-        1-cells VE and EEE."""
+        the boundary 0-cells FACE, END, CROSS and NEAR, the BLOCK cuts of 1-cells, the CORNER
+        0-cells of the vertices' V-cells, and the 1-cells VE, EEE and VE_V."""
         out = {k: int((self.kind == i).sum()) for i, k in enumerate(KINDS)}
         out["degenerate"] = int(self.degenerate.sum())
         out["VE"] = int((self.one_kind == 0).sum())
         out["EEE"] = int((self.one_kind == 1).sum())
+        out["VE_V"] = int((self.one_kind == 2).sum())
         return out
 
     @property
@@ -858,9 +878,14 @@ class VisibilitySkeleton:
 
     def one_cell_lines(self, c, s):
         """Lines (points (M,3), unit directions (M,3)) of 1-cell c at family parameters s (M,):
-        s runs along the cell's edge (VE: its edge; EEE: its first edge), within one_s[c]."""
+        s runs along the cell's edge (VE: its edge; EEE: its first edge), within one_s[c]; for
+        VE_V along its piece (0 at the start, 1 at the end), the lines from its vertex through
+        the piece's points."""
         from .one_cells import family_lines
         s = np.atleast_1d(np.asarray(s, float))
+        if self.one_kind[c] == 2:
+            from .vertex_one_cells import vertex_cell_lines
+            return vertex_cell_lines(self, int(c), s)
         sup = np.repeat(self.one_support[c][None], len(s), 0)
         o, u, _ = family_lines(self._geometry(), int(self.one_kind[c]), sup, s)
         return o, u
@@ -889,6 +914,16 @@ class VisibilitySkeleton:
         crease inside a non-planar face (an edge of its triangles, not of the mesh) has no
         half-cell: :class:`VisibilityError`."""
         from .polyhedron import VEHalfCell
+        if 0 <= c < self.n_one_cells and self.one_kind[c] == 2:
+            # a VE_V cell is its vertex's half-cell as it was found (opp: the same piece the
+            # other way round, its blockers swapped)
+            v, a, b = (np.array(x) for x in self.one_points[c])
+            up, down = (int(x) for x in self.one_blockers[c])
+            if opp:
+                return VEHalfCell(upface=down, v=v, e=int(self.one_edge[c]), downface=up, start=b.copy(),
+                                  end=a.copy(), forward=False, id=int(c))
+            return VEHalfCell(upface=up, v=v, e=int(self.one_edge[c]), downface=down, start=a.copy(),
+                              end=b.copy(), forward=True, id=int(c))
         if not 0 <= c < self.n_one_cells or self.one_kind[c] != 0:
             raise VisibilityError(f"1-cell {c} is not a VE cell")
         geo = self._geometry()
@@ -991,6 +1026,31 @@ class VisibilitySkeleton:
                 vp.corner_zero_cell[hit & (vp.corner_zero_cell < 0)] = i
         return vp
 
+    def one_cells_of_vertex(self, v: int) -> np.ndarray:
+        """1-cells through mesh vertex v: the VE cells grazing its point and, once
+        :meth:`add_vertex_cells` has run for v, its VE_V cells."""
+        E = self.n_feature_edges
+        q = next((q for q, vs in enumerate(self.point_vertices) if v in vs), None)
+        m = (self.one_kind == 0) & (self.one_support[:, 0] == E + q) if q is not None \
+            else np.zeros(self.n_one_cells, bool)
+        if len(self.one_vertex) == self.n_one_cells:
+            m |= (self.one_kind == 2) & (self.one_vertex == v)
+        return np.flatnonzero(m)
+
+    def add_vertex_cells(self, scene, vertices=None, progress=None, cancel=None) -> dict:
+        """Add the VE_V 1-cells and CORNER 0-cells of the V-cells of ``vertices`` (default: all;
+        :func:`core.vertex_one_cells.add_vertex_cells`). Returns its report."""
+        from .vertex_one_cells import add_vertex_cells
+        return add_vertex_cells(self, scene, vertices, progress, cancel)
+
+    def linked_vcells(self, scene, v: int):
+        """The V-cells of mesh vertex v (``vertex_polyhedron(scene, p, include_lights=False)``)
+        with each half-cell's 1-cell of this skeleton, ``vp.one_cell`` (H,), and the 0-cells at
+        its start and end, ``vp.corner_cells`` (H,2) (-1 where none is found): after
+        :meth:`add_vertex_cells` for v, the V-cells as loops through the skeleton's graph."""
+        from .vertex_one_cells import linked_vcells
+        return linked_vcells(self, scene, v)
+
     def cells_of_faces(self, f1: int, f2: int) -> np.ndarray:
         """0-cells whose maximal free segment runs between faces f1 and f2 (either order)."""
         b = self.blockers
@@ -1017,8 +1077,16 @@ class VisibilitySkeleton:
                 one_ends=self.one_ends, one_orientation=self.one_orientation,
                 one_blockers=self.one_blockers,
                 feature_edge_ends=self.feature_edge_ends, point_pos=self.point_pos,
-                report=np.array([json.dumps(self.report)]))
+                report=np.array([json.dumps(self.report)]), **self._vertex_arrays())
         return path
+
+    _VERTEX_COLUMNS = ("one_vertex", "one_edge", "one_piece", "one_reason", "one_points")
+
+    def _vertex_arrays(self) -> dict:
+        """The VE_V columns, when they cover every 1-cell (saved only then)."""
+        if len(self.one_vertex) != self.n_one_cells or not self.n_one_cells:
+            return {}
+        return {k: getattr(self, k) for k in self._VERTEX_COLUMNS + ("cell_vertices",)}
 
     @classmethod
     def load(cls, path) -> "VisibilitySkeleton":
@@ -1028,7 +1096,8 @@ class VisibilitySkeleton:
             raise VisibilityError(f"'{path}' is not a saved visibility skeleton ({exc})") from None
         if "format" not in z or int(z["format"][0]) not in (1, 2):
             raise VisibilityError(f"'{path}' is not a saved visibility skeleton (format 1 or 2)")
-        extra = {k: z[k] for k in ("feature_edge_ends", "point_pos") if k in z}
+        extra = {k: z[k] for k in ("feature_edge_ends", "point_pos", "cell_vertices") + cls._VERTEX_COLUMNS
+                 if k in z}
         split = lambda n, f: np.split(f, np.cumsum(n)[:-1]) if len(n) else []
         return cls(kind=z["kind"], generators=split(z["gen_len"], z["gen_flat"]),
                    line_point=z["line_point"], line_dir=z["line_dir"], segment=z["segment"],
@@ -1408,16 +1477,26 @@ def _solve_and_graze(G, name, cand, outer_in, eps, method):
 
 
 def build_skeleton(scene, epsilon=None, method="pruned", progress=None, cancel=None,
-                   one_cells=True) -> VisibilitySkeleton:
+                   one_cells=True, vertex_cells=False) -> VisibilitySkeleton:
     """The 0-cells (E4, VEE, VV) of ``scene``'s visibility skeleton.
 
     epsilon: ε (scene units) of the thickened generators; default ``scene.epsilon``.
     method: "pruned" (default, culls candidates) or "reference" (every generator set; for tests
     on small scenes). one_cells: also walk the 1-cells (VE, EEE) between the 0-cells and add the
-    boundary 0-cells they end on (core.one_cells). progress(fraction) is called along the way;
-    cancel() -> True stops with :class:`core.Cancelled`."""
+    boundary 0-cells they end on (core.one_cells). vertex_cells: also add every vertex's VE_V
+    cells (:meth:`VisibilitySkeleton.add_vertex_cells`; needs one_cells). progress(fraction) is
+    called along the way; cancel() -> True stops with :class:`core.Cancelled`."""
     if method not in ("pruned", "reference"):
         raise ValueError("method must be 'pruned' or 'reference'")
+    if vertex_cells:
+        if not one_cells:
+            raise ValueError("vertex_cells needs one_cells: its cells are linked to the VE 1-cells")
+        part = (lambda f: progress(0.5 * f)) if progress else None
+        sk = build_skeleton(scene, epsilon, method, part, cancel, True, False)
+        sk.add_vertex_cells(scene, progress=(lambda f: progress(0.5 + 0.5 * f)) if progress else None,
+                            cancel=cancel)
+        sk.report["seconds"] = round(sk.report["seconds"] + sk.report["vertex_cells"]["seconds"], 3)
+        return sk
     t_start = time.perf_counter()
     eps = float(epsilon if epsilon is not None else scene.epsilon)
     if not eps > 0:

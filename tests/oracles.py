@@ -87,6 +87,51 @@ def _pieces(scene):
     return A, B, nv, scene.piece_face
 
 
+def embree_faces(scene, p, d, own):
+    """Face embree hits first from p along d, the faces through p left out."""
+    tris, owner = scene.triangles()
+    keep = ~np.isin(owner, own)
+    oracle = RayOracle(tris[keep])
+    tri, _ = oracle.first_hit(p + 1e-7 * scene.size * d, d)
+    return np.where(tri >= 0, owner[keep][np.maximum(tri, 0)], -1)
+
+
+def vertex_cell_rays(scene, sk, seed=3):
+    """Rays for the VE_V 1-cells of skeleton sk: from each cell's vertex through a random point
+    of its piece (s in 0.2-0.8) moved just inside the V-cell on its left (seen from the vertex:
+    20 ε, or a tenth of the piece where it is shorter). Embree's first face along the ray must
+    be the cell's down blocker, and along the reversed ray its up blocker (OWN: the reversed
+    direction enters the vertex's own solid). Returns (agreeing, total)."""
+    from core.polyhedron import OWN
+    from core.vertex_cells import vertex_polyhedron
+    from core.vertex_one_cells import VE_V
+
+    cells = np.flatnonzero(sk.one_kind == VE_V)
+    rng = np.random.default_rng(seed)
+    total = agree = 0
+    for v in np.unique(sk.one_vertex[cells]):
+        mine = cells[sk.one_vertex[cells] == v]
+        P = scene.vertices[v]
+        vp = vertex_polyhedron(scene, P, include_lights=False)
+        s = rng.uniform(0.2, 0.8, len(mine))
+        a, b = sk.one_points[mine, 1], sk.one_points[mine, 2]
+        x = a + s[:, None] * (b - a)
+        down, up = sk.one_blockers[mine, 1], sk.one_blockers[mine, 0]
+        n = scene.face_normals[down]
+        n = n * np.sign(((P - x) * n).sum(1))[:, None]            # toward the vertex
+        left = np.cross(n, b - a)
+        left /= np.linalg.norm(left, axis=1)[:, None]
+        width = np.minimum(20 * scene.epsilon, 0.1 * np.linalg.norm(b - a, axis=1))
+        d = x + width[:, None] * left - P
+        d /= np.linalg.norm(d, axis=1)[:, None]
+        fwd = embree_faces(scene, P, d, vp.own_faces)
+        back = embree_faces(scene, P, -d, vp.own_faces)
+        back_ok = np.where(up == OWN, ~vp.is_free(-d), (back == up) & vp.is_free(-d))
+        total += len(mine)
+        agree += int(((fwd == down) & back_ok).sum())
+    return agree, total
+
+
 def brute_first_hit(scene, o, u, t_min, chunk=2048):
     """Float64 brute-force ray casting, sharing nothing with core but the scene's convex
     pieces: for each ray (o, u) the first face whose closed piece it crosses at t > t_min

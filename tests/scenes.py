@@ -53,6 +53,12 @@ def shadow_hole_scene():
     return core.Scene.from_polygons(V, F, [core.AreaLight(lc, 5.0)])
 
 
+def box_on_floor():
+    """A unit box standing on a 2x2-tiled floor, and a smaller turned box floating beside it."""
+    return core.Scene.from_polygons(*merge(box((0, 0, 0.5), (1, 1, 1)), grid(-3, 3, -3, 3, 0, 2),
+                                           box((1.5, 0.4, 1.6), (0.6, 0.5, 0.4), 0.5)))
+
+
 def surface_samples(scene, n, seed):
     """n random points on the scene's faces (area-weighted) with their face normals."""
     rng = np.random.default_rng(seed)

@@ -54,7 +54,8 @@ def counts_on_scene():
     s = bpy.context.scene.visibility.skeleton
     return {"valid": s.valid, "E4": s.e4, "VEE": s.vee, "VV": s.vv,
             "degenerate": s.degenerate, "FACE": s.face, "END": s.end, "CROSS": s.cross,
-            "BLOCK": s.block, "NEAR": s.near, "VE": s.ve, "EEE": s.eee, "polygons": s.polygons}
+            "BLOCK": s.block, "NEAR": s.near, "VE": s.ve, "EEE": s.eee, "CORNER": s.corner, "VE_V": s.ve_v,
+            "polygons": s.polygons}
 
 
 def core_skeleton(epsilon=None):
@@ -182,7 +183,7 @@ def fake_operator():
     names = ("execute", "modal", "cancel", "_stop", "_status", "status_label", "_begin_modal", "_run_with_progress", "_finish", "_fail", "_epsilon")
     op = type("FakeSkeletonOperator", (), {n: cls.__dict__[n] if n in cls.__dict__ else getattr(cls, n) for n in names})()
     op.report = lambda level, message: None
-    op.filepath = ""
+    op.filepath, op.vertex_cells = "", False
     return op
 
 
@@ -497,6 +498,29 @@ def test_panel_shows_the_buttons_and_the_counts(fresh):
             f"blocker cuts: {c['BLOCK']}") in labels
     assert f"1-cells: {c['VE']} VE, {c['EEE']} EEE" in labels
     assert any(t.startswith(f"{c['polygons']} polygons, ") and t.endswith(" s") for t in labels)
+
+
+def test_vertex_cells_option_adds_the_vertices_ve_cells(fresh):
+    """With Vertex Cells on (the panel's checkbox, passed to the button), compute_skeleton adds
+    the VE_V 1-cells and CORNER 0-cells of every vertex, as core's build with vertex_cells."""
+    floor, (box,) = room(n_cubes=1)
+    settings = bpy.context.scene.visibility
+    log = draw_skeleton_panel()
+    assert ("prop", "vertex_cells") in log
+    button = next(e[2] for e in log if e[0] == "operator" and e[1] == "visibility.compute_skeleton")
+    assert button.vertex_cells is False
+    settings.vertex_cells = True
+    button = next(e[2] for e in draw_skeleton_panel() if e[0] == "operator" and e[1] == "visibility.compute_skeleton")
+    assert button.vertex_cells is True
+    assert bpy.ops.visibility.compute_skeleton(vertex_cells=True) == {'FINISHED'}
+    scene = pkg().addon.scene_io.read_scene(bpy.context, (), epsilon=None).scene
+    want = core().build_skeleton(scene, vertex_cells=True).counts()
+    props = bpy.context.scene.visibility.skeleton
+    assert want["VE_V"] > 0 and (props.ve_v, props.corner, props.ve) == (want["VE_V"], want["CORNER"], want["VE"])
+    assert op_skeleton().LAST_SKELETON[bpy.context.scene.name].counts() == want
+    assert f"{want['VE_V']} VE_V 1-cells" in reports()[-1][1]
+    labels = [e[1] for e in draw_skeleton_panel() if e[0] == "label"]
+    assert f"1-cells: {want['VE']} VE, {want['EEE']} EEE, {want['VE_V']} VE_V ({want['CORNER']} corners)" in labels
 
 
 def test_loading_a_file_forgets_the_cached_skeletons(fresh):

@@ -8,30 +8,16 @@ import numpy as np
 import pytest
 
 import core
-from core.rays import RayOracle
 from core.skeleton import build_skeleton
 from core.vertex_cells import OWN, vertex_polyhedron
-from oracles import box, cornell_box, grid, merge
+from oracles import box, cornell_box, embree_faces, grid, merge
+from scenes import box_on_floor
 from test_core_skeleton import boxes_in_room, l_block, triangles
 
 
 def directions(n, seed):
     d = np.random.default_rng(seed).normal(size=(n, 3))
     return d / np.linalg.norm(d, axis=1)[:, None]
-
-
-def embree_faces(scene, p, d, own):
-    """Face embree hits first from p along d, the faces through p left out."""
-    tris, owner = scene.triangles()
-    keep = ~np.isin(owner, own)
-    oracle = RayOracle(tris[keep])
-    tri, _ = oracle.first_hit(p + 1e-7 * scene.size * d, d)
-    return np.where(tri >= 0, owner[keep][np.maximum(tri, 0)], -1)
-
-
-def box_on_floor():
-    return core.Scene.from_polygons(*merge(box((0, 0, 0.5), (1, 1, 1)), grid(-3, 3, -3, 3, 0, 2),
-                                           box((1.5, 0.4, 1.6), (0.6, 0.5, 0.4), 0.5)))
 
 
 def l_block_scene():

@@ -1,0 +1,86 @@
+#!/usr/bin/env python3
+"""Benchmark: the VE_V 1-cells of every vertex's V-cells (``VisibilitySkeleton.add_vertex_cells``).
+
+    python benchmarks/bench_vertex_cells.py            # the scenes below, one after another
+    python benchmarks/bench_vertex_cells.py --quick    # the three smallest
+
+Per scene: polygons, vertices whose V-cells were built (one per point), their V-cell pieces, how
+many of those are made of the skeleton's own VE 1-cells (found by shafts, not by the families'
+walks) and how many grazing pieces no skeleton cell holds (UNMATCHED), the new VE_V cells by
+reason, CORNER 0-cells, grazing cells cut where their edge's face changes, the V-cell loops'
+corners that run through one 0-cell of the skeleton's graph (from ``linked_vcells``, after the
+cuts), the rays of ``tests/oracles.vertex_cell_rays`` that agree with embree, and the seconds of
+``build_skeleton`` and of ``add_vertex_cells``. Not a test.
+"""
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+import time
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(ROOT), str(ROOT / "tests"), str(ROOT / "benchmarks")]
+
+import numpy as np  # noqa: E402
+
+import core  # noqa: E402
+from oracles import vertex_cell_rays  # noqa: E402
+from scenes import box_on_floor, cornell_scene, random_tilted  # noqa: E402
+from bench_skeleton import random_boxes  # noqa: E402
+
+
+def loop_corners(scene, sk):
+    """(corners through one 0-cell, corners in all; corners inside one skeleton cell)."""
+    linked = total = inside = 0
+    for v in sk.cell_vertices:
+        vp = sk.linked_vcells(scene, int(v))
+        for vc in vp.oriented_cells:
+            for loop in vc.boundaries:
+                ids = [h.id for h in loop]
+                for a, b in zip(ids, ids[1:] + ids[:1]):
+                    if vp.one_cells[a][-1] == vp.one_cells[b][0]:
+                        inside += 1
+                        continue
+                    total += 1
+                    z = vp.corner_cells[a, 1]
+                    linked += int(z >= 0 and z == vp.corner_cells[b, 0])
+    return linked, total, inside
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="the three smallest scenes")
+    args = ap.parse_args()
+    scenes = [("box on the floor", box_on_floor), ("Cornell box 3x3", lambda: cornell_scene(3)),
+              ("random tilted (seed 0)", lambda: random_tilted(0)),
+              ("random boxes x10", lambda: random_boxes(10)), ("Cornell box 8x8", lambda: cornell_scene(8)),
+              ("random boxes x20", lambda: random_boxes(20))]
+    if args.quick:
+        scenes = scenes[:3]
+    cols = ("scene", "polygons", "vertices", "pieces", "in skeleton", "unmatched", "VE_V", "END", "OWN",
+            "PLANE", "HORIZON", "PIERCE", "POINT", "CORNER", "cut", "loop corners linked", "rays agree",
+            "build s", "vertex cells s")
+    print("| " + " | ".join(cols) + " |")
+    print("|" + "|".join(["---"] + ["---:"] * (len(cols) - 1)) + "|")
+    for name, make in scenes:
+        scene = make()
+        t = time.perf_counter()
+        sk = core.build_skeleton(scene)
+        t_build = time.perf_counter() - t
+        t = time.perf_counter()
+        rep = sk.add_vertex_cells(scene)
+        t_add = time.perf_counter() - t
+        linked, total, _ = loop_corners(scene, sk)
+        agree, rays = vertex_cell_rays(scene, sk)
+        r = rep["by_reason"]
+        row = (name, scene.n_faces, rep["vertices"], rep["half_cells"], rep["in_skeleton"], r["UNMATCHED"],
+               rep["cells_new"], r["END"], r["OWN"], r["PLANE"], r["HORIZON"], r["PIERCE"], r["POINT"],
+               rep["corners_new"], rep["cells_cut"], f"{linked:,} of {total:,}", f"{agree:,} of {rays:,}",
+               f"{t_build:.2f}", f"{t_add:.2f}")
+        print("| " + " | ".join(f"{x:,}" if isinstance(x, (int, np.integer)) else str(x) for x in row) + " |",
+              flush=True)
+
+
+if __name__ == "__main__":
+    main()

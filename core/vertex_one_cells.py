@@ -1,0 +1,607 @@
+"""The VE 1-cells of the vertices' V-cells that the skeleton's families leave out (paper §4.1,
+§5.1), linked into the skeleton's graph.
+
+The skeleton's VE 1-cells (:mod:`core.one_cells`) are segments that graze a generator point
+and a feature edge. The V-cells of a vertex v (:func:`core.vertex_polyhedron`) are also bounded
+by VE cells whose segments do not graze both; the paper names them in §4.1:
+
+- ``END``: e is not a silhouette edge seen from v (v sees both of its faces: a flat edge
+  between two floor tiles, a convex edge seen from inside another solid, a concave edge): the
+  segments end on e, and ``ve.opp`` has e as its down blocker;
+- ``OWN``: v's own solid lies behind it, so the segments start at v (v is the up blocker of
+  both ``ve`` and ``ve.opp``);
+- ``PLANE``: v lies in the plane of a face of e (v and e share a face: the self-occlusion case,
+  ``down = v``), so the segments run along that face;
+- ``HORIZON``: the segments run in the plane of one of v's own faces (its boundary, v's
+  horizon), where no edge but the plane bounds the family;
+- ``PIERCE``: the boundary is the line where a face passes through the down blocker
+  (interpenetrating objects), which no edge is;
+- ``POINT``: v is no generator point of the skeleton (a flat vertex inside a floor, or a vertex
+  whose lines are not isolated), so its grazing cells are no skeleton families;
+- ``UNMATCHED``: a grazing piece at a generator point that no skeleton VE cell holds (the two
+  constructions disagree; counted in the report);
+- ``UNLABELLED``: a piece whose scene edge the shaft clipping could not name.
+
+Each becomes a 1-cell of kind ``VE_V`` (``one_kind`` 2) with its vertex, its label e, its
+blockers (up, down; ``OWN`` = -4 for v's own solid) and the two ends of its piece on the down
+blocker. A grazing piece that a skeleton VE cell holds is that cell, not a new one. The ends
+of a new cell are 0-cells: where the piece meets a skeleton 1-cell at one of that cell's ends,
+its 0-cell; else a skeleton 0-cell through v in that direction; else a new 0-cell of kind
+``CORNER`` on the line from v through the corner (one per direction of the vertex), so that
+every V-cell loop at v runs through 0-cells, as Fig. 5 links them.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import Cancelled, VisibilityError
+from .polyhedron import HORIZON, INTERSECTION, OWN
+
+#: why a V-cell boundary piece is a 1-cell of its own (VisibilitySkeleton.one_reason)
+REASONS = ("END", "OWN", "PLANE", "HORIZON", "PIERCE", "POINT", "UNMATCHED", "UNLABELLED")
+VE_V = 2                # one_kind of these cells
+# angle, in ε over the distance from v, within which two directions from v are one corner
+# (the V-cells' pieces meet within the coincidence gap, ε or 1e-9 of the blocker's extent)
+_CORNER_GAPS = 4.0
+
+
+def _index(sk, scene):
+    """Lookups shared by every vertex: mesh vertex -> point, mesh half-edge -> feature edge,
+    the VE 1-cells by (point, feature edge), the 0-cells by point."""
+    E = sk.n_feature_edges
+    used = np.unique(scene.mesh.start)
+    point_of = {int(v): q for q, vs in enumerate(sk.point_vertices) for v in vs}
+    fedge_of = {int(h): e for e, hs in enumerate(sk.feature_edge_halfedges) for h in hs}
+    ve = np.flatnonzero(sk.one_kind == 0)
+    key = sk.one_support[ve, 0] * (E + 1) + sk.one_support[ve, 1]
+    order = np.argsort(key, kind="stable")
+    gens, rows = sk._gen_index()
+    return dict(E=E, point_of=point_of, fedge_of=fedge_of, ve=ve[order], ve_key=key[order], used=used,
+                gens=gens, rows=rows, q_has_ve=set((sk.one_support[ve, 0] - E).tolist()))
+
+
+def _edge_param(P, x, a, b):
+    """Parameter s along a->b of the point where the line from P through x comes closest to
+    the line of a, b (NaN where the two lines are parallel)."""
+    u, w = x - P, b - a
+    uu, ww, uw = u @ u, w @ w, u @ w
+    den = uu * ww - uw * uw
+    if den <= 1e-24 * uu * ww:
+        return np.nan
+    r = P - a
+    return float((uu * (r @ w) - uw * (r @ u)) / den)
+
+
+def _classify(sk, scene, ix, q, vp):
+    """Per half-cell of vp: (reason index, or -1 for a piece made of skeleton cells; those
+    cells in order from the piece's start to its end; feature edge or -1; s along the mesh
+    edge at start and end, for ordering)."""
+    from .skeleton import _edge_wedge_ok
+
+    mesh, eps = scene.mesh, scene.epsilon
+    P = vp.point
+    geo = G = sk._generators
+    none = np.zeros(0, np.int64)
+    out = []
+    for h in vp.halfcells:
+        lab, fe, chain = int(h.e), -1, none
+        s = (0.0, 1.0)
+        if h.upface == OWN:
+            r = "OWN"
+        elif lab == HORIZON:
+            r = "HORIZON"
+        elif lab == INTERSECTION:
+            r = "PIERCE"
+        elif not 0 <= lab < len(mesh):
+            r = "UNLABELLED"
+        else:
+            fe = ix["fedge_of"].get(lab, -1)
+            a, b = scene.vertices[mesh.start[lab]], scene.vertices[mesh.end[lab]]
+            s0, s1 = _edge_param(P, h.start, a, b), _edge_param(P, h.end, a, b)
+            if np.isfinite(s0) and np.isfinite(s1):
+                s = (s0, s1)
+            f1, op = int(mesh.left[lab]), int(mesh.opp[lab])
+            f2 = int(mesh.left[op]) if op >= 0 else -1
+            side = lambda f: float(scene.face_normals[f] @ P - scene.face_offsets[f])
+            h1, h2 = side(f1), (side(f2) if f2 >= 0 else None)
+            if abs(h1) <= eps or (h2 is not None and abs(h2) <= eps):
+                r = "PLANE"
+            elif fe < 0 or not _edge_wedge_ok(G, np.array([fe]), P[None])[0]:
+                # a flat edge, or a feature edge that no line from v grazes: v sees into the
+                # faces around it (both of its faces, or a face it rests on), so the segments
+                # end on it
+                r = "END"
+            elif q < 0 or q not in ix["q_has_ve"]:
+                r = "POINT"
+            else:
+                chain = _grazing_chain(sk, ix, q, fe, geo, P, h, (f1, f2), eps)
+                r = None if len(chain) else "UNMATCHED"
+        out.append((-1 if r is None else REASONS.index(r), chain, fe, s))
+    return out
+
+
+def _grazing_chain(sk, ix, q, fe, geo, P, h, faces_of_e, eps):
+    """The skeleton VE cells (point q, feature edge fe) that make up the grazing piece h, in
+    order from its start to its end: their s-intervals cover the piece's contacts with fe
+    without a gap and their blockers are the piece's. A piece along e on e's own face (the
+    half-cell ``ve``, whose downface is e.left) is one V-cell's side only: the blocker beyond e
+    may change along it, and it is then several skeleton cells; a blocker of the piece that is
+    a face of e is that side, not a blocker of the grazing line. Empty for none."""
+    none = np.zeros(0, np.int64)
+    if fe < 0:
+        return none
+    a, b = geo.edge_a[fe], geo.edge_b[fe]
+    sa, sb = _edge_param(P, h.start, a, b), _edge_param(P, h.end, a, b)
+    if not (np.isfinite(sa) and np.isfinite(sb)):
+        return none
+    E = ix["E"]
+    k = (E + q) * (E + 1) + fe
+    cand = ix["ve"][np.searchsorted(ix["ve_key"], k):np.searchsorted(ix["ve_key"], k, "right")]
+    if not len(cand):
+        return none
+    tol = _CORNER_GAPS * eps / max(float(np.linalg.norm(b - a)), 1e-300)
+    lo, hi = sk.one_s[cand].min(1), sk.one_s[cand].max(1)
+    smin, smax = min(sa, sb), max(sa, sb)
+    over = np.minimum(hi, smax) - np.maximum(lo, smin) > min(tol, 0.5 * (smax - smin))
+    U = {int(h.upface), int(h.downface)}
+    own = U & set(faces_of_e)
+    ok = np.array([(own and (U - own) <= set(bl.tolist())) or (not own and U == set(bl.tolist()))
+                   for bl in sk.one_blockers[cand]], bool)
+    sel = np.flatnonzero(over & ok)
+    if not len(sel):
+        return none
+    sel = sel[np.argsort(lo[sel], kind="stable")]
+    l, r = lo[sel], hi[sel]
+    if l[0] > smin + tol or r[-1] < smax - tol or np.any(l[1:] > r[:-1] + tol):
+        return none
+    chain = cand[sel]
+    return chain if sa <= sb else chain[::-1]
+
+
+def _corner_dirs(P, X):
+    d = X - P
+    r = np.linalg.norm(d, axis=1)
+    return d / np.maximum(r, 1e-300)[:, None], r
+
+
+_NONE = -(1 << 40)          # a piece's corner on no 0-cell (inside a skeleton cell)
+
+
+def _vertex_cells(sk, scene, ix, v):
+    """The new 1-cells and CORNER 0-cells of mesh vertex v, and the link of each of its V_P
+    half-cells to 1-cells and two 0-cells. New cells and corners of this vertex are numbered
+    locally: a 0-cell ``-1 - k`` is its k-th corner; ``cell`` is -1 - k for its k-th new cell."""
+    from .vertex_cells import vertex_polyhedron
+
+    P = np.asarray(scene.vertices[v], float)
+    q = ix["point_of"].get(int(v), -1)
+    vp = vertex_polyhedron(scene, P, include_lights=False)
+    H = len(vp.halfcells)
+    cls = _classify(sk, scene, ix, q, vp)
+    start = np.array([h.start for h in vp.halfcells]).reshape(-1, 3)
+    end = np.array([h.end for h in vp.halfcells]).reshape(-1, 3)
+    ds, rs = _corner_dirs(P, start)
+    de, re_ = _corner_dirs(P, end)
+    eps = scene.epsilon
+    cos_of = lambda r: np.cos(min(_CORNER_GAPS * eps / max(r, 1e-300), 0.5))
+    # the skeleton's 0-cells through v, each as the direction from v along which its segment
+    # reaches past v (both ways when v is inside it)
+    zc = np.unique(ix["rows"][ix["gens"] == ix["E"] + q]) if q >= 0 else np.zeros(0, np.int64)
+    zdir, zid = [], []
+    for i in zc:
+        u = sk.line_dir[i]
+        t = (sk.segment[i] - P) @ u
+        if t.max() > eps:
+            zdir.append(u), zid.append(i)
+        if t.min() < -eps:
+            zdir.append(-u), zid.append(i)
+    zdir = np.array(zdir).reshape(-1, 3)
+    zid = np.array(zid, np.int64)
+    chains = [c for _, c, _, _ in cls]
+
+    def chain_end(i, d, r):
+        """The 0-cell at an end of piece i's skeleton cells in direction d, or _NONE."""
+        best, at = -1.0, _NONE
+        for c in {int(chains[i][0]), int(chains[i][-1])}:
+            _, u = sk.one_cell_lines(c, sk.one_s[c])
+            a = np.abs(u @ d)
+            k = int(np.argmax(a))
+            if a[k] > best:
+                best, at = a[k], int(sk.one_ends[c, k])
+        return at if best >= cos_of(r) else _NONE
+
+    prev_of = np.full(H, -1, np.int64)
+    next_of = np.full(H, -1, np.int64)
+    for vc in vp.oriented_cells:
+        for loop in vc.boundaries:
+            ids = [h.id for h in loop]
+            for a_, b_ in zip(ids, ids[1:] + ids[:1]):
+                next_of[a_], prev_of[b_] = b_, a_
+    new = np.array([i for i in range(H) if not len(chains[i])], np.int64)
+    z0 = np.full(H, _NONE, np.int64)
+    z1 = np.full(H, _NONE, np.int64)
+    # the corners of the new pieces: (piece, end) rows, directions and distances from v
+    D = np.concatenate([ds[new], de[new]])
+    R = np.concatenate([rs[new], re_[new]])
+    nb = np.concatenate([prev_of[new], next_of[new]])
+    cos = np.cos(np.minimum(_CORNER_GAPS * eps / np.maximum(R, 1e-300), 0.5))
+    z = np.full(len(D), _NONE, np.int64)
+    # first the end of the neighbouring piece's skeleton cells there, then a skeleton 0-cell
+    # through v in that direction
+    for k in np.flatnonzero(nb >= 0):
+        if len(chains[nb[k]]):
+            z[k] = chain_end(int(nb[k]), D[k], R[k])
+    rest = np.flatnonzero(z == _NONE)
+    if len(zdir) and len(rest):
+        cz = D[rest] @ zdir.T
+        best = cz.argmax(1)
+        hit = cz[np.arange(len(rest)), best] >= cos[rest]
+        z[rest[hit]] = zid[best[hit]]
+    # the others are this vertex's CORNER 0-cells, one per direction: corners within the
+    # tolerance of each other (swept in order of one coordinate) are one
+    rest = np.flatnonzero(z == _NONE)
+    parent = np.arange(len(rest))
+
+    def root(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    if len(rest):
+        Dr = D[rest]
+        order = np.argsort(Dr[:, 0], kind="stable")
+        xs = Dr[order, 0]
+        ang = np.arccos(cos[rest][order])
+        hi = np.searchsorted(xs, xs + ang, "right")
+        for a in range(len(order)):
+            if hi[a] <= a + 1:
+                continue
+            w = order[a + 1:hi[a]]
+            near = w[Dr[w] @ Dr[order[a]] >= cos[rest][order[a]]]
+            ra = root(order[a])
+            for b in near:
+                rb = root(b)
+                if rb != ra:
+                    parent[max(ra, rb)] = min(ra, rb)
+                    ra = min(ra, rb)
+        roots = np.array([root(i) for i in range(len(rest))], np.int64)
+        first, local = np.unique(roots, return_inverse=True)
+        z[rest] = -1 - local.ravel()
+        corners = list(Dr[first])
+    else:
+        corners = []
+    n_new = len(new)
+    z0[new], z1[new] = z[:n_new], z[n_new:]
+    new = new.tolist()
+    for i in range(H):
+        if len(chains[i]):
+            z0[i], z1[i] = chain_end(i, ds[i], rs[i]), chain_end(i, de[i], re_[i])
+    # a new piece can meet a grazing piece inside one of its skeleton cells: a feature edge
+    # merged from collinear mesh edges (an open floor's border) runs on past the mesh vertex
+    # where its face e.left changes, and so does its VE cell. The cell is cut there, at the
+    # new piece's corner, which becomes its 0-cell.
+    geo = sk._geometry()
+    cuts = {}                           # (skeleton cell, 0-cell) -> s
+    for i in new:
+        for nb, z, at_end in ((prev_of[i], z0[i], True), (next_of[i], z1[i], False)):
+            zz = z1 if at_end else z0
+            if nb < 0 or not len(chains[nb]) or zz[nb] != _NONE:
+                continue
+            c = int(chains[nb][-1] if at_end else chains[nb][0])
+            fe = int(sk.one_support[c, 1])
+            x = vp.halfcells[nb].end if at_end else vp.halfcells[nb].start
+            s = _edge_param(P, x, geo.edge_a[fe], geo.edge_b[fe])
+            if np.isfinite(s) and sk.one_s[c].min() < s < sk.one_s[c].max():
+                cuts[(c, int(z))] = s
+                zz[nb] = z
+    cuts, corners = _merge_cuts(sk, geo, cuts, corners, z0, z1, eps)
+    rows = dict(piece=np.array(new, np.int64),
+                reason=np.array([cls[i][0] for i in new], np.int64),
+                fedge=np.array([cls[i][2] for i in new], np.int64),
+                s=np.array([cls[i][3] for i in new], float).reshape(-1, 2))
+    return dict(v=int(v), q=q, vp=vp, rows=rows, corners=np.array(corners).reshape(-1, 3),
+                chains=chains, z0=z0, z1=z1, prev=prev_of, next=next_of, cuts=cuts)
+
+
+def _representative(sk, ix, scene, v):
+    """The mesh vertex whose cells stand for v's: the first vertex on faces of v's point."""
+    q = ix["point_of"].get(int(v), -1)
+    if q < 0:
+        return int(v)
+    vs = np.asarray(sk.point_vertices[q], np.int64)
+    vs = vs[np.isin(vs, ix["used"])]
+    return int(vs.min()) if len(vs) else int(v)
+
+
+def _merge_cuts(sk, geo, cuts, corners, z0, z1, eps):
+    """Cuts of one skeleton cell within the corner tolerance of each other are one 0-cell:
+    the corners of new pieces there (found apart, their directions just over the tolerance
+    apart) become the first of them, and the corners no piece uses any more are dropped.
+    Returns the cuts {(cell, 0-cell): s} and the corners left, with z0 and z1 renumbered."""
+    alias = {}
+    by_cell = {}
+    for (c, z), s in cuts.items():
+        by_cell.setdefault(c, []).append((s, z))
+    out = {}
+    for c, pts in by_cell.items():
+        fe = int(sk.one_support[c, 1])
+        tol = _CORNER_GAPS * eps / max(float(np.linalg.norm(geo.edge_b[fe] - geo.edge_a[fe])), 1e-300)
+        pts.sort()
+        kept = []
+        for s, z in pts:
+            if kept and s - kept[-1][0] <= tol:
+                s0, z_ = kept[-1]
+                if z != z_ and z < 0:
+                    alias[z] = z_
+                    continue
+                if z != z_ and z_ < 0:
+                    alias[z_] = z
+                    kept[-1] = (s0, z)
+                    continue
+                if z == z_:
+                    continue
+            kept.append((s, z))
+        for s, z in kept:
+            out[(c, z)] = s
+    if not alias:
+        return out, corners
+
+    def find(z):
+        while z in alias:
+            z = alias[z]
+        return z
+
+    for zz in (z0, z1):
+        zz[:] = [find(int(z)) if z < 0 and z != _NONE else z for z in zz]
+    out = {(c, find(z)): s for (c, z), s in out.items()}
+    used = sorted({int(z) for zz in (z0, z1) for z in zz if z < 0 and z != _NONE}, reverse=True)
+    renum = {z: -1 - k for k, z in enumerate(used)}
+    for zz in (z0, z1):
+        zz[:] = [renum.get(int(z), z) for z in zz]
+    out = {(c, renum.get(z, z)): s for (c, z), s in out.items()}
+    return out, [corners[-1 - z] for z in used]
+
+
+def _need_generators(sk):
+    if sk._generators is None:
+        raise VisibilityError("this skeleton was loaded from a file, which keeps no tangent wedges of its "
+                              "edges: add the vertex cells before saving it, or build it again")
+
+
+def _vertices(scene, vertices):
+    used = np.unique(scene.mesh.start)
+    if vertices is None:
+        return used
+    v = np.asarray(vertices)
+    if v.ndim != 1 or (len(v) and not np.issubdtype(v.dtype, np.integer)):
+        raise VisibilityError("vertices must be a list of mesh vertex indices")
+    bad = v[~np.isin(v, used)]
+    if len(bad):
+        raise VisibilityError(f"vertex {int(bad[0])} is not a vertex of any face of the scene "
+                              f"({len(scene.vertices)} vertices, {len(used)} of them on faces)")
+    return np.unique(v).astype(np.int64)
+
+
+def _up_end(scene, P, d, up, far):
+    """The up end of the segment from P against direction d, on face ``up`` (P for OWN,
+    ``far`` away for nothing)."""
+    if up == OWN:
+        return P.copy()
+    if up >= 0:
+        n, off = scene.face_normals[up], scene.face_offsets[up]
+        den = float(n @ d)
+        if abs(den) > 1e-12:
+            t = float(n @ P - off) / den
+            if t >= 0:
+                return P - t * d
+    return P - far * d
+
+
+def add_vertex_cells(sk, scene, vertices=None, progress=None, cancel=None) -> dict:
+    """Add to skeleton ``sk`` (built from ``scene``) the VE 1-cells of the V-cells of
+    ``vertices`` (mesh vertex ids; default every vertex of a face) that are not its grazing VE
+    1-cells, and their CORNER 0-cells (module docstring). Vertices whose cells are in ``sk``
+    already are skipped. progress(fraction) is called per block of vertices; cancel() -> True
+    stops with :class:`core.Cancelled` and leaves ``sk`` as it was. Returns the report, also
+    stored as ``sk.report["vertex_cells"]`` (added up over calls)."""
+    import time
+
+    from .skeleton import KINDS, _far
+    from .workers import map_items
+
+    t0 = time.perf_counter()
+    _need_generators(sk)
+    todo = _vertices(scene, vertices)
+    _vertex_columns(sk)
+    ix = _index(sk, scene)
+    # mesh vertices merged into one point (duplicates within ε) have one V_P: its cells are
+    # made once, for the first of them
+    done_v = set(sk.cell_vertices.tolist())
+    todo = np.unique([_representative(sk, ix, scene, v) for v in todo.tolist()]).astype(np.int64)
+    todo = np.array([v for v in todo.tolist() if v not in done_v], np.int64)
+    results = []
+    block = 16
+    for b0 in range(0, len(todo), block):
+        if cancel and cancel():
+            raise Cancelled("vertex cells cancelled")
+        results += map_items(lambda v: _vertex_cells(sk, scene, ix, int(v)), list(todo[b0:b0 + block]))
+        if progress:
+            progress(min(1.0, (b0 + block) / max(len(todo), 1)))
+    if cancel and cancel():
+        raise Cancelled("vertex cells cancelled")
+    far = _far(scene, scene.vertices[todo] if len(todo) else np.zeros((1, 3)))
+    n0, E = sk.n_zero_cells, ix["E"]
+    z_line, z_dir, z_seg, z_blk = [], [], [], []
+    cols = {k: [] for k in ("kind", "support", "s", "ends", "blockers", "vertex", "edge", "piece", "points", "reason")}
+    rep = dict(vertices=0, half_cells=0, in_skeleton=0, corners_new=0, corners_on_skeleton=0,
+               open_chain_pieces=0, by_reason={r: 0 for r in REASONS})
+    n_new = 0
+    all_cuts = []
+    for res in results:
+        v, q, vp = res["v"], res["q"], res["vp"]
+        P = vp.point
+        rows = res["rows"]
+        k = len(rows["piece"])
+        # this vertex's cells in order along their families: by edge label, then s
+        lab = np.array([vp.halfcells[i].e for i in rows["piece"]], np.int64)
+        order = np.lexsort((rows["s"].min(1) if k else np.zeros(0), lab))
+        z_base = n0 + len(z_line)
+        glob_zero = lambda z: z if z >= 0 else z_base + (-1 - z)
+        # the corners' 0-cells: the line from v through the corner, from the up blocker of the
+        # first piece that starts or ends there to the corner on its down blocker
+        first = {}
+        for j in order:
+            i = int(rows["piece"][j])
+            h = vp.halfcells[i]
+            for z, x in ((res["z0"][i], h.start), (res["z1"][i], h.end)):
+                if z < 0 and z not in first:
+                    first[z] = (x, h.upface, h.downface)
+        for kk in range(len(res["corners"])):
+            # (a corner merged from both sides of v is one line: its segment is the first piece's)
+            x, up, down = first[-1 - kk]
+            d = (x - P) / np.linalg.norm(x - P)
+            z_line.append(P - (P @ d) * d)
+            z_dir.append(d)
+            z_seg.append([_up_end(scene, P, d, up, far), x])
+            z_blk.append([up, down])
+        for j in order:
+            i = int(rows["piece"][j])
+            h = vp.halfcells[i]
+            cols["kind"].append(VE_V)
+            cols["support"].append([E + q if q >= 0 else -1, rows["fedge"][j], -1])
+            cols["s"].append([0.0, 1.0])
+            cols["ends"].append([glob_zero(res["z0"][i]), glob_zero(res["z1"][i])])
+            cols["blockers"].append([h.upface, h.downface])
+            cols["vertex"].append(v)
+            cols["edge"].append(h.e)
+            cols["piece"].append(i)
+            cols["points"].append([P, h.start, h.end])
+            cols["reason"].append(rows["reason"][j])
+            rep["by_reason"][REASONS[int(rows["reason"][j])]] += 1
+        for (c, z), s_cut in res["cuts"].items():
+            all_cuts.append((c, s_cut, glob_zero(z)))
+        n_new += k
+        rep["vertices"] += 1
+        rep["half_cells"] += len(vp.halfcells)
+        rep["in_skeleton"] += int(sum(len(c) > 0 for c in res["chains"]))
+        rep["corners_new"] += len(res["corners"])
+        zs = np.concatenate([res["z0"][rows["piece"]], res["z1"][rows["piece"]]])
+        rep["corners_on_skeleton"] += int((zs >= 0).sum())
+        rep["open_chain_pieces"] += len(vp.open_chains)
+    # everything is computed: now change the skeleton
+    Z = len(z_line)
+    if Z:
+        sk.kind = np.concatenate([sk.kind, np.full(Z, KINDS.index("CORNER"), np.int64)])
+        sk.generators = sk.generators + [np.zeros(0, np.int64) for _ in range(Z)]
+        sk.line_point = np.concatenate([sk.line_point, np.array(z_line)])
+        sk.line_dir = np.concatenate([sk.line_dir, np.array(z_dir)])
+        sk.segment = np.concatenate([sk.segment, np.array(z_seg).reshape(-1, 2, 3)])
+        sk.blockers = np.concatenate([sk.blockers, np.array(z_blk, np.int64)])
+        sk.degenerate = np.concatenate([sk.degenerate, np.zeros(Z, bool)])
+        sk._gi = None
+    if n_new:
+        cat = lambda a, x, dt: np.concatenate([a, np.array(x, dt).reshape((-1,) + a.shape[1:])])
+        sk.one_kind = cat(sk.one_kind, cols["kind"], np.int64)
+        sk.one_support = cat(sk.one_support, cols["support"], np.int64)
+        sk.one_s = cat(sk.one_s, cols["s"], float)
+        sk.one_ends = cat(sk.one_ends, cols["ends"], np.int64)
+        sk.one_orientation = cat(sk.one_orientation, np.zeros((n_new, 2)), np.int64)
+        sk.one_blockers = cat(sk.one_blockers, cols["blockers"], np.int64)
+        sk.one_vertex = cat(sk.one_vertex, cols["vertex"], np.int64)
+        sk.one_edge = cat(sk.one_edge, cols["edge"], np.int64)
+        sk.one_piece = cat(sk.one_piece, cols["piece"], np.int64)
+        sk.one_points = cat(sk.one_points, cols["points"], float)
+        sk.one_reason = cat(sk.one_reason, cols["reason"], np.int64)
+    rep["cells_cut"] = _cut(sk, all_cuts)
+    sk.cell_vertices = np.union1d(sk.cell_vertices, todo).astype(np.int64)
+    rep["cells_new"] = n_new
+    rep["seconds"] = round(time.perf_counter() - t0, 3)
+    old = sk.report.get("vertex_cells")
+    if old:
+        for key, val in rep.items():
+            if key == "by_reason":
+                for r, n in val.items():
+                    old["by_reason"][r] = old["by_reason"].get(r, 0) + n
+            else:
+                old[key] = round(old.get(key, 0) + val, 3)
+        rep = old
+    sk.report["vertex_cells"] = rep
+    return rep
+
+
+def _cut(sk, cuts):
+    """Cut skeleton 1-cells at (cell, s, 0-cell) points: the cell keeps its first piece, the
+    others are appended (same kind, support and blockers), so no 1-cell id changes. Returns
+    the number of cells cut."""
+    if not cuts:
+        return 0
+    by = {}
+    for c, s, z in cuts:
+        by.setdefault(int(c), []).append((float(s), int(z)))
+    rows = []
+    for c, pts in by.items():
+        s0, s1 = sk.one_s[c]
+        e0, e1 = sk.one_ends[c]
+        pts.sort(reverse=bool(s0 > s1))
+        ss = [s0] + [p[0] for p in pts] + [s1]
+        zs = [e0] + [p[1] for p in pts] + [e1]
+        sk.one_s[c] = ss[:2]
+        sk.one_ends[c] = zs[:2]
+        rows += [(c, ss[k], ss[k + 1], zs[k], zs[k + 1]) for k in range(1, len(ss) - 1)]
+    src = np.array([r[0] for r in rows], np.int64)
+    for name in ("one_kind", "one_support", "one_orientation", "one_blockers", "one_vertex", "one_edge",
+                 "one_piece", "one_reason", "one_points"):
+        a = getattr(sk, name)
+        setattr(sk, name, np.concatenate([a, a[src]]))
+    sk.one_s = np.concatenate([sk.one_s, np.array([[r[1], r[2]] for r in rows])])
+    sk.one_ends = np.concatenate([sk.one_ends, np.array([[r[3], r[4]] for r in rows], np.int64)])
+    return len(by)
+
+
+def _vertex_columns(sk):
+    """Give ``sk`` the VE_V columns over all its 1-cells (-1 / NaN on the others)."""
+    C = sk.n_one_cells
+    for name, fill, shape, dt in (("one_vertex", -1, (), np.int64), ("one_edge", -1, (), np.int64),
+                                  ("one_piece", -1, (), np.int64), ("one_reason", -1, (), np.int64),
+                                  ("one_points", np.nan, (3, 3), float)):
+        a = getattr(sk, name)
+        if len(a) != C:
+            b = np.full((C,) + shape, fill, dt)
+            b[: len(a)] = a[:C]
+            setattr(sk, name, b)
+
+
+def vertex_cell_lines(sk, c, s):
+    """Lines (points (M,3), unit directions (M,3)) of VE_V cell c at s (M,) along its piece:
+    from its vertex through start + s (end - start)."""
+    v, a, b = sk.one_points[c]
+    x = a[None] + np.asarray(s, float)[:, None] * (b - a)[None]
+    u = x - v[None]
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    return np.repeat(v[None], len(u), 0), u
+
+
+def linked_vcells(sk, scene, v):
+    """V_P of mesh vertex v (no lights) with ``one_cells`` (a list, per half-cell, of the
+    skeleton's 1-cells that make it up, from its start to its end) and ``corner_cells`` (H,2)
+    the 0-cells at its start and end (-1 where the corner lies inside a skeleton cell), from the
+    cells that :func:`add_vertex_cells` stored for v (its VE_V cells found by their piece)."""
+    _need_generators(sk)
+    _vertex_columns(sk)
+    ix = _index(sk, scene)
+    v = _representative(sk, ix, scene, int(_vertices(scene, [v])[0]))
+    mine = np.flatnonzero((sk.one_kind == VE_V) & (sk.one_vertex == v))
+    if v not in set(sk.cell_vertices.tolist()):
+        raise VisibilityError(f"vertex {v} has no vertex cells in this skeleton: run add_vertex_cells first")
+    res = _vertex_cells(sk, scene, ix, v)
+    vp = res["vp"]
+    by_piece = dict(zip(sk.one_piece[mine].tolist(), mine.tolist()))
+    vp.one_cells = [c if len(c) else np.array([by_piece[i]], np.int64) for i, c in enumerate(res["chains"])]
+    corners = np.stack([res["z0"], res["z1"]], 1)
+    for i, c in enumerate(res["chains"]):
+        if not len(c):
+            corners[i] = sk.one_ends[by_piece[i]]
+    corners[corners == _NONE] = -1
+    vp.corner_cells = corners
+    return vp
