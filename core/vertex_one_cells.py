@@ -165,6 +165,7 @@ def _corner_dirs(P, X):
 
 
 _NONE = -(1 << 40)          # a piece's corner on no 0-cell (inside a skeleton cell)
+_SIDE = np.array([0.48, 0.6, 0.64])         # a fixed generic unit vector (sides of directions)
 
 
 def _vertex_cells(sk, scene, ix, v):
@@ -237,8 +238,10 @@ def _vertex_cells(sk, scene, ix, v):
         best = cz.argmax(1)
         hit = cz[np.arange(len(rest)), best] >= cos[rest]
         z[rest[hit]] = zid[best[hit]]
-    # the others are this vertex's CORNER 0-cells, one per direction: corners within the
-    # tolerance of each other (swept in order of one coordinate) are one
+    # the others are this vertex's CORNER 0-cells, one per line through v: corners within the
+    # tolerance of each other, or of the other's opposite (a segment through v has a piece at
+    # both of its ends, seen from v), are one; swept in order of one coordinate of the
+    # direction turned to one side of a fixed plane (both ways for those near that plane)
     rest = np.flatnonzero(z == _NONE)
     parent = np.arange(len(rest))
 
@@ -250,16 +253,21 @@ def _vertex_cells(sk, scene, ix, v):
 
     if len(rest):
         Dr = D[rest]
-        order = np.argsort(Dr[:, 0], kind="stable")
-        xs = Dr[order, 0]
-        ang = np.arccos(cos[rest][order])
-        hi = np.searchsorted(xs, xs + ang, "right")
+        side = Dr @ _SIDE
+        Cr = Dr * np.where(side < 0, -1.0, 1.0)[:, None]
+        both = np.flatnonzero(np.abs(side) < 0.05)
+        idx = np.concatenate([np.arange(len(rest)), both])
+        Cx = np.concatenate([Cr, -Cr[both]])
+        order = np.argsort(Cx[:, 0], kind="stable")
+        xs = Cx[order, 0]
+        cr = cos[rest][idx[order]]
+        hi = np.searchsorted(xs, xs + np.arccos(cr), "right")
         for a in range(len(order)):
             if hi[a] <= a + 1:
                 continue
             w = order[a + 1:hi[a]]
-            near = w[Dr[w] @ Dr[order[a]] >= cos[rest][order[a]]]
-            ra = root(order[a])
+            near = idx[w[np.abs(Cx[w] @ Cx[order[a]]) >= cr[a]]]
+            ra = root(idx[order[a]])
             for b in near:
                 rb = root(b)
                 if rb != ra:
@@ -296,12 +304,29 @@ def _vertex_cells(sk, scene, ix, v):
                 cuts[(c, int(z))] = s
                 zz[nb] = z
     cuts, corners = _merge_cuts(sk, geo, cuts, corners, z0, z1, eps)
+    # a segment through v is seen from v at both of its ends: where v is free behind, V_P
+    # traces each V-cell from both sides, (A, v, B) on B and (B, v, A) on A, and a piece of the
+    # one has a twin in the other (same label, the blockers swapped, the same two 0-cells).
+    # They are one 1-cell: the first of them.
+    twin = np.full(H, -1, np.int64)
+    seen = {}
+    for i in new:
+        h = vp.halfcells[i]
+        key = (int(h.e), min(int(h.upface), int(h.downface)), max(int(h.upface), int(h.downface)),
+               min(int(z0[i]), int(z1[i])), max(int(z0[i]), int(z1[i])))
+        j = seen.get(key)
+        if j is not None and int(vp.halfcells[j].upface) == int(h.downface) != int(h.upface):
+            twin[i] = j
+            del seen[key]
+        else:
+            seen.setdefault(key, i)
+    new = [i for i in new if twin[i] < 0]
     rows = dict(piece=np.array(new, np.int64),
                 reason=np.array([cls[i][0] for i in new], np.int64),
                 fedge=np.array([cls[i][2] for i in new], np.int64),
                 s=np.array([cls[i][3] for i in new], float).reshape(-1, 2))
     return dict(v=int(v), q=q, vp=vp, rows=rows, corners=np.array(corners).reshape(-1, 3),
-                chains=chains, z0=z0, z1=z1, prev=prev_of, next=next_of, cuts=cuts)
+                chains=chains, z0=z0, z1=z1, prev=prev_of, next=next_of, cuts=cuts, twin=twin)
 
 
 def _representative(sk, ix, scene, v):
@@ -597,11 +622,15 @@ def linked_vcells(sk, scene, v):
     res = _vertex_cells(sk, scene, ix, v)
     vp = res["vp"]
     by_piece = dict(zip(sk.one_piece[mine].tolist(), mine.tolist()))
-    vp.one_cells = [c if len(c) else np.array([by_piece[i]], np.int64) for i, c in enumerate(res["chains"])]
+    tw = res["twin"]
+    own = lambda i: by_piece[int(tw[i]) if tw[i] >= 0 else i]
+    vp.one_cells = [c if len(c) else np.array([own(i)], np.int64) for i, c in enumerate(res["chains"])]
     corners = np.stack([res["z0"], res["z1"]], 1)
     for i, c in enumerate(res["chains"]):
         if not len(c):
-            corners[i] = sk.one_ends[by_piece[i]]
+            # the stored cell's ends, in this piece's order (a twin runs the other way)
+            a, b = sk.one_ends[own(i)]
+            corners[i] = (a, b) if tw[i] < 0 or res["z0"][i] == a else (b, a)
     corners[corners == _NONE] = -1
     vp.corner_cells = corners
     return vp

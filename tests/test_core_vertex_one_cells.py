@@ -71,6 +71,28 @@ def test_every_vcell_loop_runs_through_the_skeleton_graph(built):
             assert c in sk.one_cells_of(int(z))
 
 
+def test_a_segment_seen_from_both_its_ends_is_one_cell(built):
+    """Where a vertex is free behind (an open wall's vertex), V_P traces each V-cell from both
+    sides, (A, v, B) on B and (B, v, A) on A: the twin pieces are one VE_V 1-cell, found from
+    both, and no two VE_V cells are the same family (vertex, label, blockers, end 0-cells)."""
+    name, scene, sk, _, _ = built
+    cells = np.flatnonzero(sk.one_kind == VE_V)
+    keys = {(int(sk.one_vertex[c]), int(sk.one_edge[c]), *sorted(sk.one_blockers[c].tolist()),
+             *sorted(sk.one_ends[c].tolist())) for c in cells}
+    assert len(keys) == len(cells)
+    if name != "cornell 3x3":
+        return
+    twins = 0
+    for v in sk.cell_vertices[::3]:
+        vp = sk.linked_vcells(scene, int(v))
+        for h, cs in zip(vp.halfcells, vp.one_cells):
+            c = int(cs[0])
+            if sk.one_kind[c] == VE_V and sk.one_piece[c] != h.id:
+                assert (sk.one_blockers[c] == [h.downface, h.upface]).all()
+                twins += 1
+    assert twins > 500
+
+
 def test_grazing_pieces_are_the_skeletons_own_ve_cells(built):
     """A V-cell piece whose segments graze a generator point and a silhouette edge is made of
     skeleton VE 1-cells with its blockers, found by an independent construction (shafts, not
