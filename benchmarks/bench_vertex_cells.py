@@ -58,9 +58,9 @@ def main():
               ("random boxes x20", lambda: random_boxes(20))]
     if args.quick:
         scenes = scenes[:3]
-    cols = ("scene", "polygons", "vertices", "pieces", "in skeleton", "unmatched", "VE_V", "END", "OWN",
-            "PLANE", "HORIZON", "PIERCE", "POINT", "CORNER", "cut", "loop corners linked", "rays agree",
-            "build s", "vertex cells s")
+    cols = ("scene", "polygons", "vertices", "pieces", "made of skeleton VE cells", "unmatched", "VE_V", "END",
+            "OWN", "PLANE", "HORIZON", "PIERCE", "POINT", "CORNER", "VE cells cut",
+            "loop corners through one 0-cell", "rays agree", "build s", "vertex cells s")
     print("| " + " | ".join(cols) + " |")
     print("|" + "|".join(["---"] + ["---:"] * (len(cols) - 1)) + "|")
     for name, make in scenes:

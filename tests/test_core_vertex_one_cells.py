@@ -114,7 +114,7 @@ def test_new_cells_are_confirmed_by_rays(built):
     name, scene, sk, _, _ = built
     agree, total = vertex_cell_rays(scene, sk)
     assert total > 100
-    assert agree / total >= 0.995, (name, agree, total)
+    assert agree == total, (name, agree, total)
 
 
 def test_reasons_on_the_box_on_the_floor():
