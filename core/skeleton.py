@@ -42,6 +42,7 @@ from .generators import (Generators, _cross, _dot, _norm, _unit, build_generator
                          inside_face_strictly, unique_rows)
 from .plucker import lines_through_four_batch, plucker
 from .rays import RayOracle
+from .vertex_one_cells import VERTEX_COLUMNS
 from .workers import join_columns, map_blocks, map_items, map_rows
 
 #: E4, VEE, VV are the 0-cells found by the enumeration; FACE, END and CROSS the boundary
@@ -802,7 +803,8 @@ class VisibilitySkeleton:
     ``kind`` (N,) index into KINDS; ``generators`` list of (N,) int arrays in the joint id space
     (feature edge e, or ``n_feature_edges + point``), ordered along the line; ``line_point``,
     ``line_dir`` (N,3); ``segment`` (N,2,3); ``blockers`` (N,2) faces, -1 for none;
-    ``degenerate`` (N,) bool. ``feature_edge_halfedges`` and ``point_vertices`` map generators
+    ``degenerate`` (N,) bool (a CORNER 0-cell's up blocker may be ``OWN`` = -4, the vertex's own
+    solid). ``feature_edge_halfedges`` and ``point_vertices`` map generators
     back to the mesh (``VisibilitySkeleton.cells_of_edge`` / ``cells_of_vertex``);
     ``feature_edge_ends`` (E,2,3) and ``point_pos`` (Q,3) are their positions.
 
@@ -820,7 +822,9 @@ class VisibilitySkeleton:
     ``vertex_polyhedron(scene, v, include_lights=False).halfcells``, ``one_reason`` the index
     into ``core.vertex_one_cells.REASONS``; ``one_support`` is (v's point or -1, e's feature edge
     or -1, -1), ``one_s`` (0, 1): s runs along the piece from its start to its end (the lines
-    from v through its points), ``one_blockers`` (up, down) with ``OWN`` = -4 for v's own solid.
+    from v through its points), ``one_blockers`` (up, down) with ``OWN`` = -4 for v's own solid,
+    ``one_opp_blockers`` / ``one_opp_edge`` the blockers and label of its opposite half-cell
+    (the same segments bounding the V-cell across e; -1 where no V-cell of v has it).
     These columns are -1 (NaN) on the other 1-cells. ``cell_vertices`` lists the mesh vertices
     whose VE_V cells have been added (one of each set of duplicates merged into one point)."""
 
@@ -850,6 +854,8 @@ class VisibilitySkeleton:
     one_piece: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     one_reason: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     one_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 3)))
+    one_opp_blockers: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
+    one_opp_edge: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     cell_vertices: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
 
     # ---------------------------------------------------------------- counts and lookups
@@ -915,15 +921,25 @@ class VisibilitySkeleton:
         half-cell: :class:`VisibilityError`."""
         from .polyhedron import VEHalfCell
         if 0 <= c < self.n_one_cells and self.one_kind[c] == 2:
-            # a VE_V cell is its vertex's half-cell as it was found (opp: the same piece the
-            # other way round, its blockers swapped)
+            # a VE_V cell is its vertex's half-cell as it was found; its opposite is the piece
+            # of the same segments on the V-cell across e (eq. 3: e.opp, the other down blocker,
+            # start and end swapped)
             v, a, b = (np.array(x) for x in self.one_points[c])
             up, down = (int(x) for x in self.one_blockers[c])
+            e = int(self.one_edge[c])
+            m = scene.mesh
+            fwd = bool(0 <= e < len(m) and (b - a) @ (scene.vertices[m.end[e]] - scene.vertices[m.start[e]]) > 0)
             if opp:
-                return VEHalfCell(upface=down, v=v, e=int(self.one_edge[c]), downface=up, start=b.copy(),
-                                  end=a.copy(), forward=False, id=int(c))
-            return VEHalfCell(upface=up, v=v, e=int(self.one_edge[c]), downface=down, start=a.copy(),
-                              end=b.copy(), forward=True, id=int(c))
+                ou, od = (int(x) for x in self.one_opp_blockers[c])
+                if ou == od == -1:
+                    raise VisibilityError(f"VE_V cell {c} has no opposite half-cell: no V-cell of its vertex "
+                                          "is bounded by its segments across its edge")
+                eo = int(self.one_opp_edge[c])
+                fo = bool(0 <= eo < len(m) and (a - b) @ (scene.vertices[m.end[eo]] - scene.vertices[m.start[eo]]) > 0)
+                return VEHalfCell(upface=ou, v=v, e=eo, downface=od, start=b.copy(), end=a.copy(), forward=fo,
+                                  id=int(c))
+            return VEHalfCell(upface=up, v=v, e=e, downface=down, start=a.copy(), end=b.copy(), forward=fwd,
+                              id=int(c))
         if not 0 <= c < self.n_one_cells or self.one_kind[c] != 0:
             raise VisibilityError(f"1-cell {c} is not a VE cell")
         geo = self._geometry()
@@ -1034,7 +1050,9 @@ class VisibilitySkeleton:
         m = (self.one_kind == 0) & (self.one_support[:, 0] == E + q) if q is not None \
             else np.zeros(self.n_one_cells, bool)
         if len(self.one_vertex) == self.n_one_cells:
-            m |= (self.one_kind == 2) & (self.one_vertex == v)
+            # a vertex's cells are stored once for all the mesh vertices merged into its point
+            same = self.point_vertices[q] if q is not None else [v]
+            m |= (self.one_kind == 2) & np.isin(self.one_vertex, same)
         return np.flatnonzero(m)
 
     def add_vertex_cells(self, scene, vertices=None, progress=None, cancel=None) -> dict:
@@ -1045,9 +1063,10 @@ class VisibilitySkeleton:
 
     def linked_vcells(self, scene, v: int):
         """The V-cells of mesh vertex v (``vertex_polyhedron(scene, p, include_lights=False)``)
-        with each half-cell's 1-cell of this skeleton, ``vp.one_cell`` (H,), and the 0-cells at
-        its start and end, ``vp.corner_cells`` (H,2) (-1 where none is found): after
-        :meth:`add_vertex_cells` for v, the V-cells as loops through the skeleton's graph."""
+        with the 1-cells of this skeleton that make up each half-cell, ``vp.one_cells`` (a list
+        of int arrays, from the half-cell's start to its end), and the 0-cells at its start and
+        end, ``vp.corner_cells`` (H,2) (-1 where none is found): after :meth:`add_vertex_cells`
+        for v, the V-cells as loops through the skeleton's graph (not on a loaded skeleton)."""
         from .vertex_one_cells import linked_vcells
         return linked_vcells(self, scene, v)
 
@@ -1068,7 +1087,7 @@ class VisibilitySkeleton:
         pf = np.concatenate(self.point_vertices) if len(pl) else np.zeros(0, np.int64)
         with open(path, "wb") as fh:
             np.savez_compressed(
-                fh, format=np.array([2]), kind=self.kind, gen_len=lens, gen_flat=flat,
+                fh, format=np.array([3 if self._vertex_arrays() else 2]), kind=self.kind, gen_len=lens, gen_flat=flat,
                 line_point=self.line_point, line_dir=self.line_dir, segment=self.segment,
                 blockers=self.blockers, degenerate=self.degenerate,
                 n_feature_edges=np.array([self.n_feature_edges]), he_len=hl, he_flat=hf,
@@ -1080,11 +1099,11 @@ class VisibilitySkeleton:
                 report=np.array([json.dumps(self.report)]), **self._vertex_arrays())
         return path
 
-    _VERTEX_COLUMNS = ("one_vertex", "one_edge", "one_piece", "one_reason", "one_points")
+    _VERTEX_COLUMNS = VERTEX_COLUMNS
 
     def _vertex_arrays(self) -> dict:
         """The VE_V columns, when they cover every 1-cell (saved only then)."""
-        if len(self.one_vertex) != self.n_one_cells or not self.n_one_cells:
+        if len(self.one_vertex) != self.n_one_cells or not len(self.cell_vertices):
             return {}
         return {k: getattr(self, k) for k in self._VERTEX_COLUMNS + ("cell_vertices",)}
 
@@ -1094,8 +1113,8 @@ class VisibilitySkeleton:
             z = np.load(Path(path), allow_pickle=False)
         except (OSError, ValueError) as exc:
             raise VisibilityError(f"'{path}' is not a saved visibility skeleton ({exc})") from None
-        if "format" not in z or int(z["format"][0]) not in (1, 2):
-            raise VisibilityError(f"'{path}' is not a saved visibility skeleton (format 1 or 2)")
+        if "format" not in z or int(z["format"][0]) not in (1, 2, 3):
+            raise VisibilityError(f"'{path}' is not a saved visibility skeleton (format 1, 2 or 3)")
         extra = {k: z[k] for k in ("feature_edge_ends", "point_pos", "cell_vertices") + cls._VERTEX_COLUMNS
                  if k in z}
         split = lambda n, f: np.split(f, np.cumsum(n)[:-1]) if len(n) else []

@@ -64,6 +64,21 @@ def local_sectors(scene, point, faces, tol):
     return out
 
 
+def _covers_disk(sectors) -> bool:
+    """Whether the sectors of one plane cover the whole disk around the point (a point inside
+    a face, or a vertex inside a sheet of faces in one plane)."""
+    groups = []                                   # [normal, angle]
+    for a, b, n, full in sectors:
+        ang = 2 * np.pi if full else float(np.arctan2(np.cross(a, b) @ n, a @ b) % (2 * np.pi))
+        for g in groups:
+            if abs(g[0] @ n) > 1 - 1e-9:
+                g[1] += ang
+                break
+        else:
+            groups.append([n, ang])
+    return any(g[1] >= 2 * np.pi - 1e-6 for g in groups)
+
+
 def enters_solid(sectors, d):
     """(M,) bool: the directions d (M,3) leave the point into the solid bounded by the closed
     star ``sectors`` (nearest-feature test with face, edge and vertex pseudonormals)."""
@@ -135,6 +150,10 @@ class VertexPolyhedron(VisibilityPolyhedron):
             if not any(abs(n @ m) > 1 - 1e-9 for m in planes):
                 planes.append(n)
         self.planes = np.array(planes).reshape(-1, 3)
+        # inside an open sheet (its own faces in one plane cover the whole disk around it) every
+        # line through v that is not in that plane crosses the sheet at v: the segments through
+        # v end there on both sides, so v is their up blocker (OWN), as it is for a solid
+        self.inside_sheet = _covers_disk(local_sectors(scene, P, own, eps)) if len(own) else False
         self.cones = self._cones()
         self._build_cones(include_lights)
 
@@ -204,7 +223,7 @@ class VertexPolyhedron(VisibilityPolyhedron):
         self.frames = frames
         info = []
         for signs, r in self.cones:
-            info.append((signs, bool(self.is_free(r)[0]), bool(self.is_free(-r)[0])))
+            info.append((signs, bool(self.is_free(r)[0]), bool(self.is_free(-r)[0]) and not self.inside_sheet))
         self.cone_info = info
         index = {tuple(s): i for i, (s, _, _) in enumerate(info)}
         parts = []

@@ -32,6 +32,8 @@ every V-cell loop at v runs through 0-cells, as Fig. 5 links them.
 """
 from __future__ import annotations
 
+import json
+
 import numpy as np
 
 from .errors import Cancelled, VisibilityError
@@ -40,6 +42,9 @@ from .polyhedron import HORIZON, INTERSECTION, OWN
 #: why a V-cell boundary piece is a 1-cell of its own (VisibilitySkeleton.one_reason)
 REASONS = ("END", "OWN", "PLANE", "HORIZON", "PIERCE", "POINT", "UNMATCHED", "UNLABELLED")
 VE_V = 2                # one_kind of these cells
+#: the VisibilitySkeleton columns of VE_V cells (-1 / NaN on the other 1-cells)
+VERTEX_COLUMNS = ("one_vertex", "one_edge", "one_piece", "one_reason", "one_points", "one_opp_blockers",
+                  "one_opp_edge")
 # angle, in ε over the distance from v, within which two directions from v are one corner
 # (the V-cells' pieces meet within the coincidence gap, ε or 1e-9 of the blocker's extent)
 _CORNER_GAPS = 4.0
@@ -144,7 +149,7 @@ def _grazing_chain(sk, ix, q, fe, geo, P, h, faces_of_e, eps):
     smin, smax = min(sa, sb), max(sa, sb)
     over = np.minimum(hi, smax) - np.maximum(lo, smin) > min(tol, 0.5 * (smax - smin))
     U = {int(h.upface), int(h.downface)}
-    own = U & set(faces_of_e)
+    own = U & (set(faces_of_e) - {-1})
     ok = np.array([(own and (U - own) <= set(bl.tolist())) or (not own and U == set(bl.tolist()))
                    for bl in sk.one_blockers[cand]], bool)
     sel = np.flatnonzero(over & ok)
@@ -304,29 +309,38 @@ def _vertex_cells(sk, scene, ix, v):
                 cuts[(c, int(z))] = s
                 zz[nb] = z
     cuts, corners = _merge_cuts(sk, geo, cuts, corners, z0, z1, eps)
-    # a segment through v is seen from v at both of its ends: where v is free behind, V_P
-    # traces each V-cell from both sides, (A, v, B) on B and (B, v, A) on A, and a piece of the
-    # one has a twin in the other (same label, the blockers swapped, the same two 0-cells).
-    # They are one 1-cell: the first of them.
+    # one family of segments bounds several V-cells of v: the half-cell ve on e's face and its
+    # opposite ve.opp on the face beyond, or across e where the segments end on it (§4.1, eq. 2
+    # and 3); and where v is free behind, V_P traces each V-cell from both sides, (A, v, B) on B
+    # and (B, v, A) on A. Pieces with the same edge (either half-edge) and the same two 0-cells
+    # are those lines: one 1-cell, the first of them. Its opposite is the first of the others
+    # across e: one blocker the same, the other not.
     twin = np.full(H, -1, np.int64)
-    seen = {}
+    opp_of = {}
+    mesh = scene.mesh
+    first = {}
     for i in new:
         h = vp.halfcells[i]
-        key = (int(h.e), min(int(h.upface), int(h.downface)), max(int(h.upface), int(h.downface)),
-               min(int(z0[i]), int(z1[i])), max(int(z0[i]), int(z1[i])))
-        j = seen.get(key)
-        if j is not None and int(vp.halfcells[j].upface) == int(h.downface) != int(h.upface):
+        if z0[i] == z1[i]:
+            continue
+        e = int(h.e)
+        if 0 <= e < len(mesh) and mesh.opp[e] >= 0:
+            e = min(e, int(mesh.opp[e]))
+        key = (e, min(int(z0[i]), int(z1[i])), max(int(z0[i]), int(z1[i])))
+        j = first.setdefault(key, i)
+        if j != i:
             twin[i] = j
-            del seen[key]
-        else:
-            seen.setdefault(key, i)
+            g = vp.halfcells[j]
+            same = (h.upface == g.upface) != (h.downface == g.downface)
+            if j not in opp_of and same:
+                opp_of[j] = i
     new = [i for i in new if twin[i] < 0]
     rows = dict(piece=np.array(new, np.int64),
                 reason=np.array([cls[i][0] for i in new], np.int64),
                 fedge=np.array([cls[i][2] for i in new], np.int64),
                 s=np.array([cls[i][3] for i in new], float).reshape(-1, 2))
     return dict(v=int(v), q=q, vp=vp, rows=rows, corners=np.array(corners).reshape(-1, 3),
-                chains=chains, z0=z0, z1=z1, prev=prev_of, next=next_of, cuts=cuts, twin=twin)
+                chains=chains, z0=z0, z1=z1, prev=prev_of, next=next_of, cuts=cuts, twin=twin, opp=opp_of)
 
 
 def _representative(sk, ix, scene, v):
@@ -391,7 +405,20 @@ def _merge_cuts(sk, geo, cuts, corners, z0, z1, eps):
 def _need_generators(sk):
     if sk._generators is None:
         raise VisibilityError("this skeleton was loaded from a file, which keeps no tangent wedges of its "
-                              "edges: add the vertex cells before saving it, or build it again")
+                              "edges: the vertex cells cannot be added or linked to V-cells here; build it "
+                              "again (its stored vertex cells are kept and can be read)")
+
+
+def _at_epsilon(scene, eps):
+    """``scene`` with the skeleton's ε (the V-cells' tolerances must be the skeleton's)."""
+    if np.isclose(scene.epsilon, eps, rtol=1e-12, atol=0):
+        return scene
+    from .scene import Scene
+    work = Scene.from_polygons(scene.vertices, scene.faces, scene.lights, face_object=scene.face_object,
+                               object_names=scene.object_names, epsilon=eps)
+    if work.n_faces != scene.n_faces:
+        raise VisibilityError("the scene changed its faces when given the skeleton's epsilon")
+    return work
 
 
 def _vertices(scene, vertices):
@@ -437,8 +464,11 @@ def add_vertex_cells(sk, scene, vertices=None, progress=None, cancel=None) -> di
 
     t0 = time.perf_counter()
     _need_generators(sk)
+    if "blocker_changes" not in sk.report:
+        raise VisibilityError("this skeleton was built without its 1-cells (one_cells=False): the vertex "
+                              "cells are linked to its VE 1-cells, so build it with them")
+    scene = _at_epsilon(scene, sk.epsilon)
     todo = _vertices(scene, vertices)
-    _vertex_columns(sk)
     ix = _index(sk, scene)
     # mesh vertices merged into one point (duplicates within ε) have one V_P: its cells are
     # made once, for the first of them
@@ -457,8 +487,10 @@ def add_vertex_cells(sk, scene, vertices=None, progress=None, cancel=None) -> di
         raise Cancelled("vertex cells cancelled")
     far = _far(scene, scene.vertices[todo] if len(todo) else np.zeros((1, 3)))
     n0, E = sk.n_zero_cells, ix["E"]
-    z_line, z_dir, z_seg, z_blk = [], [], [], []
-    cols = {k: [] for k in ("kind", "support", "s", "ends", "blockers", "vertex", "edge", "piece", "points", "reason")}
+    z_line, z_dir, z_seg, z_blk, z_gen = [], [], [], [], []
+    G = sk._generators
+    cols = {k: [] for k in ("kind", "support", "s", "ends", "blockers", "vertex", "edge", "piece", "points", "reason",
+                            "opp_blockers", "opp_edge")}
     rep = dict(vertices=0, half_cells=0, in_skeleton=0, corners_new=0, corners_on_skeleton=0,
                open_chain_pieces=0, by_reason={r: 0 for r in REASONS})
     n_new = 0
@@ -482,7 +514,22 @@ def add_vertex_cells(sk, scene, vertices=None, progress=None, cancel=None) -> di
             for z, x in ((res["z0"][i], h.start), (res["z1"][i], h.end)):
                 if z < 0 and z not in first:
                     first[z] = (x, h.upface, h.downface)
+        cut_at = {z: (c, s_cut) for (c, z), s_cut in res["cuts"].items() if z < 0}
         for kk in range(len(res["corners"])):
+            if -1 - kk in cut_at:
+                # where it cuts a grazing cell it is that cell's line at the cut: it grazes v's
+                # point and the cell's edge, between the cell's blockers
+                c, s_cut = cut_at[-1 - kk]
+                fe = int(sk.one_support[c, 1])
+                xe = G.edge_a[fe] + s_cut * (G.edge_b[fe] - G.edge_a[fe])
+                d = (xe - P) / np.linalg.norm(xe - P)
+                b0, b1 = (int(b) for b in sk.one_blockers[c])
+                z_line.append(P - (P @ d) * d)
+                z_dir.append(d)
+                z_seg.append([_up_end(scene, P, d, b0, far), _up_end(scene, xe, -d, b1, far)])
+                z_blk.append([b0, b1])
+                z_gen.append(sk.one_support[c, :2].astype(np.int64).copy())
+                continue
             # (a corner merged from both sides of v is one line: its segment is the first piece's)
             x, up, down = first[-1 - kk]
             d = (x - P) / np.linalg.norm(x - P)
@@ -490,6 +537,7 @@ def add_vertex_cells(sk, scene, vertices=None, progress=None, cancel=None) -> di
             z_dir.append(d)
             z_seg.append([_up_end(scene, P, d, up, far), x])
             z_blk.append([up, down])
+            z_gen.append(np.zeros(0, np.int64))
         for j in order:
             i = int(rows["piece"][j])
             h = vp.halfcells[i]
@@ -503,6 +551,9 @@ def add_vertex_cells(sk, scene, vertices=None, progress=None, cancel=None) -> di
             cols["piece"].append(i)
             cols["points"].append([P, h.start, h.end])
             cols["reason"].append(rows["reason"][j])
+            o = res["opp"].get(i)
+            cols["opp_blockers"].append([-1, -1] if o is None else [vp.halfcells[o].upface, vp.halfcells[o].downface])
+            cols["opp_edge"].append(-1 if o is None else vp.halfcells[o].e)
             rep["by_reason"][REASONS[int(rows["reason"][j])]] += 1
         for (c, z), s_cut in res["cuts"].items():
             all_cuts.append((c, s_cut, glob_zero(z)))
@@ -515,10 +566,11 @@ def add_vertex_cells(sk, scene, vertices=None, progress=None, cancel=None) -> di
         rep["corners_on_skeleton"] += int((zs >= 0).sum())
         rep["open_chain_pieces"] += len(vp.open_chains)
     # everything is computed: now change the skeleton
+    _vertex_columns(sk)
     Z = len(z_line)
     if Z:
         sk.kind = np.concatenate([sk.kind, np.full(Z, KINDS.index("CORNER"), np.int64)])
-        sk.generators = sk.generators + [np.zeros(0, np.int64) for _ in range(Z)]
+        sk.generators = sk.generators + z_gen
         sk.line_point = np.concatenate([sk.line_point, np.array(z_line)])
         sk.line_dir = np.concatenate([sk.line_dir, np.array(z_dir)])
         sk.segment = np.concatenate([sk.segment, np.array(z_seg).reshape(-1, 2, 3)])
@@ -538,6 +590,8 @@ def add_vertex_cells(sk, scene, vertices=None, progress=None, cancel=None) -> di
         sk.one_piece = cat(sk.one_piece, cols["piece"], np.int64)
         sk.one_points = cat(sk.one_points, cols["points"], float)
         sk.one_reason = cat(sk.one_reason, cols["reason"], np.int64)
+        sk.one_opp_blockers = cat(sk.one_opp_blockers, cols["opp_blockers"], np.int64)
+        sk.one_opp_edge = cat(sk.one_opp_edge, cols["opp_edge"], np.int64)
     rep["cells_cut"] = _cut(sk, all_cuts)
     sk.cell_vertices = np.union1d(sk.cell_vertices, todo).astype(np.int64)
     rep["cells_new"] = n_new
@@ -552,7 +606,7 @@ def add_vertex_cells(sk, scene, vertices=None, progress=None, cancel=None) -> di
                 old[key] = round(old.get(key, 0) + val, 3)
         rep = old
     sk.report["vertex_cells"] = rep
-    return rep
+    return json.loads(json.dumps(rep))
 
 
 def _cut(sk, cuts):
@@ -575,8 +629,7 @@ def _cut(sk, cuts):
         sk.one_ends[c] = zs[:2]
         rows += [(c, ss[k], ss[k + 1], zs[k], zs[k + 1]) for k in range(1, len(ss) - 1)]
     src = np.array([r[0] for r in rows], np.int64)
-    for name in ("one_kind", "one_support", "one_orientation", "one_blockers", "one_vertex", "one_edge",
-                 "one_piece", "one_reason", "one_points"):
+    for name in ("one_kind", "one_support", "one_orientation", "one_blockers") + VERTEX_COLUMNS:
         a = getattr(sk, name)
         setattr(sk, name, np.concatenate([a, a[src]]))
     sk.one_s = np.concatenate([sk.one_s, np.array([[r[1], r[2]] for r in rows])])
@@ -585,14 +638,12 @@ def _cut(sk, cuts):
 
 
 def _vertex_columns(sk):
-    """Give ``sk`` the VE_V columns over all its 1-cells (-1 / NaN on the others)."""
+    """Give ``sk`` the VE_V columns over all its 1-cells (-1 / NaN on the other 1-cells)."""
     C = sk.n_one_cells
-    for name, fill, shape, dt in (("one_vertex", -1, (), np.int64), ("one_edge", -1, (), np.int64),
-                                  ("one_piece", -1, (), np.int64), ("one_reason", -1, (), np.int64),
-                                  ("one_points", np.nan, (3, 3), float)):
+    for name in VERTEX_COLUMNS:
         a = getattr(sk, name)
         if len(a) != C:
-            b = np.full((C,) + shape, fill, dt)
+            b = np.full((C,) + a.shape[1:], np.nan if a.dtype.kind == "f" else -1, a.dtype)
             b[: len(a)] = a[:C]
             setattr(sk, name, b)
 
@@ -613,24 +664,30 @@ def linked_vcells(sk, scene, v):
     the 0-cells at its start and end (-1 where the corner lies inside a skeleton cell), from the
     cells that :func:`add_vertex_cells` stored for v (its VE_V cells found by their piece)."""
     _need_generators(sk)
-    _vertex_columns(sk)
+    scene = _at_epsilon(scene, sk.epsilon)
     ix = _index(sk, scene)
     v = _representative(sk, ix, scene, int(_vertices(scene, [v])[0]))
-    mine = np.flatnonzero((sk.one_kind == VE_V) & (sk.one_vertex == v))
     if v not in set(sk.cell_vertices.tolist()):
         raise VisibilityError(f"vertex {v} has no vertex cells in this skeleton: run add_vertex_cells first")
     res = _vertex_cells(sk, scene, ix, v)
     vp = res["vp"]
+    mine = np.flatnonzero((sk.one_kind == VE_V) & (sk.one_vertex == v))
     by_piece = dict(zip(sk.one_piece[mine].tolist(), mine.tolist()))
     tw = res["twin"]
+    lost = [i for i, c in enumerate(res["chains"])
+            if not len(c) and (int(tw[i]) if tw[i] >= 0 else i) not in by_piece]
+    if lost:
+        raise VisibilityError(f"vertex {v}'s V-cells no longer match the cells stored for it (piece {lost[0]}): "
+                              "was the skeleton built from this scene?")
     own = lambda i: by_piece[int(tw[i]) if tw[i] >= 0 else i]
     vp.one_cells = [c if len(c) else np.array([own(i)], np.int64) for i, c in enumerate(res["chains"])]
     corners = np.stack([res["z0"], res["z1"]], 1)
     for i, c in enumerate(res["chains"]):
         if not len(c):
-            # the stored cell's ends, in this piece's order (a twin runs the other way)
+            # the stored cell's ends, in this piece's order (a twin may run the other way)
             a, b = sk.one_ends[own(i)]
-            corners[i] = (a, b) if tw[i] < 0 or res["z0"][i] == a else (b, a)
+            j = int(tw[i]) if tw[i] >= 0 else i
+            corners[i] = (a, b) if res["z0"][i] == res["z0"][j] else (b, a)
     corners[corners == _NONE] = -1
     vp.corner_cells = corners
     return vp

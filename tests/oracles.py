@@ -96,12 +96,35 @@ def embree_faces(scene, p, d, own):
     return np.where(tri >= 0, owner[keep][np.maximum(tri, 0)], -1)
 
 
+def _sheet_normal(scene, P, faces):
+    """The normal of a plane of ``faces`` (all through P) whose angles at P add up to 2π, or
+    None: P is then inside a sheet of them."""
+    sums = []
+    for f in faces:
+        V = scene.vertices[scene.faces[f]]
+        n = scene.face_normals[f]
+        k = int(np.argmin(np.linalg.norm(V - P, axis=1)))
+        if np.linalg.norm(V[k] - P) > 1e-9 * scene.size:
+            return n                                   # P inside the face or on its edge
+        a, b = V[(k + 1) % len(V)] - P, V[k - 1] - P
+        ang = np.arctan2(np.cross(a, b) @ n, a @ b) % (2 * np.pi)
+        for s in sums:
+            if abs(s[0] @ n) > 1 - 1e-9:
+                s[1] += ang
+                break
+        else:
+            sums.append([n, ang])
+    return next((n for n, s in sums if s >= 2 * np.pi - 1e-6), None)
+
+
 def vertex_cell_rays(scene, sk, seed=3):
     """Rays for the VE_V 1-cells of skeleton sk: from each cell's vertex through a random point
     of its piece (s in 0.2-0.8) moved just inside the V-cell on its left (seen from the vertex:
     20 ε, or a tenth of the piece where it is shorter). Embree's first face along the ray must
     be the cell's down blocker, and along the reversed ray its up blocker (OWN: the reversed
-    direction enters the vertex's own solid). Returns (agreeing, total)."""
+    direction enters the vertex's own solid, or the vertex lies inside a sheet of its own faces
+    in one plane, whose angles at it add up to 2π, and the ray is not in that plane: either way
+    the segment ends at the vertex). Returns (agreeing, total)."""
     from core.polyhedron import OWN
     from core.vertex_cells import vertex_polyhedron
     from core.vertex_one_cells import VE_V
@@ -126,7 +149,9 @@ def vertex_cell_rays(scene, sk, seed=3):
         d /= np.linalg.norm(d, axis=1)[:, None]
         fwd = embree_faces(scene, P, d, vp.own_faces)
         back = embree_faces(scene, P, -d, vp.own_faces)
-        back_ok = np.where(up == OWN, ~vp.is_free(-d), (back == up) & vp.is_free(-d))
+        sheet = _sheet_normal(scene, P, vp.own_faces)
+        crosses = np.abs(d @ sheet) > 1e-9 if sheet is not None else np.zeros(len(d), bool)
+        back_ok = np.where(up == OWN, ~vp.is_free(-d) | crosses, (back == up) & vp.is_free(-d))
         total += len(mine)
         agree += int(((fwd == down) & back_ok).sum())
     return agree, total

@@ -66,31 +66,64 @@ def test_every_vcell_loop_runs_through_the_skeleton_graph(built):
                 linked += 1
     assert linked > 1000 if name != "box on the floor" else linked > 100
     # every new 1-cell's ends list it back
-    for c in np.flatnonzero(sk.one_kind == VE_V):
-        for z in sk.one_ends[c]:
-            assert c in sk.one_cells_of(int(z))
-
-
-def test_a_segment_seen_from_both_its_ends_is_one_cell(built):
-    """Where a vertex is free behind (an open wall's vertex), V_P traces each V-cell from both
-    sides, (A, v, B) on B and (B, v, A) on A: the twin pieces are one VE_V 1-cell, found from
-    both, and no two VE_V cells are the same family (vertex, label, blockers, end 0-cells)."""
-    name, scene, sk, _, _ = built
+    # every new 1-cell's end 0-cells are lines from its vertex through its piece's ends
     cells = np.flatnonzero(sk.one_kind == VE_V)
-    keys = {(int(sk.one_vertex[c]), int(sk.one_edge[c]), *sorted(sk.one_blockers[c].tolist()),
-             *sorted(sk.one_ends[c].tolist())) for c in cells}
+    v, a, b = sk.one_points[cells, 0], sk.one_points[cells, 1], sk.one_points[cells, 2]
+    for k, x in ((0, a), (1, b)):
+        z = sk.one_ends[cells, k]
+        d = (x - v) / np.linalg.norm(x - v, axis=1)[:, None]
+        r = np.linalg.norm(x - v, axis=1)
+        off = (v - sk.line_point[z]) - ((v - sk.line_point[z]) * sk.line_dir[z]).sum(1)[:, None] * sk.line_dir[z]
+        assert np.linalg.norm(off, axis=1).max() <= 10 * scene.epsilon
+        assert (np.abs((d * sk.line_dir[z]).sum(1)) >= np.cos(4 * scene.epsilon / r) - 1e-12).all()
+
+
+def test_one_family_of_segments_is_one_cell(built):
+    """The same lines bound several V-cells of a vertex: the half-cell ve and its opposite
+    ve.opp across e (a flat edge between two tiles: the segments end on it, on either tile),
+    and, where the vertex is free behind (an open wall's vertex), each V-cell traced from both
+    sides, (A, v, B) on B and (B, v, A) on A. They are one VE_V 1-cell, found from each piece;
+    ``ve_half_cell(opp=True)`` is the piece across e; no two VE_V cells are one family (vertex,
+    edge, end 0-cells)."""
+    name, scene, sk, _, _ = built
+    m = scene.mesh
+    cells = np.flatnonzero(sk.one_kind == VE_V)
+    und = lambda e: min(e, int(m.opp[e])) if 0 <= e < len(m) and m.opp[e] >= 0 else e
+    keys = {(int(sk.one_vertex[c]), und(int(sk.one_edge[c])), *sorted(sk.one_ends[c].tolist())) for c in cells}
     assert len(keys) == len(cells)
-    if name != "cornell 3x3":
-        return
-    twins = 0
+    mirrored = across = 0
     for v in sk.cell_vertices[::3]:
         vp = sk.linked_vcells(scene, int(v))
         for h, cs in zip(vp.halfcells, vp.one_cells):
             c = int(cs[0])
-            if sk.one_kind[c] == VE_V and sk.one_piece[c] != h.id:
-                assert (sk.one_blockers[c] == [h.downface, h.upface]).all()
-                twins += 1
-    assert twins > 500
+            if sk.one_kind[c] != VE_V or sk.one_piece[c] == h.id:
+                continue
+            up, down = sk.one_blockers[c]
+            assert und(int(h.e)) == und(int(sk.one_edge[c]))
+            if (h.upface, h.downface) == (down, up):
+                mirrored += 1
+            elif (h.upface == up) != (h.downface == down):
+                # across e: on the tile beyond a flat edge (the same up), or with e behind v
+                # and the segments ending on either of its faces (the same down)
+                assert (sk.one_opp_blockers[c] != -1).any()
+                across += 1
+            else:
+                # across e and traced from the other side: a blocker of the one is one of the other
+                assert {h.upface, h.downface} & {up, down}
+    has = cells[(sk.one_opp_blockers[cells] != -1).any(1)]
+    for c in has[:50]:
+        ve, op = sk.ve_half_cell(scene, int(c)), sk.ve_half_cell(scene, int(c), opp=True)
+        assert (op.upface == ve.upface) != (op.downface == ve.downface)
+        assert [op.upface, op.downface] == sk.one_opp_blockers[c].tolist()
+        assert np.allclose(op.start, ve.end) and np.allclose(op.end, ve.start)
+    lone = cells[(sk.one_opp_blockers[cells] == -1).all(1)]
+    if len(lone):
+        with pytest.raises(VisibilityError, match="no opposite"):
+            sk.ve_half_cell(scene, int(lone[0]), opp=True)
+    if name == "cornell 3x3":
+        assert mirrored > 300 and across > 300
+    if name == "box on the floor":
+        assert across > 20
 
 
 def test_grazing_pieces_are_the_skeletons_own_ve_cells(built):
@@ -98,13 +131,21 @@ def test_grazing_pieces_are_the_skeletons_own_ve_cells(built):
     skeleton VE 1-cells with its blockers, found by an independent construction (shafts, not
     the families' walks). Where they disagree (UNMATCHED) it is counted: on these scenes, 2
     pieces of the tilted scene's vertex 71, labeled with an edge whose line the piece's lines
-    meet far off its segment."""
+    meet far off its segment; 53 on the Cornell box, whose aligned walls have families of lines
+    the skeleton leaves out as not isolated."""
     name, scene, sk, _, report = built
     unmatched = report["by_reason"]["UNMATCHED"]
-    if name == "random tilted":
-        assert report["in_skeleton"] > 4000 and unmatched == 2
-    elif name == "box on the floor":
-        assert report["in_skeleton"] > 100 and unmatched == 0
+    want = {"random tilted": (4000, 2), "box on the floor": (100, 0), "cornell 3x3": (500, 53)}[name]
+    assert report["in_skeleton"] > want[0] and unmatched == want[1]
+    # each matched piece's cells hold its blockers: checked again here from linked_vcells
+    for v in sk.cell_vertices[::4]:
+        vp = sk.linked_vcells(scene, int(v))
+        for h, cs in zip(vp.halfcells, vp.one_cells):
+            if sk.one_kind[cs[0]] == 0:
+                m = scene.mesh
+                own = {int(m.left[h.e])} | ({int(m.left[m.opp[h.e]])} if m.opp[h.e] >= 0 else set())
+                for c in cs:
+                    assert ({h.upface, h.downface} - own) <= set(sk.one_blockers[c].tolist())
 
 
 def test_new_cells_are_confirmed_by_rays(built):
@@ -152,13 +193,18 @@ def test_corner_segments_lie_on_their_blockers(built):
     z = np.flatnonzero(sk.kind == KINDS.index("CORNER"))
     assert len(z)
     up, down = sk.blockers[z, 0], sk.blockers[z, 1]
-    x = sk.segment[z, 1]
-    dist = np.abs((scene.face_normals[down] * x).sum(1) - scene.face_offsets[down])
+    x = sk.segment[z[down >= 0], 1]
+    dist = np.abs((scene.face_normals[down[down >= 0]] * x).sum(1) - scene.face_offsets[down[down >= 0]])
     assert dist.max() <= 10 * scene.epsilon
     has = up >= 0
     y = sk.segment[z[has], 0]
     dist = np.abs((scene.face_normals[up[has]] * y).sum(1) - scene.face_offsets[up[has]])
     assert dist.max() <= 10 * scene.epsilon
+    # OWN: the segment starts at the vertex (the vertex of a cell that ends there)
+    for i in z[up == OWN][:200]:
+        c = sk.one_cells_of(int(i))
+        c = c[sk.one_kind[c] == VE_V]
+        assert np.allclose(sk.segment[i, 0], sk.one_points[c[0], 0])
 
 
 def test_grazing_cells_cut_where_the_face_of_their_edge_changes(built):
@@ -167,8 +213,30 @@ def test_grazing_cells_cut_where_the_face_of_their_edge_changes(built):
     piece keeps its id, the others are appended), and the cells' counts change only so."""
     name, scene, sk, before, report = built
     after = sk.counts()
-    assert after["VE"] == before["VE"] + (after["VE"] - before["VE"])
-    assert after["VE"] >= before["VE"] and (after["VE"] > before["VE"]) == (report["cells_cut"] > 0)
+    fresh = build_skeleton(scene)
+    C = fresh.n_one_cells
+    cut = 0
+    for c in np.flatnonzero(fresh.one_kind == 0):
+        same = np.flatnonzero((sk.one_support == fresh.one_support[c]).all(1) & (sk.one_kind == 0))
+        lo, hi = sorted(fresh.one_s[c])
+        mine = same[(same == c) | ((same >= C) & (sk.one_s[same].min(1) >= lo - 1e-12)
+                                   & (sk.one_s[same].max(1) <= hi + 1e-12))]
+        assert sk.one_s[c, 0] == fresh.one_s[c, 0] and sk.one_ends[c, 0] == fresh.one_ends[c, 0]
+        assert (sk.one_blockers[mine] == fresh.one_blockers[c]).all()
+        # the pieces run from the cell's start to its end, each starting where one ends
+        order = mine[np.argsort(np.abs(sk.one_s[mine, 0] - fresh.one_s[c, 0]))]
+        assert sk.one_s[order[-1], 1] == fresh.one_s[c, 1] and sk.one_ends[order[-1], 1] == fresh.one_ends[c, 1]
+        for p, n in zip(order[:-1], order[1:]):
+            assert sk.one_s[p, 1] == sk.one_s[n, 0] and sk.one_ends[p, 1] == sk.one_ends[n, 0]
+            z = sk.one_ends[p, 1]
+            if p >= C or n >= C:
+                # a cut: a CORNER 0-cell on the cell's line, grazing its point and edge
+                assert KINDS[sk.kind[z]] == "CORNER"
+                assert sorted(sk.generators[z].tolist()) == sorted(fresh.one_support[c, :2].tolist())
+                assert (sk.blockers[z] == fresh.one_blockers[c]).all()
+        cut += len(mine) > 1
+    assert cut == report["cells_cut"]
+    assert after["VE"] == before["VE"] + (sk.one_kind[C:] == 0).sum()
     assert after["EEE"] == before["EEE"] and after["VE_V"] == report["cells_new"]
     assert after["CORNER"] == report["corners_new"]
     if name in ("random tilted", "cornell 3x3"):
@@ -179,8 +247,12 @@ def test_save_and_load_keep_the_vertex_cells(built, tmp_path):
     _, scene, sk, _, _ = built
     back = VisibilitySkeleton.load(sk.save(tmp_path / "sk.npz"))
     for a in ("kind", "segment", "one_kind", "one_ends", "one_s", "one_blockers", "one_vertex", "one_edge",
-              "one_piece", "one_reason", "one_points"):
+              "one_piece", "one_reason", "one_points", "one_opp_blockers", "one_opp_edge", "cell_vertices"):
         np.testing.assert_array_equal(getattr(back, a), getattr(sk, a), err_msg=a)
+    assert back.report["vertex_cells"] == sk.report["vertex_cells"]
+    assert [g.tolist() for g in back.generators] == [g.tolist() for g in sk.generators]
+    with pytest.raises(VisibilityError, match="loaded from a file"):
+        back.linked_vcells(scene, int(sk.cell_vertices[0]))
     c = int(np.flatnonzero(sk.one_kind == VE_V)[0])
     h = back.ve_half_cell(scene, c)
     assert (h.upface, h.downface) == tuple(sk.one_blockers[c])
@@ -223,6 +295,36 @@ def test_bad_vertices_and_cancel_leave_the_skeleton_as_it_was():
         sk.add_vertex_cells(scene, [0.5])
     with pytest.raises(Cancelled):
         sk.add_vertex_cells(scene, cancel=lambda: True)
-    assert sk.counts() == n and sk.n_one_cells == n["VE"] + n["EEE"]
     with pytest.raises(VisibilityError, match="add_vertex_cells first"):
         sk.linked_vcells(scene, 0)
+    assert sk.counts() == n and sk.n_one_cells == n["VE"] + n["EEE"]
+    assert len(sk.one_vertex) == 0 and len(sk.cell_vertices) == 0 and "vertex_cells" not in sk.report
+    no_one = build_skeleton(scene, one_cells=False)
+    with pytest.raises(VisibilityError, match="without its 1-cells"):
+        no_one.add_vertex_cells(scene)
+
+
+def test_a_skeleton_saved_before_adding_takes_none_after_loading(tmp_path):
+    scene = box_on_floor()
+    back = VisibilitySkeleton.load(build_skeleton(scene).save(tmp_path / "plain.npz"))
+    n = back.counts()
+    with pytest.raises(VisibilityError, match="loaded from a file"):
+        back.add_vertex_cells(scene)
+    assert back.counts() == n and len(back.one_vertex) == 0
+
+
+def test_a_vertex_inside_an_open_sheet_is_the_up_blocker_of_its_segments():
+    """A floor vertex inside the Cornell box's open floor (four tiles around it): every line
+    through it that is not in the floor crosses the floor there, so its segments end at it on
+    both sides (§4.1: the vertex serves as the up member), though nothing is solid."""
+    from core.vertex_cells import vertex_polyhedron
+    _, scene, sk, _, _ = _built("cornell 3x3")
+    V = scene.vertices
+    inner = np.flatnonzero((V[:, 2] == 0) & (V[:, 0] > 0.1) & (V[:, 0] < 0.45) & (V[:, 1] > 0.1) & (V[:, 1] < 0.45))
+    vps = [vertex_polyhedron(scene, V[v], include_lights=False) for v in inner]
+    vp = max(vps, key=lambda p: len(p.halfcells))           # one not under a block
+    assert all(p.inside_sheet for p in vps) and len(vp.halfcells) > 20
+    assert all(h.upface == OWN for h in vp.halfcells)
+    assert vp.is_free(np.array([[0, 0, -1.0], [0, 0, 1.0]])).all()
+    edge = int(np.flatnonzero(np.all(np.isclose(scene.vertices, [0.55 / 3, 0.0, 0.0]), 1))[0])
+    assert not vertex_polyhedron(scene, scene.vertices[edge], include_lights=False).inside_sheet
