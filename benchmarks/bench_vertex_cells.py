@@ -25,27 +25,9 @@ sys.path[:0] = [str(ROOT), str(ROOT / "tests"), str(ROOT / "benchmarks")]
 import numpy as np  # noqa: E402
 
 import core  # noqa: E402
-from oracles import vertex_cell_rays  # noqa: E402
+from oracles import vcell_loop_corners, vertex_cell_rays  # noqa: E402
 from scenes import box_on_floor, cornell_scene, random_tilted  # noqa: E402
 from bench_skeleton import random_boxes  # noqa: E402
-
-
-def loop_corners(scene, sk):
-    """(corners through one 0-cell, corners in all; corners inside one skeleton cell)."""
-    linked = total = inside = 0
-    for v in sk.cell_vertices:
-        vp = sk.linked_vcells(scene, int(v))
-        for vc in vp.oriented_cells:
-            for loop in vc.boundaries:
-                ids = [h.id for h in loop]
-                for a, b in zip(ids, ids[1:] + ids[:1]):
-                    if vp.one_cells[a][-1] == vp.one_cells[b][0]:
-                        inside += 1
-                        continue
-                    total += 1
-                    z = vp.corner_cells[a, 1]
-                    linked += int(z >= 0 and z == vp.corner_cells[b, 0])
-    return linked, total, inside
 
 
 def main():
@@ -58,8 +40,8 @@ def main():
               ("random boxes x20", lambda: random_boxes(20))]
     if args.quick:
         scenes = scenes[:3]
-    cols = ("scene", "polygons", "vertices", "pieces", "made of skeleton VE cells", "unmatched", "VE_V", "END",
-            "OWN", "PLANE", "HORIZON", "PIERCE", "POINT", "CORNER", "VE cells cut",
+    cols = ("scene", "polygons", "vertices", "pieces", "made of skeleton VE cells", "unmatched", "VE_V",
+            "NON_SILHOUETTE", "OWN", "SELF_OCCLUSION", "HORIZON", "INTERSECTION", "NO_GENERATOR", "CORNER", "VE cells cut",
             "loop corners through one 0-cell", "rays agree", "build s", "vertex cells s")
     print("| " + " | ".join(cols) + " |")
     print("|" + "|".join(["---"] + ["---:"] * (len(cols) - 1)) + "|")
@@ -71,11 +53,11 @@ def main():
         t = time.perf_counter()
         rep = sk.add_vertex_cells(scene)
         t_add = time.perf_counter() - t
-        linked, total, _ = loop_corners(scene, sk)
+        linked, total, _, _ = vcell_loop_corners(scene, sk)
         agree, rays = vertex_cell_rays(scene, sk)
         r = rep["by_reason"]
         row = (name, scene.n_faces, rep["vertices"], rep["half_cells"], rep["in_skeleton"], r["UNMATCHED"],
-               rep["cells_new"], r["END"], r["OWN"], r["PLANE"], r["HORIZON"], r["PIERCE"], r["POINT"],
+               rep["cells_new"], r["NON_SILHOUETTE"], r["OWN"], r["SELF_OCCLUSION"], r["HORIZON"], r["INTERSECTION"], r["NO_GENERATOR"],
                rep["corners_new"], rep["cells_cut"], f"{linked:,} of {total:,}", f"{agree:,} of {rays:,}",
                f"{t_build:.2f}", f"{t_add:.2f}")
         print("| " + " | ".join(f"{x:,}" if isinstance(x, (int, np.integer)) else str(x) for x in row) + " |",

@@ -5,30 +5,35 @@ The skeleton's VE 1-cells (:mod:`core.one_cells`) are segments that graze a gene
 and a feature edge. The V-cells of a vertex v (:func:`core.vertex_polyhedron`) are also bounded
 by VE cells whose segments do not graze both; the paper names them in §4.1:
 
-- ``END``: e is not a silhouette edge seen from v (v sees both of its faces: a flat edge
-  between two floor tiles, a convex edge seen from inside another solid, a concave edge): the
-  segments end on e, and ``ve.opp`` has e as its down blocker;
-- ``OWN``: v's own solid lies behind it, so the segments start at v (v is the up blocker of
-  both ``ve`` and ``ve.opp``);
-- ``PLANE``: v lies in the plane of a face of e (v and e share a face: the self-occlusion case,
-  ``down = v``), so the segments run along that face;
+- ``NON_SILHOUETTE``: e is not a silhouette edge seen from v (no line from v grazes it: v
+  sees both of its faces, as a flat edge between two floor tiles or a convex edge seen from
+  inside another solid, or a face it rests on): the segments end on e, on either of the faces
+  around it (the paper's ``down = e``);
+- ``OWN``: v's own solid lies behind it, or v lies inside an open sheet of its own faces, so
+  the segments start at v (v is the up blocker of both ``ve`` and ``ve.opp``);
+- ``SELF_OCCLUSION``: v lies in the plane of a face of e (v and e share a face, the paper's
+  ``down = v``; or a face of e lies in a plane through v), so the segments run along that plane;
 - ``HORIZON``: the segments run in the plane of one of v's own faces (its boundary, v's
   horizon), where no edge but the plane bounds the family;
-- ``PIERCE``: the boundary is the line where a face passes through the down blocker
+- ``INTERSECTION``: the boundary is the line where a face passes through the down blocker
   (interpenetrating objects), which no edge is;
-- ``POINT``: v is no generator point of the skeleton (a flat vertex inside a floor, or a vertex
-  whose lines are not isolated), so its grazing cells are no skeleton families;
+- ``NO_GENERATOR``: v is no generator point of the skeleton (a vertex that no line grazes, or
+  one inside a collinear chain of edges), so its grazing cells are no skeleton families;
 - ``UNMATCHED``: a grazing piece at a generator point that no skeleton VE cell holds (the two
-  constructions disagree; counted in the report);
+  constructions disagree, or the family is one the skeleton leaves out as not isolated, as on
+  the aligned walls of the Cornell box; counted in the report);
 - ``UNLABELLED``: a piece whose scene edge the shaft clipping could not name.
 
-Each becomes a 1-cell of kind ``VE_V`` (``one_kind`` 2) with its vertex, its label e, its
-blockers (up, down; ``OWN`` = -4 for v's own solid) and the two ends of its piece on the down
-blocker. A grazing piece that a skeleton VE cell holds is that cell, not a new one. The ends
-of a new cell are 0-cells: where the piece meets a skeleton 1-cell at one of that cell's ends,
-its 0-cell; else a skeleton 0-cell through v in that direction; else a new 0-cell of kind
-``CORNER`` on the line from v through the corner (one per direction of the vertex), so that
-every V-cell loop at v runs through 0-cells, as Fig. 5 links them.
+One family of segments bounds several V-cells of v (the half-cell ``ve`` and ``ve.opp`` across
+e, eq. 2 and 3; and, where v is free behind, each V-cell traced from both sides): its pieces
+become one 1-cell of kind ``VE_V`` (``one_kind`` 2) with v, its label e, its blockers (up,
+down; ``OWN`` = -4 for v) and the ends of its first piece on the down blocker, the piece across
+e stored as its opposite. A grazing piece that skeleton VE cells hold is those cells, not a new
+one. The ends of a new cell are 0-cells: where the piece meets a skeleton 1-cell at one of that
+cell's ends, its 0-cell; else a skeleton 0-cell through v in that direction; else a new 0-cell
+of kind ``CORNER`` on the line from v through the corner (one per line through v), so that
+every V-cell loop at v runs through 0-cells, as Fig. 5 links them. Where a new piece meets a
+grazing piece inside one of its skeleton cells, that cell is cut there (by a CORNER on its line).
 """
 from __future__ import annotations
 
@@ -40,7 +45,8 @@ from .errors import Cancelled, VisibilityError
 from .polyhedron import HORIZON, INTERSECTION, OWN
 
 #: why a V-cell boundary piece is a 1-cell of its own (VisibilitySkeleton.one_reason)
-REASONS = ("END", "OWN", "PLANE", "HORIZON", "PIERCE", "POINT", "UNMATCHED", "UNLABELLED")
+REASONS = ("NON_SILHOUETTE", "OWN", "SELF_OCCLUSION", "HORIZON", "INTERSECTION", "NO_GENERATOR", "UNMATCHED",
+           "UNLABELLED")
 VE_V = 2                # one_kind of these cells
 #: the VisibilitySkeleton columns of VE_V cells (-1 / NaN on the other 1-cells)
 VERTEX_COLUMNS = ("one_vertex", "one_edge", "one_piece", "one_reason", "one_points", "one_opp_blockers",
@@ -89,18 +95,18 @@ def _classify(sk, scene, ix, q, vp):
     none = np.zeros(0, np.int64)
     out = []
     for h in vp.halfcells:
-        lab, fe, chain = int(h.e), -1, none
+        lab, chain = int(h.e), none
+        fe = ix["fedge_of"].get(lab, -1) if 0 <= lab < len(mesh) else -1
         s = (0.0, 1.0)
         if h.upface == OWN:
             r = "OWN"
         elif lab == HORIZON:
             r = "HORIZON"
         elif lab == INTERSECTION:
-            r = "PIERCE"
+            r = "INTERSECTION"
         elif not 0 <= lab < len(mesh):
             r = "UNLABELLED"
         else:
-            fe = ix["fedge_of"].get(lab, -1)
             a, b = scene.vertices[mesh.start[lab]], scene.vertices[mesh.end[lab]]
             s0, s1 = _edge_param(P, h.start, a, b), _edge_param(P, h.end, a, b)
             if np.isfinite(s0) and np.isfinite(s1):
@@ -110,14 +116,14 @@ def _classify(sk, scene, ix, q, vp):
             side = lambda f: float(scene.face_normals[f] @ P - scene.face_offsets[f])
             h1, h2 = side(f1), (side(f2) if f2 >= 0 else None)
             if abs(h1) <= eps or (h2 is not None and abs(h2) <= eps):
-                r = "PLANE"
+                r = "SELF_OCCLUSION"
             elif fe < 0 or not _edge_wedge_ok(G, np.array([fe]), P[None])[0]:
                 # a flat edge, or a feature edge that no line from v grazes: v sees into the
                 # faces around it (both of its faces, or a face it rests on), so the segments
                 # end on it
-                r = "END"
+                r = "NON_SILHOUETTE"
             elif q < 0 or q not in ix["q_has_ve"]:
-                r = "POINT"
+                r = "NO_GENERATOR"
             else:
                 chain = _grazing_chain(sk, ix, q, fe, geo, P, h, (f1, f2), eps)
                 r = None if len(chain) else "UNMATCHED"
@@ -460,7 +466,7 @@ def add_vertex_cells(sk, scene, vertices=None, progress=None, cancel=None) -> di
     import time
 
     from .skeleton import KINDS, _far
-    from .workers import map_items
+    from .workers import map_items, n_threads
 
     t0 = time.perf_counter()
     _need_generators(sk)
@@ -476,7 +482,7 @@ def add_vertex_cells(sk, scene, vertices=None, progress=None, cancel=None) -> di
     todo = np.unique([_representative(sk, ix, scene, v) for v in todo.tolist()]).astype(np.int64)
     todo = np.array([v for v in todo.tolist() if v not in done_v], np.int64)
     results = []
-    block = 16
+    block = 2 * n_threads()             # vertices per step: cancel is heard between steps
     for b0 in range(0, len(todo), block):
         if cancel and cancel():
             raise Cancelled("vertex cells cancelled")

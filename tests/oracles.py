@@ -117,6 +117,32 @@ def _sheet_normal(scene, P, faces):
     return next((n for n, s in sums if s >= 2 * np.pi - 1e-6), None)
 
 
+def vcell_loop_corners(scene, sk, vertices=None):
+    """Walk every V-cell loop of ``vertices`` (default: those with vertex cells) through the
+    skeleton's graph (``sk.linked_vcells``). Returns (corners where the 0-cell at the end of
+    one piece's 1-cells is the one at the start of the next's, corners in all, corners inside
+    one skeleton 1-cell, [(vertex point, corner point, 0-cell, 1-cell before, 1-cell after)]
+    for the linked corners)."""
+    linked = total = inside = 0
+    out = []
+    for v in (sk.cell_vertices if vertices is None else vertices):
+        vp = sk.linked_vcells(scene, int(v))
+        for vc in vp.oriented_cells:
+            for loop in vc.boundaries:
+                ids = [h.id for h in loop]
+                for a, b in zip(ids, ids[1:] + ids[:1]):
+                    ca, cb = vp.one_cells[a][-1], vp.one_cells[b][0]
+                    if ca == cb:
+                        inside += 1
+                        continue
+                    total += 1
+                    z = vp.corner_cells[a, 1]
+                    if z >= 0 and z == vp.corner_cells[b, 0]:
+                        linked += 1
+                        out.append((vp.point, vp.halfcells[b].start, int(z), int(ca), int(cb)))
+    return linked, total, inside, out
+
+
 def vertex_cell_rays(scene, sk, seed=3):
     """Rays for the VE_V 1-cells of skeleton sk: from each cell's vertex through a random point
     of its piece (s in 0.2-0.8) moved just inside the V-cell on its left (seen from the vertex:

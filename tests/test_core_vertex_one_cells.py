@@ -12,7 +12,7 @@ from core.polyhedron import OWN
 from core.skeleton import KINDS, VisibilitySkeleton, build_skeleton
 from core.vertex_one_cells import REASONS, VE_V
 from scenes import cornell_scene, random_tilted
-from oracles import vertex_cell_rays
+from oracles import vcell_loop_corners, vertex_cell_rays
 from scenes import box_on_floor
 
 SCENES = {"cornell 3x3": lambda: cornell_scene(3), "random tilted": lambda: random_tilted(0),
@@ -33,39 +33,20 @@ def built(request):
     return _built(request.param)
 
 
-def _loops(vp):
-    for vc in vp.oriented_cells:
-        for loop in vc.boundaries:
-            yield [h.id for h in loop]
-
-
 def test_every_vcell_loop_runs_through_the_skeleton_graph(built):
     """At every vertex, consecutive pieces of each V-cell loop meet at one 0-cell of the
     skeleton (the end of the one's 1-cells is the start of the next's), or are pieces of one
     skeleton 1-cell; each 1-cell there lists that 0-cell as its end, and the 0-cell's line runs
     from the vertex through the corner."""
     name, scene, sk, _, report = built
-    linked = inside = 0
-    for v in np.unique(scene.mesh.start):
-        vp = sk.linked_vcells(scene, int(v))
-        P = vp.point
-        for ids in _loops(vp):
-            for a, b in zip(ids, ids[1:] + ids[:1]):
-                ca, cb = vp.one_cells[a], vp.one_cells[b]
-                if ca[-1] == cb[0]:
-                    inside += 1
-                    continue
-                z = vp.corner_cells[a, 1]
-                assert z >= 0 and z == vp.corner_cells[b, 0], (name, v, a, b)
-                assert z in sk.one_ends[ca[-1]] and z in sk.one_ends[cb[0]]
-                x = vp.halfcells[b].start
-                d = (x - P) / np.linalg.norm(x - P)
-                off = (P - sk.line_point[z]) - ((P - sk.line_point[z]) @ sk.line_dir[z]) * sk.line_dir[z]
-                assert np.linalg.norm(off) <= 10 * scene.epsilon
-                assert abs(d @ sk.line_dir[z]) >= np.cos(4 * scene.epsilon / np.linalg.norm(x - P)) - 1e-12
-                linked += 1
-    assert linked > 1000 if name != "box on the floor" else linked > 100
-    # every new 1-cell's ends list it back
+    linked, total, inside, corners = vcell_loop_corners(scene, sk, vertices=np.unique(scene.mesh.start))
+    assert linked == total and total > (1000 if name != "box on the floor" else 100)
+    for P, x, z, ca, cb in corners:
+        assert z in sk.one_ends[ca] and z in sk.one_ends[cb]
+        d = (x - P) / np.linalg.norm(x - P)
+        off = (P - sk.line_point[z]) - ((P - sk.line_point[z]) @ sk.line_dir[z]) * sk.line_dir[z]
+        assert np.linalg.norm(off) <= 10 * scene.epsilon
+        assert abs(d @ sk.line_dir[z]) >= np.cos(4 * scene.epsilon / np.linalg.norm(x - P)) - 1e-12
     # every new 1-cell's end 0-cells are lines from its vertex through its piece's ends
     cells = np.flatnonzero(sk.one_kind == VE_V)
     v, a, b = sk.one_points[cells, 0], sk.one_points[cells, 1], sk.one_points[cells, 2]
@@ -171,7 +152,7 @@ def test_reasons_on_the_box_on_the_floor():
     assert "OWN" in set(reason[at_top]) and "HORIZON" in set(reason[at_top])
     assert (sk.one_blockers[cells[at_top & (reason == "OWN")], 0] == OWN).all()
     m = scene.mesh
-    end = cells[reason == "END"]
+    end = cells[reason == "NON_SILHOUETTE"]
     e, fe = sk.one_edge[end], sk.one_support[end, 1]
     faces = np.stack([m.left[e], m.left[m.opp[e]]], 1)
     # a blocker (down beyond v, or up behind it) is a face of the edge the segments end on,
