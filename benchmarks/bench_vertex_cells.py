@@ -56,7 +56,7 @@ def main():
         linked, total, _, _ = vcell_loop_corners(scene, sk)
         agree, rays = vertex_cell_rays(scene, sk)
         r = rep["by_reason"]
-        row = (name, scene.n_faces, rep["vertices"], rep["half_cells"], rep["in_skeleton"], r["UNMATCHED"],
+        row = (name, scene.n_faces, rep["vertices"], rep["half_cells"], rep["in_skeleton"], rep["unmatched_pieces"],
                rep["cells_new"], r["NON_SILHOUETTE"], r["OWN"], r["SELF_OCCLUSION"], r["HORIZON"], r["INTERSECTION"], r["NO_GENERATOR"],
                rep["corners_new"], rep["cells_cut"], f"{linked:,} of {total:,}", f"{agree:,} of {rays:,}",
                f"{t_build:.2f}", f"{t_add:.2f}")

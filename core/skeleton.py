@@ -819,7 +819,8 @@ class VisibilitySkeleton:
     them ``one_vertex`` is the mesh vertex, ``one_edge`` the V-cell piece's label (a mesh
     half-edge, or HORIZON / INTERSECTION of core.polyhedron), ``one_points`` (C,3,3) the vertex
     and the piece's start and end on its down blocker, ``one_piece`` its index in the vertex's
-    ``vertex_polyhedron(scene, v, include_lights=False).halfcells``, ``one_reason`` the index
+    ``vertex_polyhedron(scene, v, include_lights=False).halfcells`` and ``one_sub`` which part of
+    it (a piece is cut where the piece across its edge has a corner), ``one_reason`` the index
     into ``core.vertex_one_cells.REASONS``; ``one_support`` is (v's point or -1, e's feature edge
     or -1, -1), ``one_s`` (0, 1): s runs along the piece from its start to its end (the lines
     from v through its points), ``one_blockers`` (up, down) with ``OWN`` = -4 for v's own solid,
@@ -852,6 +853,7 @@ class VisibilitySkeleton:
     one_vertex: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     one_edge: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     one_piece: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    one_sub: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     one_reason: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     one_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 3)))
     one_opp_blockers: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
@@ -915,8 +917,10 @@ class VisibilitySkeleton:
         upface the blocker behind v. ``opp=True`` makes its opposite on the fly (eq. 3): e.opp
         (-1 on an open mesh's border), the blocker beyond e as downface, start and end swapped.
         Returns a :class:`core.polyhedron.VEHalfCell` whose ``id`` is c. ``scene`` is the scene
-        the skeleton was built from. Faces in the plane of v and e are not VE 1-cells here (the
-        self-occlusion case, ``down = v``, is :func:`core.vertex_polyhedron`'s). A cell on the
+        the skeleton was built from. The VE cells that graze no (point, edge) pair (the
+        self-occlusion case ``down = v``, non-silhouette edges) are VE_V cells, once
+        :meth:`add_vertex_cells` has run; for them ``opp=True`` gives the piece of the same
+        segments across e (:class:`VisibilityError` where no V-cell of the vertex has one). A cell on the
         crease inside a non-planar face (an edge of its triangles, not of the mesh) has no
         half-cell: :class:`VisibilityError`."""
         from .polyhedron import VEHalfCell

@@ -65,13 +65,14 @@ def local_sectors(scene, point, faces, tol):
 
 
 def _covers_disk(sectors) -> bool:
-    """Whether the sectors of one plane cover the whole disk around the point (a point inside
-    a face, or a vertex inside a sheet of faces in one plane)."""
+    """Whether the sectors of one plane, facing one way, cover the whole disk around the point
+    (a point inside a face, or a vertex inside a sheet of faces in one plane; the two sides of a
+    sheet modelled twice, back to back, are two sheets)."""
     groups = []                                   # [normal, angle]
     for a, b, n, full in sectors:
         ang = 2 * np.pi if full else float(np.arctan2(np.cross(a, b) @ n, a @ b) % (2 * np.pi))
         for g in groups:
-            if abs(g[0] @ n) > 1 - 1e-9:
+            if g[0] @ n > 1 - 1e-9:
                 g[1] += ang
                 break
         else:
@@ -126,7 +127,9 @@ def enters_solid(sectors, d):
 class VertexPolyhedron(VisibilityPolyhedron):
     """V_P of a point on the surface over all the directions that leave it freely.
 
-    Attributes as :class:`VisibilityPolyhedron` (``normal`` is None), plus ``planes`` (k,3) the
+    Attributes as :class:`VisibilityPolyhedron` (``normal`` is None), plus ``inside_sheet``
+    (v lies inside an open sheet of its own faces, and is the up blocker of every segment through
+    it), ``planes`` (k,3) the
     star's planes, ``cones`` [(signs (k,), free, free_back)] the cells of their arrangement,
     and ``sectors`` per closed component of the star (for :meth:`is_free`)."""
 

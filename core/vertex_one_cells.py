@@ -49,7 +49,7 @@ REASONS = ("NON_SILHOUETTE", "OWN", "SELF_OCCLUSION", "HORIZON", "INTERSECTION",
            "UNLABELLED")
 VE_V = 2                # one_kind of these cells
 #: the VisibilitySkeleton columns of VE_V cells (-1 / NaN on the other 1-cells)
-VERTEX_COLUMNS = ("one_vertex", "one_edge", "one_piece", "one_reason", "one_points", "one_opp_blockers",
+VERTEX_COLUMNS = ("one_vertex", "one_edge", "one_piece", "one_sub", "one_reason", "one_points", "one_opp_blockers",
                   "one_opp_edge")
 # angle, in ε over the distance from v, within which two directions from v are one corner
 # (the V-cells' pieces meet within the coincidence gap, ε or 1e-9 of the blocker's extent)
@@ -67,8 +67,17 @@ def _index(sk, scene):
     key = sk.one_support[ve, 0] * (E + 1) + sk.one_support[ve, 1]
     order = np.argsort(key, kind="stable")
     gens, rows = sk._gen_index()
+    first_at = {}
+    for u in used[::-1].tolist():
+        first_at[_place(scene, u)] = u
     return dict(E=E, point_of=point_of, fedge_of=fedge_of, ve=ve[order], ve_key=key[order], used=used,
-                gens=gens, rows=rows, q_has_ve=set((sk.one_support[ve, 0] - E).tolist()))
+                first_at=first_at,
+                gens=gens, rows=rows)
+
+
+def _place(scene, v):
+    """A key equal for mesh vertices within about ε of each other (the generators' merge)."""
+    return tuple(np.round(scene.vertices[v] / (2.0 * scene.epsilon)).astype(np.int64).tolist())
 
 
 def _edge_param(P, x, a, b):
@@ -122,7 +131,7 @@ def _classify(sk, scene, ix, q, vp):
                 # faces around it (both of its faces, or a face it rests on), so the segments
                 # end on it
                 r = "NON_SILHOUETTE"
-            elif q < 0 or q not in ix["q_has_ve"]:
+            elif q < 0 or not G.point_generator[q]:
                 r = "NO_GENERATOR"
             else:
                 chain = _grazing_chain(sk, ix, q, fe, geo, P, h, (f1, f2), eps)
@@ -266,7 +275,8 @@ def _vertex_cells(sk, scene, ix, v):
         Dr = D[rest]
         side = Dr @ _SIDE
         Cr = Dr * np.where(side < 0, -1.0, 1.0)[:, None]
-        both = np.flatnonzero(np.abs(side) < 0.05)
+        # a pair within the tolerance can sit on both sides of the plane only that near to it
+        both = np.flatnonzero(np.abs(side) < min(1.0, float(np.arccos(cos[rest].min())) + 1e-6))
         idx = np.concatenate([np.arange(len(rest)), both])
         Cx = np.concatenate([Cr, -Cr[both]])
         order = np.argsort(Cx[:, 0], kind="stable")
@@ -318,42 +328,89 @@ def _vertex_cells(sk, scene, ix, v):
     # one family of segments bounds several V-cells of v: the half-cell ve on e's face and its
     # opposite ve.opp on the face beyond, or across e where the segments end on it (§4.1, eq. 2
     # and 3); and where v is free behind, V_P traces each V-cell from both sides, (A, v, B) on B
-    # and (B, v, A) on A. Pieces with the same edge (either half-edge) and the same two 0-cells
+    # and (B, v, A) on A. The V-cells on the sides can end their pieces at different corners
+    # (a tile's corner on one side only): the pieces along one mesh edge are first cut at every
+    # corner of the others that lies inside them, as the skeleton cuts a 1-cell where a blocker
+    # changes. Then (sub-)pieces with the same edge (either half-edge) and the same two 0-cells
     # are those lines: one 1-cell, the first of them. Its opposite is the first of the others
     # across e: one blocker the same, the other not.
-    twin = np.full(H, -1, np.int64)
-    opp_of = {}
     mesh = scene.mesh
+    und = lambda e: min(e, int(mesh.opp[e])) if 0 <= e < len(mesh) and mesh.opp[e] >= 0 else e
+    subs = {i: [(start[i], end[i], int(z0[i]), int(z1[i]))] for i in new}
+    by_edge = {}
+    for i in new:
+        e = und(int(vp.halfcells[i].e))
+        if e < 0:
+            continue
+        # only pieces whose lines do run through e (a piece the shafts labelled with an edge its
+        # lines miss is left whole)
+        A, B = scene.vertices[mesh.start[e]], scene.vertices[mesh.end[e]]
+        n = np.cross(A - P, B - P)
+        n /= max(float(np.linalg.norm(n)), 1e-300)
+        sa, sb = _edge_param(P, start[i], A, B), _edge_param(P, end[i], A, B)
+        tol = _CORNER_GAPS * eps / max(float(np.linalg.norm(B - A)), 1e-300)
+        if (abs(n @ (start[i] - P)) <= 10 * eps and abs(n @ (end[i] - P)) <= 10 * eps
+                and -tol <= min(sa, sb) and max(sa, sb) <= 1 + tol):
+            by_edge.setdefault(e, []).append(i)
+    for e, group in by_edge.items():
+        if len(group) < 2:
+            continue
+        A, B = scene.vertices[mesh.start[e]], scene.vertices[mesh.end[e]]
+        tol = _CORNER_GAPS * eps / max(float(np.linalg.norm(B - A)), 1e-300)
+        sa = {i: _edge_param(P, start[i], A, B) for i in group}
+        sb = {i: _edge_param(P, end[i], A, B) for i in group}
+        marks = sorted({(sa[i], int(z0[i])) for i in group} | {(sb[i], int(z1[i])) for i in group})
+        if not all(np.isfinite(m[0]) for m in marks):
+            continue
+        for i in group:
+            lo, hi = min(sa[i], sb[i]), max(sa[i], sb[i])
+            inner = []
+            for m, z in marks:
+                if lo + tol < m < hi - tol and not (inner and m - inner[-1][0] <= tol):
+                    inner.append((m, z))
+            if not inner:
+                continue
+            if sa[i] > sb[i]:
+                inner = inner[::-1]
+            pts = [start[i]]
+            for m, _ in inner:
+                t = _edge_param(P, A + m * (B - A), start[i], end[i])
+                pts.append(start[i] + t * (end[i] - start[i]))
+            pts.append(end[i])
+            zs = [int(z0[i])] + [z for _, z in inner] + [int(z1[i])]
+            subs[i] = [(pts[k], pts[k + 1], zs[k], zs[k + 1]) for k in range(len(zs) - 1)]
+    twin = {}                           # (piece, sub-piece) -> the (piece, sub-piece) it is
+    opp_of = {}
     first = {}
     for i in new:
         h = vp.halfcells[i]
-        if z0[i] == z1[i]:
-            continue
-        e = int(h.e)
-        if 0 <= e < len(mesh) and mesh.opp[e] >= 0:
-            e = min(e, int(mesh.opp[e]))
-        key = (e, min(int(z0[i]), int(z1[i])), max(int(z0[i]), int(z1[i])))
-        j = first.setdefault(key, i)
-        if j != i:
-            twin[i] = j
-            g = vp.halfcells[j]
-            same = (h.upface == g.upface) != (h.downface == g.downface)
-            if j not in opp_of and same:
-                opp_of[j] = i
-    new = [i for i in new if twin[i] < 0]
-    rows = dict(piece=np.array(new, np.int64),
-                reason=np.array([cls[i][0] for i in new], np.int64),
-                fedge=np.array([cls[i][2] for i in new], np.int64),
-                s=np.array([cls[i][3] for i in new], float).reshape(-1, 2))
-    return dict(v=int(v), q=q, vp=vp, rows=rows, corners=np.array(corners).reshape(-1, 3),
-                chains=chains, z0=z0, z1=z1, prev=prev_of, next=next_of, cuts=cuts, twin=twin, opp=opp_of)
+        for k, (_, _, za, zb) in enumerate(subs[i]):
+            if za == zb:
+                continue
+            key = (und(int(h.e)), min(za, zb), max(za, zb))
+            j = first.setdefault(key, (i, k))
+            if j != (i, k):
+                twin[(i, k)] = j
+                g = vp.halfcells[j[0]]
+                if j not in opp_of and (h.upface == g.upface) != (h.downface == g.downface):
+                    opp_of[j] = (i, k)
+    reps = [(i, k) for i in new for k in range(len(subs[i])) if (i, k) not in twin]
+    rows = dict(piece=np.array([i for i, _ in reps], np.int64),
+                sub=np.array([k for _, k in reps], np.int64),
+                reason=np.array([cls[i][0] for i, _ in reps], np.int64),
+                fedge=np.array([cls[i][2] for i, _ in reps], np.int64),
+                s=np.array([cls[i][3] for i, _ in reps], float).reshape(-1, 2))
+    return dict(v=int(v), q=q, vp=vp, rows=rows, n_corners=len(corners), chains=chains, z0=z0, z1=z1,
+                cuts=cuts, subs=subs, twin=twin, opp=opp_of,
+                unmatched=sum(c[0] == REASONS.index("UNMATCHED") for c in cls))
 
 
 def _representative(sk, ix, scene, v):
-    """The mesh vertex whose cells stand for v's: the first vertex on faces of v's point."""
+    """The mesh vertex whose cells stand for v's: the first vertex on faces of v's point (of
+    the vertices at v's place within ε, for one that is no point: inside a chain of edges)."""
     q = ix["point_of"].get(int(v), -1)
     if q < 0:
-        return int(v)
+        return ix["first_at"].get(_place(scene, v), int(v))
     vs = np.asarray(sk.point_vertices[q], np.int64)
     vs = vs[np.isin(vs, ix["used"])]
     return int(vs.min()) if len(vs) else int(v)
@@ -393,7 +450,9 @@ def _merge_cuts(sk, geo, cuts, corners, z0, z1, eps):
         return out, corners
 
     def find(z):
-        while z in alias:
+        seen = set()
+        while z in alias and z not in seen:     # (two aliases of one pair would loop)
+            seen.add(z)
             z = alias[z]
         return z
 
@@ -451,8 +510,8 @@ def _up_end(scene, P, d, up, far):
         den = float(n @ d)
         if abs(den) > 1e-12:
             t = float(n @ P - off) / den
-            if t >= 0:
-                return P - t * d
+            if t >= -scene.epsilon:             # (a plane through P itself: t rounds either way)
+                return P - max(t, 0.0) * d
     return P - far * d
 
 
@@ -495,9 +554,9 @@ def add_vertex_cells(sk, scene, vertices=None, progress=None, cancel=None) -> di
     n0, E = sk.n_zero_cells, ix["E"]
     z_line, z_dir, z_seg, z_blk, z_gen = [], [], [], [], []
     G = sk._generators
-    cols = {k: [] for k in ("kind", "support", "s", "ends", "blockers", "vertex", "edge", "piece", "points", "reason",
-                            "opp_blockers", "opp_edge")}
-    rep = dict(vertices=0, half_cells=0, in_skeleton=0, corners_new=0, corners_on_skeleton=0,
+    cols = {k: [] for k in ("kind", "support", "s", "ends", "blockers", "vertex", "edge", "piece", "sub", "points",
+                            "reason", "opp_blockers", "opp_edge")}
+    rep = dict(vertices=0, half_cells=0, in_skeleton=0, unmatched_pieces=0, corners_new=0, corners_on_skeleton=0,
                open_chain_pieces=0, by_reason={r: 0 for r in REASONS})
     n_new = 0
     all_cuts = []
@@ -515,13 +574,14 @@ def add_vertex_cells(sk, scene, vertices=None, progress=None, cancel=None) -> di
         # first piece that starts or ends there to the corner on its down blocker
         first = {}
         for j in order:
-            i = int(rows["piece"][j])
+            i, sub = int(rows["piece"][j]), int(rows["sub"][j])
             h = vp.halfcells[i]
-            for z, x in ((res["z0"][i], h.start), (res["z1"][i], h.end)):
+            a, b, za, zb = res["subs"][i][sub]
+            for z, x in ((za, a), (zb, b)):
                 if z < 0 and z not in first:
                     first[z] = (x, h.upface, h.downface)
         cut_at = {z: (c, s_cut) for (c, z), s_cut in res["cuts"].items() if z < 0}
-        for kk in range(len(res["corners"])):
+        for kk in range(res["n_corners"]):
             if -1 - kk in cut_at:
                 # where it cuts a grazing cell it is that cell's line at the cut: it grazes v's
                 # point and the cell's edge, between the cell's blockers
@@ -545,21 +605,24 @@ def add_vertex_cells(sk, scene, vertices=None, progress=None, cancel=None) -> di
             z_blk.append([up, down])
             z_gen.append(np.zeros(0, np.int64))
         for j in order:
-            i = int(rows["piece"][j])
+            i, sub = int(rows["piece"][j]), int(rows["sub"][j])
             h = vp.halfcells[i]
+            a, b, za, zb = res["subs"][i][sub]
             cols["kind"].append(VE_V)
             cols["support"].append([E + q if q >= 0 else -1, rows["fedge"][j], -1])
             cols["s"].append([0.0, 1.0])
-            cols["ends"].append([glob_zero(res["z0"][i]), glob_zero(res["z1"][i])])
+            cols["ends"].append([glob_zero(za), glob_zero(zb)])
             cols["blockers"].append([h.upface, h.downface])
             cols["vertex"].append(v)
             cols["edge"].append(h.e)
             cols["piece"].append(i)
-            cols["points"].append([P, h.start, h.end])
+            cols["sub"].append(sub)
+            cols["points"].append([P, a, b])
             cols["reason"].append(rows["reason"][j])
-            o = res["opp"].get(i)
-            cols["opp_blockers"].append([-1, -1] if o is None else [vp.halfcells[o].upface, vp.halfcells[o].downface])
-            cols["opp_edge"].append(-1 if o is None else vp.halfcells[o].e)
+            o = res["opp"].get((i, sub))
+            g = None if o is None else vp.halfcells[o[0]]
+            cols["opp_blockers"].append([-1, -1] if g is None else [g.upface, g.downface])
+            cols["opp_edge"].append(-1 if g is None else g.e)
             rep["by_reason"][REASONS[int(rows["reason"][j])]] += 1
         for (c, z), s_cut in res["cuts"].items():
             all_cuts.append((c, s_cut, glob_zero(z)))
@@ -567,9 +630,10 @@ def add_vertex_cells(sk, scene, vertices=None, progress=None, cancel=None) -> di
         rep["vertices"] += 1
         rep["half_cells"] += len(vp.halfcells)
         rep["in_skeleton"] += int(sum(len(c) > 0 for c in res["chains"]))
-        rep["corners_new"] += len(res["corners"])
-        zs = np.concatenate([res["z0"][rows["piece"]], res["z1"][rows["piece"]]])
-        rep["corners_on_skeleton"] += int((zs >= 0).sum())
+        rep["unmatched_pieces"] += res["unmatched"]
+        rep["corners_new"] += res["n_corners"]
+        zs = [z for i, sub in zip(rows["piece"], rows["sub"]) for z in res["subs"][int(i)][int(sub)][2:]]
+        rep["corners_on_skeleton"] += sum(z >= 0 for z in zs)
         rep["open_chain_pieces"] += len(vp.open_chains)
     # everything is computed: now change the skeleton
     _vertex_columns(sk)
@@ -594,6 +658,7 @@ def add_vertex_cells(sk, scene, vertices=None, progress=None, cancel=None) -> di
         sk.one_vertex = cat(sk.one_vertex, cols["vertex"], np.int64)
         sk.one_edge = cat(sk.one_edge, cols["edge"], np.int64)
         sk.one_piece = cat(sk.one_piece, cols["piece"], np.int64)
+        sk.one_sub = cat(sk.one_sub, cols["sub"], np.int64)
         sk.one_points = cat(sk.one_points, cols["points"], float)
         sk.one_reason = cat(sk.one_reason, cols["reason"], np.int64)
         sk.one_opp_blockers = cat(sk.one_opp_blockers, cols["opp_blockers"], np.int64)
@@ -678,22 +743,25 @@ def linked_vcells(sk, scene, v):
     res = _vertex_cells(sk, scene, ix, v)
     vp = res["vp"]
     mine = np.flatnonzero((sk.one_kind == VE_V) & (sk.one_vertex == v))
-    by_piece = dict(zip(sk.one_piece[mine].tolist(), mine.tolist()))
-    tw = res["twin"]
-    lost = [i for i, c in enumerate(res["chains"])
-            if not len(c) and (int(tw[i]) if tw[i] >= 0 else i) not in by_piece]
+    row_of = dict(zip(zip(sk.one_piece[mine].tolist(), sk.one_sub[mine].tolist()), mine.tolist()))
+    tw, subs = res["twin"], res["subs"]
+    lost = [i for i in subs for k in range(len(subs[i])) if tw.get((i, k), (i, k)) not in row_of]
     if lost:
         raise VisibilityError(f"vertex {v}'s V-cells no longer match the cells stored for it (piece {lost[0]}): "
                               "was the skeleton built from this scene?")
-    own = lambda i: by_piece[int(tw[i]) if tw[i] >= 0 else i]
-    vp.one_cells = [c if len(c) else np.array([own(i)], np.int64) for i, c in enumerate(res["chains"])]
+    vp.one_cells = list(res["chains"])
     corners = np.stack([res["z0"], res["z1"]], 1)
-    for i, c in enumerate(res["chains"]):
-        if not len(c):
-            # the stored cell's ends, in this piece's order (a twin may run the other way)
-            a, b = sk.one_ends[own(i)]
-            j = int(tw[i]) if tw[i] >= 0 else i
-            corners[i] = (a, b) if res["z0"][i] == res["z0"][j] else (b, a)
+    for i in subs:
+        # each sub-piece is the stored cell of the sub-piece it is; its ends in this order
+        cells, ends = [], []
+        for k, (_, _, za, zb) in enumerate(subs[i]):
+            r = tw.get((i, k), (i, k))
+            c = row_of[r]
+            a, b = sk.one_ends[c]
+            cells.append(c)
+            ends.append((a, b) if za == subs[r[0]][r[1]][2] else (b, a))
+        vp.one_cells[i] = np.array(cells, np.int64)
+        corners[i] = (ends[0][0], ends[-1][1])
     corners[corners == _NONE] = -1
     vp.corner_cells = corners
     return vp

@@ -97,19 +97,24 @@ def embree_faces(scene, p, d, own):
 
 
 def _sheet_normal(scene, P, faces):
-    """The normal of a plane of ``faces`` (all through P) whose angles at P add up to 2π, or
-    None: P is then inside a sheet of them."""
+    """The normal of a plane of ``faces`` (all through P, facing one way) whose angles at P add
+    up to 2π: P is then inside a sheet of them. None for no such plane."""
     sums = []
     for f in faces:
         V = scene.vertices[scene.faces[f]]
         n = scene.face_normals[f]
         k = int(np.argmin(np.linalg.norm(V - P, axis=1)))
-        if np.linalg.norm(V[k] - P) > 1e-9 * scene.size:
-            return n                                   # P inside the face or on its edge
-        a, b = V[(k + 1) % len(V)] - P, V[k - 1] - P
-        ang = np.arctan2(np.cross(a, b) @ n, a @ b) % (2 * np.pi)
+        if np.linalg.norm(V[k] - P) <= 1e-9 * scene.size:
+            a, b = V[(k + 1) % len(V)] - P, V[k - 1] - P
+            ang = np.arctan2(np.cross(a, b) @ n, a @ b) % (2 * np.pi)
+        else:
+            # on an edge of the face (half the disk) or inside it (all of it)
+            W = np.roll(V, -1, axis=0)
+            t = np.clip(((P - V) * (W - V)).sum(1) / ((W - V) ** 2).sum(1), 0, 1)
+            on_edge = (np.linalg.norm(V + t[:, None] * (W - V) - P, axis=1) <= 1e-9 * scene.size).any()
+            ang = np.pi if on_edge else 2 * np.pi
         for s in sums:
-            if abs(s[0] @ n) > 1 - 1e-9:
+            if s[0] @ n > 1 - 1e-9:
                 s[1] += ang
                 break
         else:
