@@ -83,12 +83,13 @@ def _place(scene, v):
 def _edge_param(P, x, a, b):
     """Parameter s along a->b of the point where the line from P through x comes closest to
     the line of a, b (NaN where the two lines are parallel)."""
-    from .skeleton import _line_segment_closest
-
     u, w = x - P, b - a
-    if np.linalg.norm(np.cross(u, w)) <= 1e-12 * np.linalg.norm(u) * np.linalg.norm(w):
+    uu, ww, uw = u @ u, w @ w, u @ w
+    den = uu * ww - uw * uw
+    if den <= 1e-24 * uu * ww:
         return np.nan
-    return float(_line_segment_closest(P[None], (u / np.linalg.norm(u))[None], a[None], b[None])[1][0])
+    r = P - a
+    return float((uu * (r @ w) - uw * (r @ u)) / den)
 
 
 def _classify(sk, scene, ix, q, vp):
