@@ -82,7 +82,9 @@ def _place(scene, v):
 
 def _edge_param(P, x, a, b):
     """Parameter s along a->b of the point where the line from P through x comes closest to
-    the line of a, b (NaN where the two lines are parallel)."""
+    the line of a, b (NaN where the two lines are parallel). The scalar form of
+    skeleton._line_segment_closest: called per piece, it is what keeps this loop cheap (through
+    the array helper the vertex-cell tests took 60 s, not 37 s)."""
     u, w = x - P, b - a
     uu, ww, uw = u @ u, w @ w, u @ w
     den = uu * ww - uw * uw

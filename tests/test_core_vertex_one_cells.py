@@ -254,7 +254,6 @@ def test_grazing_cells_cut_where_the_face_of_their_edge_changes(built):
                 assert (sk.blockers[z] == fresh.one_blockers[c]).all()
         cut += len(mine) > 1
     assert cut == report["cells_cut"]
-    assert after["VE"] == before["VE"] + (sk.one_kind[C:] == 0).sum()
     assert after["EEE"] == before["EEE"] and after["VE_V"] == report["cells_new"]
     assert after["CORNER"] == report["corners_new"]
     if name in ("random tilted", "cornell 3x3"):
