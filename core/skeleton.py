@@ -932,16 +932,24 @@ class VisibilitySkeleton:
             up, down = (int(x) for x in self.one_blockers[c])
             e = int(self.one_edge[c])
             m = scene.mesh
-            fwd = bool(0 <= e < len(m) and (b - a) @ (scene.vertices[m.end[e]] - scene.vertices[m.start[e]]) > 0)
+
+            def turns_with(edge, x, y):
+                # V_P's rule: the piece turns around v the same way as its edge (not a mesh
+                # edge: True)
+                if not 0 <= edge < len(m):
+                    return True
+                me = np.cross(scene.vertices[m.start[edge]] - v, scene.vertices[m.end[edge]] - v)
+                return bool(me @ np.cross(x - v, y - v) >= 0)
+
+            fwd = turns_with(e, a, b)
             if opp:
                 ou, od = (int(x) for x in self.one_opp_blockers[c])
                 if ou == od == -1:
                     raise VisibilityError(f"VE_V cell {c} has no opposite half-cell: no V-cell of its vertex "
                                           "is bounded by its segments across its edge")
                 eo = int(self.one_opp_edge[c])
-                fo = bool(0 <= eo < len(m) and (a - b) @ (scene.vertices[m.end[eo]] - scene.vertices[m.start[eo]]) > 0)
-                return VEHalfCell(upface=ou, v=v, e=eo, downface=od, start=b.copy(), end=a.copy(), forward=fo,
-                                  id=int(c))
+                return VEHalfCell(upface=ou, v=v, e=eo, downface=od, start=b.copy(), end=a.copy(),
+                                  forward=turns_with(eo, b, a), id=int(c))
             return VEHalfCell(upface=up, v=v, e=e, downface=down, start=a.copy(), end=b.copy(), forward=fwd,
                               id=int(c))
         if not 0 <= c < self.n_one_cells or self.one_kind[c] != 0:

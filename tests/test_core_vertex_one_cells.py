@@ -321,6 +321,22 @@ def test_bad_vertices_and_cancel_leave_the_skeleton_as_it_was():
         no_one.add_vertex_cells(scene)
 
 
+def test_a_cell_as_a_half_cell_is_its_vertex_piece():
+    """``ve_half_cell`` of a VE_V cell is the V_P half-cell it was made from: its blockers, its
+    label, its ends and which way it turns about the vertex against its edge (``forward``)."""
+    from core.vertex_cells import vertex_polyhedron
+    _, scene, sk, _, _ = _built("box on the floor")
+    n = 0
+    for v in sk.cell_vertices:
+        vp = vertex_polyhedron(scene, scene.vertices[v], include_lights=False)
+        for c in np.flatnonzero((sk.one_kind == VE_V) & (sk.one_vertex == v) & (sk.one_sub == 0)):
+            h, ve = vp.halfcells[sk.one_piece[c]], sk.ve_half_cell(scene, int(c))
+            assert (ve.upface, ve.downface, ve.e, ve.forward) == (h.upface, h.downface, h.e, h.forward)
+            assert np.allclose(ve.start, h.start) and np.allclose(ve.v, h.v)
+            n += 1
+    assert n > 200
+
+
 def test_a_skeleton_saved_before_adding_takes_none_after_loading(tmp_path):
     scene = box_on_floor()
     back = VisibilitySkeleton.load(build_skeleton(scene).save(tmp_path / "plain.npz"))
