@@ -1111,13 +1111,11 @@ class VisibilitySkeleton:
                 report=np.array([json.dumps(self.report)]), **self._vertex_arrays())
         return path
 
-    _VERTEX_COLUMNS = VERTEX_COLUMNS
-
     def _vertex_arrays(self) -> dict:
         """The VE_V columns, when they cover every 1-cell (saved only then)."""
         if len(self.one_vertex) != self.n_one_cells or not len(self.cell_vertices):
             return {}
-        return {k: getattr(self, k) for k in self._VERTEX_COLUMNS + ("cell_vertices",)}
+        return {k: getattr(self, k) for k in VERTEX_COLUMNS + ("cell_vertices",)}
 
     @classmethod
     def load(cls, path) -> "VisibilitySkeleton":
@@ -1127,7 +1125,7 @@ class VisibilitySkeleton:
             raise VisibilityError(f"'{path}' is not a saved visibility skeleton ({exc})") from None
         if "format" not in z or int(z["format"][0]) not in (1, 2, 3):
             raise VisibilityError(f"'{path}' is not a saved visibility skeleton (format 1, 2 or 3)")
-        extra = {k: z[k] for k in ("feature_edge_ends", "point_pos", "cell_vertices") + cls._VERTEX_COLUMNS
+        extra = {k: z[k] for k in ("feature_edge_ends", "point_pos", "cell_vertices") + VERTEX_COLUMNS
                  if k in z}
         split = lambda n, f: np.split(f, np.cumsum(n)[:-1]) if len(n) else []
         return cls(kind=z["kind"], generators=split(z["gen_len"], z["gen_flat"]),

@@ -102,7 +102,7 @@ def _classify(sk, scene, ix, q, vp):
 
     mesh, eps = scene.mesh, scene.epsilon
     P = vp.point
-    geo = G = sk._generators
+    G = sk._generators
     none = np.zeros(0, np.int64)
     out = []
     for h in vp.halfcells:
@@ -136,13 +136,13 @@ def _classify(sk, scene, ix, q, vp):
             elif q < 0 or not G.point_generator[q]:
                 r = "NO_GENERATOR"
             else:
-                chain = _grazing_chain(sk, ix, q, fe, geo, P, h, (f1, f2), eps)
+                chain = _grazing_chain(sk, ix, q, fe, G, P, h, (f1, f2), eps)
                 r = None if len(chain) else "UNMATCHED"
         out.append((-1 if r is None else REASONS.index(r), chain, fe, s))
     return out
 
 
-def _grazing_chain(sk, ix, q, fe, geo, P, h, faces_of_e, eps):
+def _grazing_chain(sk, ix, q, fe, G, P, h, faces_of_e, eps):
     """The skeleton VE cells (point q, feature edge fe) that make up the grazing piece h, in
     order from its start to its end: their s-intervals cover the piece's contacts with fe
     without a gap and their blockers are the piece's. A piece along e on e's own face (the
@@ -152,7 +152,7 @@ def _grazing_chain(sk, ix, q, fe, geo, P, h, faces_of_e, eps):
     none = np.zeros(0, np.int64)
     if fe < 0:
         return none
-    a, b = geo.edge_a[fe], geo.edge_b[fe]
+    a, b = G.edge_a[fe], G.edge_b[fe]
     sa, sb = _edge_param(P, h.start, a, b), _edge_param(P, h.end, a, b)
     if not (np.isfinite(sa) and np.isfinite(sb)):
         return none
@@ -180,6 +180,11 @@ def _grazing_chain(sk, ix, q, fe, geo, P, h, faces_of_e, eps):
     return chain if sa <= sb else chain[::-1]
 
 
+def _cos_tol(eps, r):
+    """Cosine of the angle at distance r from v within which two directions are one corner."""
+    return np.cos(np.minimum(_CORNER_GAPS * eps / np.maximum(r, 1e-300), 0.5))
+
+
 def _corner_dirs(P, X):
     d = X - P
     r = np.linalg.norm(d, axis=1)
@@ -201,12 +206,13 @@ def _vertex_cells(sk, scene, ix, v):
     vp = vertex_polyhedron(scene, P, include_lights=False)
     H = len(vp.halfcells)
     cls = _classify(sk, scene, ix, q, vp)
+    G = sk._generators
     start = np.array([h.start for h in vp.halfcells]).reshape(-1, 3)
     end = np.array([h.end for h in vp.halfcells]).reshape(-1, 3)
     ds, rs = _corner_dirs(P, start)
     de, re_ = _corner_dirs(P, end)
     eps = scene.epsilon
-    cos_of = lambda r: np.cos(min(_CORNER_GAPS * eps / max(r, 1e-300), 0.5))
+    cos_of = lambda r: _cos_tol(eps, r)
     # the skeleton's 0-cells through v, each as the direction from v along which its segment
     # reaches past v (both ways when v is inside it)
     zc = np.unique(ix["rows"][ix["gens"] == ix["E"] + q]) if q >= 0 else np.zeros(0, np.int64)
@@ -247,7 +253,7 @@ def _vertex_cells(sk, scene, ix, v):
     D = np.concatenate([ds[new], de[new]])
     R = np.concatenate([rs[new], re_[new]])
     nb = np.concatenate([prev_of[new], next_of[new]])
-    cos = np.cos(np.minimum(_CORNER_GAPS * eps / np.maximum(R, 1e-300), 0.5))
+    cos = _cos_tol(eps, R)
     z = np.full(len(D), _NONE, np.int64)
     # first the end of the neighbouring piece's skeleton cells there, then a skeleton 0-cell
     # through v in that direction
@@ -299,9 +305,9 @@ def _vertex_cells(sk, scene, ix, v):
         roots = np.array([root(i) for i in range(len(rest))], np.int64)
         first, local = np.unique(roots, return_inverse=True)
         z[rest] = -1 - local.ravel()
-        corners = list(Dr[first])
+        n_corners = len(first)
     else:
-        corners = []
+        n_corners = 0
     n_new = len(new)
     z0[new], z1[new] = z[:n_new], z[n_new:]
     new = new.tolist()
@@ -312,7 +318,6 @@ def _vertex_cells(sk, scene, ix, v):
     # merged from collinear mesh edges (an open floor's border) runs on past the mesh vertex
     # where its face e.left changes, and so does its VE cell. The cell is cut there, at the
     # new piece's corner, which becomes its 0-cell.
-    geo = sk._geometry()
     cuts = {}                           # (skeleton cell, 0-cell) -> s
     for i in new:
         for nb, z, at_end in ((prev_of[i], z0[i], True), (next_of[i], z1[i], False)):
@@ -322,11 +327,11 @@ def _vertex_cells(sk, scene, ix, v):
             c = int(chains[nb][-1] if at_end else chains[nb][0])
             fe = int(sk.one_support[c, 1])
             x = vp.halfcells[nb].end if at_end else vp.halfcells[nb].start
-            s = _edge_param(P, x, geo.edge_a[fe], geo.edge_b[fe])
+            s = _edge_param(P, x, G.edge_a[fe], G.edge_b[fe])
             if np.isfinite(s) and sk.one_s[c].min() < s < sk.one_s[c].max():
                 cuts[(c, int(z))] = s
                 zz[nb] = z
-    cuts, corners = _merge_cuts(sk, geo, cuts, corners, z0, z1, eps)
+    cuts, n_corners = _merge_cuts(sk, G, cuts, n_corners, z0, z1, eps)
     # one family of segments bounds several V-cells of v: the half-cell ve on e's face and its
     # opposite ve.opp on the face beyond, or across e where the segments end on it (§4.1, eq. 2
     # and 3); and where v is free behind, V_P traces each V-cell from both sides, (A, v, B) on B
@@ -402,7 +407,7 @@ def _vertex_cells(sk, scene, ix, v):
                 reason=np.array([cls[i][0] for i, _ in reps], np.int64),
                 fedge=np.array([cls[i][2] for i, _ in reps], np.int64),
                 s=np.array([cls[i][3] for i, _ in reps], float).reshape(-1, 2))
-    return dict(v=int(v), q=q, vp=vp, rows=rows, n_corners=len(corners), chains=chains, z0=z0, z1=z1,
+    return dict(v=int(v), q=q, vp=vp, rows=rows, n_corners=n_corners, chains=chains, z0=z0, z1=z1,
                 cuts=cuts, subs=subs, twin=twin, opp=opp_of,
                 unmatched=sum(c[0] == REASONS.index("UNMATCHED") for c in cls))
 
@@ -418,11 +423,12 @@ def _representative(sk, ix, scene, v):
     return int(vs.min()) if len(vs) else int(v)
 
 
-def _merge_cuts(sk, geo, cuts, corners, z0, z1, eps):
+def _merge_cuts(sk, G, cuts, n_corners, z0, z1, eps):
     """Cuts of one skeleton cell within the corner tolerance of each other are one 0-cell:
     the corners of new pieces there (found apart, their directions just over the tolerance
     apart) become the first of them, and the corners no piece uses any more are dropped.
-    Returns the cuts {(cell, 0-cell): s} and the corners left, with z0 and z1 renumbered."""
+    Returns the cuts {(cell, 0-cell): s} and the number of corners left, with z0 and z1
+    renumbered."""
     alias = {}
     by_cell = {}
     for (c, z), s in cuts.items():
@@ -430,7 +436,7 @@ def _merge_cuts(sk, geo, cuts, corners, z0, z1, eps):
     out = {}
     for c, pts in by_cell.items():
         fe = int(sk.one_support[c, 1])
-        tol = _CORNER_GAPS * eps / max(float(np.linalg.norm(geo.edge_b[fe] - geo.edge_a[fe])), 1e-300)
+        tol = _CORNER_GAPS * eps / max(float(np.linalg.norm(G.edge_b[fe] - G.edge_a[fe])), 1e-300)
         pts.sort()
         kept = []
         for s, z in pts:
@@ -449,7 +455,7 @@ def _merge_cuts(sk, geo, cuts, corners, z0, z1, eps):
         for s, z in kept:
             out[(c, z)] = s
     if not alias:
-        return out, corners
+        return out, n_corners
 
     def find(z):
         seen = set()
@@ -466,7 +472,7 @@ def _merge_cuts(sk, geo, cuts, corners, z0, z1, eps):
     for zz in (z0, z1):
         zz[:] = [renum.get(int(z), z) for z in zz]
     out = {(c, renum.get(z, z)): s for (c, z), s in out.items()}
-    return out, [corners[-1 - z] for z in used]
+    return out, len(used)
 
 
 def _need_generators(sk):

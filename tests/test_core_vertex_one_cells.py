@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from core.errors import Cancelled, VisibilityError
+from core.generators import points_in_pieces
 from core.polyhedron import OWN
 from core.skeleton import KINDS, VisibilitySkeleton, build_skeleton
 from core.vertex_one_cells import REASONS, VE_V
@@ -214,6 +215,15 @@ def test_corner_segments_lie_on_their_blockers(built):
     x = sk.segment[z[down >= 0], 1]
     dist = np.abs((scene.face_normals[down[down >= 0]] * x).sum(1) - scene.face_offsets[down[down >= 0]])
     assert dist.max() <= 10 * scene.epsilon
+    # a corner's down end lies in its down face (in one of its convex pieces, within 10 ε)
+    corner_only = (down >= 0) & np.array([not len(sk.generators[i]) for i in z])
+    xs, fs = sk.segment[z[corner_only], 1], down[corner_only]
+    inside = np.zeros(len(xs), bool)
+    for p in range(len(scene.piece_face)):
+        m = scene.piece_face[p] == fs
+        if m.any():
+            inside[m] |= points_in_pieces(scene, xs[m], np.full(m.sum(), p), 10 * scene.epsilon)
+    assert inside.all(), int((~inside).sum())
     has = up >= 0
     y = sk.segment[z[has], 0]
     dist = np.abs((scene.face_normals[up[has]] * y).sum(1) - scene.face_offsets[up[has]])
