@@ -3,14 +3,17 @@
 
     python benchmarks/bench_vertex_cells.py            # the scenes below, one after another
     python benchmarks/bench_vertex_cells.py --quick    # the three smallest
+    python benchmarks/bench_vertex_cells.py --suzanne  # Suzanne only (about 15 minutes)
 
 Per scene: polygons, vertices whose V-cells were built (one per point), their V-cell pieces, how
 many of those are made of the skeleton's own VE 1-cells (found by shafts, not by the families'
 walks) and how many grazing pieces no skeleton cell holds (UNMATCHED), the new VE_V cells by
-reason, CORNER 0-cells, grazing cells cut where their edge's face changes, the V-cell loops'
-corners that run through one 0-cell of the skeleton's graph (from ``linked_vcells``, after the
-cuts), the rays of ``tests/oracles.vertex_cell_rays`` that agree with embree, and the seconds of
-``build_skeleton`` and of ``add_vertex_cells``. Not a test.
+reason, CORNER 0-cells (after those of different vertices on one line became one: how many
+became another vertex's corner, and a skeleton 0-cell), grazing cells cut where their edge's
+face changes, the V-cell loops' corners that run through one 0-cell of the skeleton's graph
+(from ``linked_vcells``, after the cuts), the rays of ``tests/oracles.vertex_cell_rays`` that agree with embree, and the seconds of
+``build_skeleton`` and of ``add_vertex_cells``. On Suzanne the two oracles (each builds every
+vertex's V-cells again) run on every 8th vertex, and the columns say so. Not a test.
 """
 from __future__ import annotations
 
@@ -26,13 +29,14 @@ import numpy as np  # noqa: E402
 
 import core  # noqa: E402
 from oracles import vcell_loop_corners, vertex_cell_rays  # noqa: E402
-from scenes import box_on_floor, cornell_scene, random_tilted  # noqa: E402
+from scenes import box_on_floor, cornell_scene, random_tilted, suzanne  # noqa: E402
 from bench_skeleton import random_boxes  # noqa: E402
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="the three smallest scenes")
+    ap.add_argument("--suzanne", action="store_true", help="Suzanne only, the oracles on every 8th vertex")
     args = ap.parse_args()
     scenes = [("box on the floor", box_on_floor), ("Cornell box 3x3", lambda: cornell_scene(3)),
               ("random tilted (seed 0)", lambda: random_tilted(0)),
@@ -40,8 +44,11 @@ def main():
               ("random boxes x20", lambda: random_boxes(20))]
     if args.quick:
         scenes = scenes[:3]
+    if args.suzanne:
+        scenes = [("Suzanne", suzanne)]
     cols = ("scene", "polygons", "vertices", "pieces", "made of skeleton VE cells", "unmatched", "VE_V",
-            "NON_SILHOUETTE", "OWN", "SELF_OCCLUSION", "HORIZON", "INTERSECTION", "NO_GENERATOR", "CORNER", "VE cells cut",
+            "NON_SILHOUETTE", "OWN", "SELF_OCCLUSION", "HORIZON", "INTERSECTION", "NO_GENERATOR", "CORNER",
+            "corners joined", "corners on skeleton 0-cells", "VE cells cut",
             "loop corners through one 0-cell", "rays agree", "build s", "vertex cells s")
     print("| " + " | ".join(cols) + " |")
     print("|" + "|".join(["---"] + ["---:"] * (len(cols) - 1)) + "|")
@@ -53,12 +60,15 @@ def main():
         t = time.perf_counter()
         rep = sk.add_vertex_cells(scene)
         t_add = time.perf_counter() - t
-        linked, total, _, _ = vcell_loop_corners(scene, sk)
-        agree, rays = vertex_cell_rays(scene, sk)
+        some = sk.cell_vertices[::8] if args.suzanne else None
+        linked, total, _, _ = vcell_loop_corners(scene, sk, vertices=some)
+        agree, rays = vertex_cell_rays(scene, sk, vertices=None if some is None else set(some.tolist()))
+        of = "" if some is None else f" ({len(some)} vertices)"
         r = rep["by_reason"]
         row = (name, scene.n_faces, rep["vertices"], rep["half_cells"], rep["in_skeleton"], rep["unmatched_pieces"],
                rep["cells_new"], r["NON_SILHOUETTE"], r["OWN"], r["SELF_OCCLUSION"], r["HORIZON"], r["INTERSECTION"], r["NO_GENERATOR"],
-               rep["corners_new"], rep["cells_cut"], f"{linked:,} of {total:,}", f"{agree:,} of {rays:,}",
+               rep["corners_new"], rep["corners_joined"], rep["corners_on_skeleton_lines"], rep["cells_cut"],
+               f"{linked:,} of {total:,}{of}", f"{agree:,} of {rays:,}{of}",
                f"{t_build:.2f}", f"{t_add:.2f}")
         print("| " + " | ".join(f"{x:,}" if isinstance(x, (int, np.integer)) else str(x) for x in row) + " |",
               flush=True)

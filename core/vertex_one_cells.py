@@ -34,6 +34,10 @@ cell's ends, its 0-cell; else a skeleton 0-cell through v in that direction; els
 of kind ``CORNER`` on the line from v through the corner (one per line through v), so that
 every V-cell loop at v runs through 0-cells, as Fig. 5 links them. Where a new piece meets a
 grazing piece inside one of its skeleton cells, that cell is cut there (by a CORNER on its line).
+A line through two vertices (of one face; a box's corner seen from the floor) is a corner of
+both: the corners of different vertices that are one maximal free segment, or a corner and a
+skeleton 0-cell that is (an END 0-cell through another family's edge end), are one 0-cell, whose
+segment reaches as far as either vertex sees the line free; so the graph links the vertices.
 """
 from __future__ import annotations
 
@@ -475,6 +479,103 @@ def _merge_cuts(sk, G, cuts, n_corners, z0, z1, eps):
     return out, len(used)
 
 
+def _shared_lines(sk, scene, z_vert, z_line, z_dir, z_seg, z_blk, z_gen):
+    """One 0-cell for each maximal free segment that new corners of different vertices, or a
+    new corner and a 0-cell already in ``sk``, both are: a corner's line from its vertex v
+    through the corner is another 0-cell's line where that line passes within the corner gap
+    of v, parallel to it within ε over the scene's size, and their segments share more than
+    the gap. (A line through two vertices of one face, or through v and the end of a skeleton
+    family's edge: the corners of both vertices, and the END 0-cell, are one line.)
+
+    Returns (target, keep, widened, joined, on_skeleton): ``target`` (K,) the 0-cell id each
+    new corner becomes (new corners numbered from ``sk.n_zero_cells`` in order, before the
+    dropped ones are taken out), ``keep`` (K,) whether it stays a row, ``widened`` {0-cell:
+    (segment, blockers)} for the rows already in ``sk`` whose segment grows, and the counts of
+    new corners that became another corner and a skeleton 0-cell. A group's 0-cell is its
+    skeleton 0-cell if it has one (the lowest id), else a corner on a grazing cell's line (it
+    carries generators), else its first corner; the segment of a corner without generators
+    becomes the union of its group's plain corners' segments, each end with its blocker (the
+    corner of one vertex is where its pieces end, seen from one side: the line through both
+    vertices reaches as far as either sees it free)."""
+    from .skeleton import KINDS
+
+    K = len(z_vert)
+    n0 = sk.n_zero_cells
+    target = n0 + np.arange(K)
+    if not K:
+        return target, np.ones(0, bool), {}, 0, 0
+    eps = scene.epsilon
+    gap = _CORNER_GAPS * eps
+    cos_par = np.cos(eps / max(float(scene.size), 1e-300))
+    z_vert = np.asarray(z_vert, np.int64)
+    Lp = np.concatenate([sk.line_point, np.asarray(z_line, float).reshape(-1, 3)])
+    Ld = np.concatenate([sk.line_dir, np.asarray(z_dir, float).reshape(-1, 3)])
+    Ls = np.concatenate([sk.segment, np.asarray(z_seg, float).reshape(-1, 2, 3)])
+    owner = np.concatenate([np.full(n0, -1, np.int64), z_vert])
+    # which 0-cell a group keeps: a skeleton 0-cell (0), a corner with generators (1), a plain one (2)
+    plain = np.array([not len(g) for g in list(sk.generators) + list(z_gen)], bool)
+    rank = np.where(np.concatenate([sk.kind == KINDS.index("CORNER"), np.ones(K, bool)]), np.where(plain, 2, 1), 0)
+    parent = {}
+
+    def root(i):
+        while parent.get(i, i) != i:
+            parent[i] = parent.get(parent[i], parent[i])
+            i = parent[i]
+        return i
+
+    for v in np.unique(z_vert).tolist():
+        P = np.asarray(scene.vertices[v], float)
+        w = P - Lp
+        off = w - np.einsum("ij,ij->i", w, Ld)[:, None] * Ld
+        near = np.flatnonzero((np.einsum("ij,ij->i", off, off) <= gap * gap) & (owner != v))
+        if not len(near):
+            continue
+        mine = n0 + np.flatnonzero(z_vert == v)
+        a, b = np.nonzero(np.abs(Ld[mine] @ Ld[near].T) >= cos_par)
+        k, t = mine[a], near[b]
+        tk = np.sort(np.einsum("mjd,md->mj", Ls[k] - P, Ld[k]), 1)
+        tt = np.sort(np.einsum("mjd,md->mj", Ls[t] - P, Ld[k]), 1)
+        shared = np.minimum(tk[:, 1], tt[:, 1]) - np.maximum(tk[:, 0], tt[:, 0]) > gap
+        for i, j in zip(k[shared].tolist(), t[shared].tolist()):
+            ri, rj = root(i), root(j)
+            if ri != rj:
+                parent[max(ri, rj)] = min(ri, rj)
+    groups = {}
+    for i in sorted(parent):
+        groups.setdefault(root(i), set()).update((i, root(i)))
+    keep = np.ones(K, bool)
+    widened = {}
+    joined = on_skeleton = 0
+    blk = lambda i, j: int(z_blk[i - n0][j] if i >= n0 else sk.blockers[i, j])
+    for members in groups.values():
+        t = min(members, key=lambda i: (rank[i], i))
+        for i in sorted(members):
+            if i >= n0 and i != t:
+                target[i - n0] = t
+                keep[i - n0] = False
+                joined += int(rank[t] > 0)
+                on_skeleton += int(rank[t] == 0)
+        if rank[t] != 2:
+            continue
+        # the union of the plain corners' segments along t's line (a corner's segment runs along
+        # its direction: from behind its vertex to the corner), each end with its blocker; t's
+        # own end where another is within the gap of it
+        d = Ld[t]
+        ends = [(float(Ls[i][j] @ d), i, j) for i in sorted(members) if rank[i] == 2 and (i >= n0 or i == t)
+                for j in (0, 1)]
+        seg, bl = [Ls[t][0].copy(), Ls[t][1].copy()], [blk(t, 0), blk(t, 1)]
+        lo, hi = min(ends), max(ends)
+        if lo[0] < float(Ls[t][0] @ d) - gap:
+            seg[0], bl[0] = Ls[lo[1]][lo[2]].copy(), blk(lo[1], lo[2])
+        if hi[0] > float(Ls[t][1] @ d) + gap:
+            seg[1], bl[1] = Ls[hi[1]][hi[2]].copy(), blk(hi[1], hi[2])
+        if t >= n0:
+            z_seg[t - n0], z_blk[t - n0] = seg, bl
+        elif not (np.array_equal(seg, Ls[t]) and bl == sk.blockers[t].tolist()):
+            widened[t] = (np.array(seg), np.array(bl, np.int64))
+    return target, keep, widened, joined, on_skeleton
+
+
 def _need_generators(sk):
     if sk._generators is None:
         raise VisibilityError("this skeleton was loaded from a file, which keeps no tangent wedges of its "
@@ -558,9 +659,9 @@ def add_vertex_cells(sk, scene, vertices=None, progress=None, cancel=None) -> di
             progress(min(1.0, (b0 + block) / max(len(todo), 1)))
     if cancel and cancel():
         raise Cancelled("vertex cells cancelled")
-    far = _far(scene, scene.vertices[todo] if len(todo) else np.zeros((1, 3)))
+    far = _far(scene, scene.vertices)      # (the same for every call: a vertex's segments are its own)
     n0, E = sk.n_zero_cells, ix["E"]
-    z_line, z_dir, z_seg, z_blk, z_gen = [], [], [], [], []
+    z_line, z_dir, z_seg, z_blk, z_gen, z_vert = [], [], [], [], [], []
     G = sk._generators
     cols = {k: [] for k in ("kind", "support", "s", "ends", "blockers", "vertex", "edge", "piece", "sub", "points",
                             "reason", "opp_blockers", "opp_edge")}
@@ -603,6 +704,7 @@ def add_vertex_cells(sk, scene, vertices=None, progress=None, cancel=None) -> di
                 z_seg.append([_up_end(scene, P, d, b0, far), _up_end(scene, xe, -d, b1, far)])
                 z_blk.append([b0, b1])
                 z_gen.append(sk.one_support[c, :2].astype(np.int64).copy())
+                z_vert.append(v)
                 continue
             # (a corner merged from both sides of v is one line: its segment is the first piece's)
             x, up, down = first[-1 - kk]
@@ -612,6 +714,7 @@ def add_vertex_cells(sk, scene, vertices=None, progress=None, cancel=None) -> di
             z_seg.append([_up_end(scene, P, d, up, far), x])
             z_blk.append([up, down])
             z_gen.append(np.zeros(0, np.int64))
+            z_vert.append(v)
         for j in order:
             i, sub = int(rows["piece"][j]), int(rows["sub"][j])
             h = vp.halfcells[i]
@@ -639,12 +742,24 @@ def add_vertex_cells(sk, scene, vertices=None, progress=None, cancel=None) -> di
         rep["half_cells"] += len(vp.halfcells)
         rep["in_skeleton"] += int(sum(len(c) > 0 for c in res["chains"]))
         rep["unmatched_pieces"] += res["unmatched"]
-        rep["corners_new"] += res["n_corners"]
         zs = [z for i, sub in zip(rows["piece"], rows["sub"]) for z in res["subs"][int(i)][int(sub)][2:]]
         rep["corners_on_skeleton"] += sum(z >= 0 for z in zs)
         rep["open_chain_pieces"] += len(vp.open_chains)
+    # corners of different vertices on one line, or on a 0-cell already there, are one 0-cell
+    target, keep, widened, rep["corners_joined"], rep["corners_on_skeleton_lines"] = _shared_lines(
+        sk, scene, z_vert, z_line, z_dir, z_seg, z_blk, z_gen)
+    row = n0 + np.cumsum(keep) - 1                     # the new rows' ids, the dropped taken out
+    final = np.where(target >= n0, row[np.maximum(target - n0, 0)], target)
+    at = lambda z: int(final[z - n0]) if z >= n0 else int(z)
+    cols["ends"] = [[at(a), at(b)] for a, b in cols["ends"]]
+    all_cuts = [(c, s_cut, at(z)) for c, s_cut, z in all_cuts]
+    z_line, z_dir, z_seg, z_blk, z_gen = ([x for x, k in zip(col, keep) if k]
+                                          for col in (z_line, z_dir, z_seg, z_blk, z_gen))
+    rep["corners_new"] = int(keep.sum())
     # everything is computed: now change the skeleton
     _vertex_columns(sk)
+    for i, (seg, blk) in widened.items():
+        sk.segment[i], sk.blockers[i] = seg, blk
     Z = len(z_line)
     if Z:
         sk.kind = np.concatenate([sk.kind, np.full(Z, KINDS.index("CORNER"), np.int64)])

@@ -148,14 +148,15 @@ def vcell_loop_corners(scene, sk, vertices=None):
     return linked, total, inside, out
 
 
-def vertex_cell_rays(scene, sk, seed=3):
+def vertex_cell_rays(scene, sk, seed=3, vertices=None):
     """Rays for the VE_V 1-cells of skeleton sk: from each cell's vertex through a random point
     of its piece (s in 0.2-0.8) moved just inside the V-cell on its left (seen from the vertex:
     20 ε, or a tenth of the piece where it is shorter). Embree's first face along the ray must
     be the cell's down blocker, and along the reversed ray its up blocker (OWN: the reversed
     direction enters the vertex's own solid, or the vertex lies inside a sheet of its own faces
     in one plane, whose angles at it add up to 2π, and the ray is not in that plane: either way
-    the segment ends at the vertex). Returns (agreeing, total)."""
+    the segment ends at the vertex). ``vertices``: only those vertices' cells (default all).
+    Returns (agreeing, total)."""
     from core.polyhedron import OWN
     from core.vertex_cells import vertex_polyhedron
     from core.vertex_one_cells import VE_V
@@ -164,6 +165,8 @@ def vertex_cell_rays(scene, sk, seed=3):
     rng = np.random.default_rng(seed)
     total = agree = 0
     for v in np.unique(sk.one_vertex[cells]):
+        if vertices is not None and v not in vertices:
+            continue
         mine = cells[sk.one_vertex[cells] == v]
         P = scene.vertices[v]
         vp = vertex_polyhedron(scene, P, include_lights=False)

@@ -228,11 +228,74 @@ def test_corner_segments_lie_on_their_blockers(built):
     y = sk.segment[z[has], 0]
     dist = np.abs((scene.face_normals[up[has]] * y).sum(1) - scene.face_offsets[up[has]])
     assert dist.max() <= 10 * scene.epsilon
-    # OWN: the segment starts at the vertex (the vertex of a cell that ends there)
-    for i in z[up == OWN][:200]:
-        c = sk.one_cells_of(int(i))
+    # OWN: the segment ends at the vertex of one of the cells that end there
+    for i, j in zip(*np.nonzero(sk.blockers[z] == OWN)):
+        c = sk.one_cells_of(int(z[i]))
         c = c[sk.one_kind[c] == VE_V]
-        assert np.allclose(sk.segment[i, 0], sk.one_points[c[0], 0])
+        assert np.isclose(sk.one_points[c, 0], sk.segment[z[i], j]).all(1).any()
+
+
+def _vertices_of_corner(sk, z):
+    ve = np.flatnonzero(sk.one_kind == VE_V)
+    return np.unique(sk.one_vertex[ve[(sk.one_ends[ve] == z).any(1)]])
+
+
+def test_one_line_through_the_corners_of_two_vertices_is_one_0cell(built):
+    """A line through two vertices (of one face, or a box's corner seen from the floor) is a
+    corner of both vertices' V-cells: one 0-cell, which the cells of both end on. No CORNER
+    0-cell is left on another 0-cell's line (within 4 ε of each of its vertices, parallel
+    within ε over the scene's size) sharing more than 4 ε of its segment, over every pair."""
+    name, scene, sk, _, report = built
+    eps, gap = scene.epsilon, 4 * scene.epsilon
+    C = np.flatnonzero(sk.kind == KINDS.index("CORNER"))
+    shared = 0
+    for z in C:
+        vs = _vertices_of_corner(sk, z)
+        shared += len(vs) > 1
+        d = sk.line_dir[z]
+        for y in np.flatnonzero(np.abs(sk.line_dir @ d) >= np.cos(eps / scene.size)):
+            for P in scene.vertices[vs]:
+                w = P - sk.line_point[y]
+                tz, ty = np.sort((sk.segment[z] - P) @ d), np.sort((sk.segment[y] - P) @ d)
+                assert (y == z or np.linalg.norm(w - (w @ sk.line_dir[y]) * sk.line_dir[y]) > gap
+                        or min(tz[1], ty[1]) - max(tz[0], ty[0]) <= gap), (name, z, y)
+    want = {"box on the floor": (47, 12), "cornell 3x3": (1179, 30), "random tilted": (1307, 0)}[name]
+    assert (report["corners_joined"], report["corners_on_skeleton_lines"]) == want
+    assert shared > want[0] // 4
+
+
+def test_a_shared_corner_holds_each_vertex_segment():
+    """Each vertex sees a corner's line from one side: its pieces end there, and its segment
+    runs as far as it sees the line free. Built one vertex at a time, every vertex's corner
+    lies on the line of the 0-cell its cell ends on in the whole build, inside its segment
+    (within 4 ε), and each end of a CORNER shared by two vertices is one of theirs."""
+    _, scene, sk, _, _ = _built("box on the floor")
+    gap = 4 * scene.epsilon
+    corner = KINDS.index("CORNER")
+    row = {(int(sk.one_vertex[c]), int(sk.one_piece[c]), int(sk.one_sub[c])): c
+           for c in np.flatnonzero(sk.one_kind == VE_V)}
+    ends_of = {}
+    for v in sk.cell_vertices:
+        one = build_skeleton(scene)
+        one.add_vertex_cells(scene, [int(v)])
+        for c in np.flatnonzero(one.one_kind == VE_V):
+            cw = row[(int(v), int(one.one_piece[c]), int(one.one_sub[c]))]
+            for z, zw in zip(one.one_ends[c], sk.one_ends[cw]):
+                if one.kind[z] != corner:
+                    assert z == zw
+                    continue
+                d, o = sk.line_dir[zw], sk.line_point[zw]
+                seg = one.segment[z]
+                off = (seg - o) - ((seg - o) @ d)[:, None] * d
+                t, tw = np.sort((seg - o) @ d), np.sort((sk.segment[zw] - o) @ d)
+                assert np.linalg.norm(off, axis=1).max() <= gap
+                assert tw[0] - gap <= t[0] and t[1] <= tw[1] + gap
+                ends_of.setdefault(int(zw), []).extend(seg)
+    joined = [z for z in ends_of if sk.kind[z] == corner and len(_vertices_of_corner(sk, z)) > 1]
+    assert len(joined) > 40
+    for z in joined:
+        for x in sk.segment[z]:
+            assert min(np.linalg.norm(x - y) for y in ends_of[z]) <= gap
 
 
 def test_grazing_cells_cut_where_the_face_of_their_edge_changes(built):
