@@ -18,6 +18,7 @@ Scenes (no lights; the skeleton does not depend on them):
 
 Per row: polygons (scene.n_faces), feature / generator edges, generator vertices, every count of
 sk.counts() (0-cells E4, VEE, VV, degenerate, then whatever else core reports, e.g. 1-cells), the
+boundary 0-cells that were one line with another and joined it (report["boundary_cells_joined"]), the
 wall clock of build_skeleton alone and of its 0-cell stage (report["seconds_0_cells"], when core
 gives it), the tracemalloc peak of the build (Python and numpy allocations; embree's own memory is
 not traced) and the max RSS of the process that ran it; rows print as they finish. Each scene is
@@ -103,7 +104,8 @@ def _build(scene, kw, trace_limit, out, tick):
     sec = time.perf_counter() - t
     r = sk.report
     out.send(dict(polygons=scene.n_faces, fe=r["feature_edges"], ge=r["generator_edges"],
-                  gv=r["generator_vertices"], counts=sk.counts(), seconds=sec, s0=r.get("seconds_0_cells"),
+                  gv=r["generator_vertices"], counts=sk.counts(), joined=r.get("boundary_cells_joined", ""),
+                  seconds=sec, s0=r.get("seconds_0_cells"),
                   rss=max_rss_mib()))
     peak = None
     if sec <= trace_limit:
@@ -172,12 +174,12 @@ def main():
             if not kw:      # whatever else this core counts (1-cells, boundary 0-cells)
                 keys.extend(k for k in r["counts"] if k not in keys)
             cols = ["scene", "polygons", "feature edges", "generator edges", "generator vertices", *keys,
-                    "0-cell s", "build s", "tracemalloc peak MiB", "max RSS MiB"]
+                    "boundary joined", "0-cell s", "build s", "tracemalloc peak MiB", "max RSS MiB"]
             print("| " + " | ".join(cols) + " |")
             print("|---" + "|---:" * (len(cols) - 1) + "|")
         rows.append(r)
         cells = [r["scene"], r["polygons"], r["fe"], r["ge"], r["gv"], *(r["counts"].get(k, "") for k in keys),
-                 "" if r["s0"] is None else f"{r['s0']:.2f}", f"{r['seconds']:.2f}",
+                 r["joined"], "" if r["s0"] is None else f"{r['s0']:.2f}", f"{r['seconds']:.2f}",
                  "—" if r["mib"] is None else f"{r['mib']:.0f}", f"{r['rss']:.0f}"]
         print("| " + " | ".join(map(str, cells)) + " |", flush=True)
 

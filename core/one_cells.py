@@ -13,7 +13,9 @@ off the end of its edge at a vertex that is not a generator (a block standing on
 the line turning into the plane of a face of one of its generators. Those are solved for in
 closed form and, where a 1-cell ends on one, kept as a *boundary* 0-cell (kind "FACE", "END",
 or "CROSS" where a contact passes through a face of an interpenetrating object), so that
-every 1-cell has a 0-cell at each end: the skeleton is a graph. A line that meets and grazes
+every 1-cell has a 0-cell at each end: the skeleton is a graph. Families that end on one line
+(two EEE families turning into one face's plane there, Durand's FEE) end on one boundary 0-cell
+(``core.skeleton._join_boundary_cells``). A line that meets and grazes
 the generators of an E4, VEE or VV but was rejected as a 0-cell because a feature it does not
 graze lies within ε of its span, or a face meets it at a contact, is still where its
 families' validity can change: it is a breakpoint too, and a 1-cell ending there gets a

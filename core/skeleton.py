@@ -42,7 +42,7 @@ from .generators import (Generators, _cross, _dot, _norm, _unit, build_generator
                          inside_face_strictly, unique_rows)
 from .plucker import lines_through_four_batch, plucker
 from .rays import RayOracle
-from .vertex_one_cells import VERTEX_COLUMNS
+from .vertex_one_cells import _SIDE, VERTEX_COLUMNS
 from .workers import join_columns, map_blocks, map_items, map_rows
 
 #: E4, VEE, VV are the 0-cells found by the enumeration; FACE, END and CROSS the boundary
@@ -1796,9 +1796,12 @@ def _add_one_cells(sk, G, faces, scene, eps, step, progress):
     from .one_cells import build_one_cells
 
     one, new = build_one_cells(G, sk, scene, eps, progress=progress)
+    sk.report["boundary_cells_joined"] = 0
     if len(new["kind"]):
+        n0 = sk.n_zero_cells
         _append_zero_cells(sk, G, faces, scene, [KINDS.index(n) for n in new["kind"]],
                            new["point"], new["dir"], new["support"], eps, step)
+        one["ends"] = _join_boundary_cells(sk, n0, one["ends"], scene, eps)
     C = len(one["kind"])
     sk.one_kind, sk.one_support, sk.one_s = one["kind"], one["support"], one["s"]
     sk.one_ends, sk.one_orientation = one["ends"], one["orientation"]
@@ -1829,6 +1832,60 @@ def _append_zero_cells(sk, G, faces, scene, kinds, o, u, sup, eps, step):
     sk.blockers = np.concatenate([sk.blockers, blk])
     sk.degenerate = np.concatenate([sk.degenerate, np.zeros(len(o), bool)])
     sk._gi = None
+
+
+def _join_boundary_cells(sk, n0, ends, scene, eps):
+    """The boundary 0-cells from ``n0`` on that are one maximal free segment become one 0-cell,
+    the first of them; returns ``ends`` (the 1-cells' end 0-cells) renumbered. Several families
+    end on one line: an EEE family of (a, b, c) and of (a, b', c), b and b' two edges of one
+    face, both turn into that face's plane on the line through the points where a and c pierce
+    it (Durand's FEE 0-cell), each found as its family's FACE limit. Their lines are one to the
+    rounding (within 1e-9 of the scene's size and in direction); their segments, computed from
+    each family's own contacts, share more than 4 ε (where they do not, as across a sheet, they
+    are two segments of one line and stay two). The first keeps its generators, segment and
+    blockers: where the line runs along a face, the ε-thickened scene can end it differently
+    seen from each family's contacts."""
+    N = sk.n_zero_cells
+    if N - n0 < 2:
+        return ends
+    tol = 1e-9
+    d = sk.line_dir[n0:]
+    cd = d * np.where(d @ _SIDE < 0, -1.0, 1.0)[:, None]
+    order = np.argsort(cd[:, 0], kind="stable")
+    hi = np.searchsorted(cd[order, 0], cd[order, 0] + tol, "right")
+    a, b = expand_ranges(np.arange(len(order)) + 1, hi)
+    i, j = order[a], order[b]
+    w = sk.line_point[n0 + i] - sk.line_point[n0 + j]
+    off = w - _dot(w, d[j])[:, None] * d[j]
+    m = (np.abs(cd[i] - cd[j]).max(1) <= tol) & (_norm(off) <= tol * scene.size)
+    i, j = i[m], j[m]
+    ti = np.sort(np.einsum("mkd,md->mk", sk.segment[n0 + i], d[i]), 1)
+    tj = np.sort(np.einsum("mkd,md->mk", sk.segment[n0 + j], d[i]), 1)
+    m = np.minimum(ti[:, 1], tj[:, 1]) - np.maximum(ti[:, 0], tj[:, 0]) > 4 * eps
+    parent = np.arange(N - n0)
+
+    def root(x):
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for x, y in zip(i[m].tolist(), j[m].tolist()):
+        rx, ry = root(x), root(y)
+        if rx != ry:
+            parent[max(rx, ry)] = min(rx, ry)
+    roots = np.array([root(x) for x in range(N - n0)], np.int64)
+    keep = roots == np.arange(N - n0)
+    if keep.all():
+        return ends
+    new_id = n0 + np.cumsum(keep) - 1
+    rows = np.concatenate([np.ones(n0, bool), keep])
+    sk.kind, sk.line_point, sk.line_dir = sk.kind[rows], sk.line_point[rows], sk.line_dir[rows]
+    sk.segment, sk.blockers, sk.degenerate = sk.segment[rows], sk.blockers[rows], sk.degenerate[rows]
+    sk.generators = [g for g, k in zip(sk.generators, rows.tolist()) if k]
+    sk._gi = None
+    sk.report["boundary_cells_joined"] = int((~keep).sum())
+    return np.where(ends >= n0, new_id[roots[np.maximum(ends - n0, 0)]], ends)
 
 
 def _split_at_blockers(sk, G, faces, scene, eps, step):

@@ -137,6 +137,29 @@ def test_boundary_zero_cells_say_why_a_one_cell_ends(built):
     assert sk.counts()["CROSS"] > 0
 
 
+@pytest.mark.parametrize("name", NAMES)
+def test_families_ending_on_one_line_end_on_one_boundary_zero_cell(built, name):
+    """Two families that end on one line (EEE (a, b, c) and (a, b', c), b and b' edges of one
+    face, both turning into its plane on the line through a and c's piercing points) end on
+    one boundary 0-cell: no two FACE, END, CROSS or NEAR 0-cells lie on one line (1e-9 of the
+    scene's size) sharing more than 4 ε of their segments, over every pair; where some were
+    joined, the 0-cell is the end of 1-cells of more than one family."""
+    scene, sk, _ = built[name]
+    boundary = np.flatnonzero(np.isin(sk.kind, [KINDS.index(k) for k in ("FACE", "END", "CROSS", "NEAR")]))
+    d, p = sk.line_dir[boundary], sk.line_point[boundary]
+    for a in range(len(boundary)):
+        same = np.abs(np.abs(d[a + 1:] @ d[a]) - 1) <= 1e-12
+        w = p[a + 1:] - p[a]
+        off = np.linalg.norm(w - (w @ d[a])[:, None] * d[a], axis=1)
+        for b in np.flatnonzero(same & (off <= 1e-9 * scene.size)) + a + 1:
+            ta = np.sort((sk.segment[boundary[a]] - p[a]) @ d[a])
+            tb = np.sort((sk.segment[boundary[b]] - p[a]) @ d[a])
+            assert min(ta[1], tb[1]) - max(ta[0], tb[0]) <= 4 * scene.epsilon, (boundary[a], boundary[b])
+    joined = sk.report["boundary_cells_joined"]
+    shared = [z for z in boundary if len({tuple(sk.one_support[c]) for c in sk.one_cells_of(z)}) > 1]
+    assert joined > 0 and len(shared) > 0
+
+
 def kind_samples(sk, G, kind, n_per, seed):
     """Lines at random parameters inside every 1-cell of ``kind``: (cell, s, o, u)."""
     rng = np.random.default_rng(seed)
