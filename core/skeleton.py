@@ -39,7 +39,7 @@ import numpy as np
 
 from .errors import Cancelled, VisibilityError
 from .generators import (Generators, _cross, _dot, _norm, _unit, build_generators, expand_ranges,
-                         inside_face_strictly, unique_rows)
+                         inside_face_strictly, union_roots, unique_rows)
 from .plucker import lines_through_four_batch, plucker
 from .rays import RayOracle
 from .vertex_one_cells import _SIDE, VERTEX_COLUMNS
@@ -1862,19 +1862,7 @@ def _join_boundary_cells(sk, n0, ends, scene, eps):
     ti = np.sort(np.einsum("mkd,md->mk", sk.segment[n0 + i], d[i]), 1)
     tj = np.sort(np.einsum("mkd,md->mk", sk.segment[n0 + j], d[i]), 1)
     m = np.minimum(ti[:, 1], tj[:, 1]) - np.maximum(ti[:, 0], tj[:, 0]) > 4 * eps
-    parent = np.arange(N - n0)
-
-    def root(x):
-        while parent[x] != x:
-            parent[x] = parent[parent[x]]
-            x = parent[x]
-        return x
-
-    for x, y in zip(i[m].tolist(), j[m].tolist()):
-        rx, ry = root(x), root(y)
-        if rx != ry:
-            parent[max(rx, ry)] = min(rx, ry)
-    roots = np.array([root(x) for x in range(N - n0)], np.int64)
+    roots = union_roots(N - n0, i[m], j[m])
     keep = roots == np.arange(N - n0)
     if keep.all():
         return ends

@@ -46,6 +46,7 @@ import json
 import numpy as np
 
 from .errors import Cancelled, VisibilityError
+from .generators import expand_ranges, union_roots
 from .polyhedron import HORIZON, INTERSECTION, OWN
 
 #: why a V-cell boundary piece is a 1-cell of its own (VisibilitySkeleton.one_reason)
@@ -275,14 +276,6 @@ def _vertex_cells(sk, scene, ix, v):
     # both of its ends, seen from v), are one; swept in order of one coordinate of the
     # direction turned to one side of a fixed plane (both ways for those near that plane)
     rest = np.flatnonzero(z == _NONE)
-    parent = np.arange(len(rest))
-
-    def root(i):
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
     if len(rest):
         Dr = D[rest]
         side = Dr @ _SIDE
@@ -295,18 +288,9 @@ def _vertex_cells(sk, scene, ix, v):
         xs = Cx[order, 0]
         cr = cos[rest][idx[order]]
         hi = np.searchsorted(xs, xs + np.arccos(cr), "right")
-        for a in range(len(order)):
-            if hi[a] <= a + 1:
-                continue
-            w = order[a + 1:hi[a]]
-            near = idx[w[np.abs(Cx[w] @ Cx[order[a]]) >= cr[a]]]
-            ra = root(idx[order[a]])
-            for b in near:
-                rb = root(b)
-                if rb != ra:
-                    parent[max(ra, rb)] = min(ra, rb)
-                    ra = min(ra, rb)
-        roots = np.array([root(i) for i in range(len(rest))], np.int64)
+        pa, pb = expand_ranges(np.arange(len(order)) + 1, hi)
+        near = np.abs((Cx[order[pb]] * Cx[order[pa]]).sum(1)) >= cr[pa]
+        roots = union_roots(len(rest), idx[order[pa[near]]], idx[order[pb[near]]])
         first, local = np.unique(roots, return_inverse=True)
         z[rest] = -1 - local.ravel()
         n_corners = len(first)
@@ -515,14 +499,7 @@ def _shared_lines(sk, scene, z_vert, z_line, z_dir, z_seg, z_blk, z_gen):
     # which 0-cell a group keeps: a skeleton 0-cell (0), a corner with generators (1), a plain one (2)
     plain = np.array([not len(g) for g in list(sk.generators) + list(z_gen)], bool)
     rank = np.where(np.concatenate([sk.kind == KINDS.index("CORNER"), np.ones(K, bool)]), np.where(plain, 2, 1), 0)
-    parent = {}
-
-    def root(i):
-        while parent.get(i, i) != i:
-            parent[i] = parent.get(parent[i], parent[i])
-            i = parent[i]
-        return i
-
+    pairs = []
     for v in np.unique(z_vert).tolist():
         P = np.asarray(scene.vertices[v], float)
         w = P - Lp
@@ -536,13 +513,12 @@ def _shared_lines(sk, scene, z_vert, z_line, z_dir, z_seg, z_blk, z_gen):
         tk = np.sort(np.einsum("mjd,md->mj", Ls[k] - P, Ld[k]), 1)
         tt = np.sort(np.einsum("mjd,md->mj", Ls[t] - P, Ld[k]), 1)
         shared = np.minimum(tk[:, 1], tt[:, 1]) - np.maximum(tk[:, 0], tt[:, 0]) > gap
-        for i, j in zip(k[shared].tolist(), t[shared].tolist()):
-            ri, rj = root(i), root(j)
-            if ri != rj:
-                parent[max(ri, rj)] = min(ri, rj)
+        pairs.append((k[shared], t[shared]))
+    a, b = (np.concatenate(x) for x in zip(*pairs)) if pairs else (np.zeros(0, np.int64),) * 2
+    roots = union_roots(n0 + K, a, b)
     groups = {}
-    for i in sorted(parent):
-        groups.setdefault(root(i), set()).update((i, root(i)))
+    for i in np.unique(np.concatenate([a, b])).tolist():
+        groups.setdefault(int(roots[i]), set()).update((i, int(roots[i])))
     keep = np.ones(K, bool)
     widened = {}
     joined = on_skeleton = 0
