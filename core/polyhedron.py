@@ -169,10 +169,14 @@ class VisibilityPolyhedron:
         ``frames`` {face: (O, U, W, n)} are reused (made and stored when None)."""
         scene, P = self.scene, self.point
         verts, nv, face, normals, offsets, labels, pool = targets_and_pool(scene, include_lights)
+        self._folded = _folded_faces(face, normals, offsets, scene.epsilon)
+        folded = self._folded[face]
+        pool_row = np.arange(len(nv))
         if len(drop_faces):
             k = ~np.isin(pool.face, np.asarray(drop_faces))
             pool = OccluderPool(pool.verts[k], pool.nv[k], pool.normals[k], pool.offsets[k],
                                 pool.face[k], pool.edge[k])
+            pool_row = np.where(k, np.cumsum(k) - 1, -1)
         self.n_faces = scene.n_faces
         self._pool = pool
         eps = scene.epsilon
@@ -180,14 +184,21 @@ class VisibilityPolyhedron:
         h = normals @ P - offsets
         keep = (np.abs(h) > eps) & ~np.isin(face, np.asarray(drop_faces, np.int64))
         verts, nv, face, normals, labels = verts[keep].copy(), nv[keep], face[keep], normals[keep].copy(), labels[keep].copy()
+        pool_row, folded = pool_row[keep], folded[keep]
         back = np.flatnonzero(h[keep] < 0)
+        # a face whose pieces P sees from both sides is folded over its crease, seen from P:
+        # the crease bounds what is seen of it there, and is kept
+        sides = np.zeros((len(self._folded), 2), bool)
+        sides[face, (h[keep] < 0).astype(np.int64)] = True
+        crease = folded & sides[face].all(1)
         reverse_rows(verts, nv, back, labels)
         normals[back] *= -1
         for cn, clabel in clips:
             n = np.broadcast_to(cn, (len(nv), 3))
             verts, nv, labels = clip_halfspace(verts, nv, n, -(n * P).sum(1), labels, clabel)
         alive = nv >= 3
-        T = _Targets(verts[alive], nv[alive], face[alive], normals[alive], labels[alive])
+        T = _Targets(verts[alive], nv[alive], face[alive], normals[alive], labels[alive], pool_row[alive], folded[alive],
+                     crease[alive])
         if frames is None:
             # one 2-D frame per blocker face so that the pieces of a face share coordinates
             frames = {}
@@ -205,13 +216,14 @@ class VisibilityPolyhedron:
         thin = thin_polygons(T.T2(), T.nv, coincidence_tolerance(_extent(T.T2(), T.nv), eps))
         if thin.any():
             k = ~thin
-            T = _Targets(T.verts[k], T.nv[k], T.face[k], T.normals[k], T.labels[k])
+            T = T.take(k)
             T.frame(frames)
         if not len(T.nv):
             z = np.zeros(0, np.int64)
             return z, z, z, np.zeros((0, 3)), np.zeros((0, 3))
+        ex_face, ex_row = T.exclude()
         front = project_occluders(T.points(P), T.verts, T.nv, T.normals, T.O, T.U, T.W, pool,
-                                  exclude_face=T.face, eps=eps)
+                                  exclude_face=ex_face, exclude_row=ex_row, eps=eps)
         if not free_back:
             # a point on a surface: its own face is the up blocker of every direction
             pieces = _pieces(T, T.T2(), T.nv, T.labels, [front], np.arange(len(T.nv)), eps)
@@ -233,10 +245,20 @@ class VisibilityPolyhedron:
         b2 = np.zeros((len(down), 2))
         for f in np.unique(down):
             m = down == f
-            O, U, W, _ = self.frames[int(f)]
-            a2[m] = np.stack([(a3[m] - O) @ U, (a3[m] - O) @ W], 1)
-            b2[m] = np.stack([(b3[m] - O) @ U, (b3[m] - O) @ W], 1)
+            a2[m], b2[m] = self._in_frame(int(f), a3[m]), self._in_frame(int(f), b3[m])
         self._form_vcells(np.asarray(down), np.asarray(up), a2, b2)
+
+    def _in_frame(self, f, X):
+        """2-D coordinates of points X (M,3) of face f in its frame. A face whose pieces lie in
+        several planes is seen through its frame's plane: X is carried there from P (so that
+        the loops in the frame are the directions from P, as ``cell_at`` tests them)."""
+        O, U, W, n = self.frames[f]
+        folded = getattr(self, "_folded", None)
+        if folded is not None and f < len(folded) and folded[f]:
+            den = (X - self.point) @ n
+            t = ((O - self.point) @ n) / np.where(np.abs(den) > 0, den, 1.0)
+            X = self.point + (X - self.point) * t[:, None]
+        return np.stack([(X - O) @ U, (X - O) @ W], 1)
 
     def _free_point_pieces(self, T, front, pool):
         """V-cells of a point in free space: the segments through P have a blocker at each end.
@@ -272,9 +294,10 @@ class VisibilityPolyhedron:
         C3 = T.O[anti.query][:, None, :] + C2[..., :1] * T.U[anti.query][:, None, :] + C2[..., 1:] * T.W[anti.query][:, None, :]
         b_of = anti.query
         a_face = pool.face[anti.src]
+        ex_face, ex_row = T.exclude(b_of)
         fr = project_occluders(np.broadcast_to(P, (n_pair, 3)), C3, Cnv, T.normals[b_of], T.O[b_of], T.U[b_of],
-                               T.W[b_of], pool, exclude_face=T.face[b_of], eps=eps)
-        bk = _back_occluders(P, C3, Cnv, anti.src, rpool, T, b_of, eps)
+                               T.W[b_of], pool, exclude_face=ex_face, exclude_row=ex_row, eps=eps)
+        bk = _back_occluders(P, C3, Cnv, anti.src, rpool, T, b_of, eps, self._folded)
         pairs = _pieces(T, C2, Cnv, anti.labels, [fr, bk], b_of, eps)
         up_pairs = a_face[pairs[0]]
         # nothing behind: T_B minus the front occluders and minus every anti(T_A)
@@ -483,8 +506,7 @@ class VisibilityPolyhedron:
         for c, cell in enumerate(cells):
             O, U, W, n = self.frames[cell.downface]
             for loop in cell.boundaries:
-                s = np.array([hc.start for hc in loop])
-                s2 = np.stack([(s - O) @ U, (s - O) @ W], 1)
+                s2 = self._in_frame(cell.downface, np.array([hc.start for hc in loop]))
                 ea.append(s2)
                 eb.append(np.roll(s2, -1, 0))
                 ecell.append(np.full(len(s2), c))
@@ -538,15 +560,35 @@ class VisibilityPolyhedron:
 
 
 class _Targets:
-    """Oriented convex target polygons seen from P, with their faces' 2-D frames."""
+    """Oriented convex target polygons seen from P, with their faces' 2-D frames; ``row`` each
+    one's row in the occluder pool, ``folded`` whether its face's pieces lie in several planes
+    (so that they can hide each other), ``crease`` whether P sees them from both sides (the
+    face folds over its crease, seen from P, and the crease bounds what is seen of it)."""
 
-    def __init__(self, verts, nv, face, normals, labels):
+    def __init__(self, verts, nv, face, normals, labels, row, folded, crease):
         self.verts, self.nv, self.face, self.normals, self.labels = verts, nv, face, normals, labels
+        self.row, self.folded, self.crease = row, folded, crease
+
+    def take(self, k):
+        return _Targets(self.verts[k], self.nv[k], self.face[k], self.normals[k], self.labels[k], self.row[k],
+                        self.folded[k], self.crease[k])
+
+    def exclude(self, rows=None):
+        """(exclude_face, exclude_row) for project_occluders: a target's own face, or, where its
+        face is not planar, only its own piece."""
+        r = np.arange(len(self.nv)) if rows is None else rows
+        return np.where(self.folded[r], -2, self.face[r]), self.row[r]
 
     def frame(self, frames):
         self.O = np.array([frames[int(f)][0] for f in self.face]).reshape(-1, 3)
         self.U = np.array([frames[int(f)][1] for f in self.face]).reshape(-1, 3)
         self.W = np.array([frames[int(f)][2] for f in self.face]).reshape(-1, 3)
+        # a piece of a non-planar face lies in a plane of its own: its frame is on that plane
+        own = np.flatnonzero(self.folded)
+        if len(own):
+            valid = (np.arange(self.verts.shape[1])[None, :] < self.nv[own, None])[..., None]
+            self.O[own] = np.where(valid, self.verts[own], 0.0).sum(1) / self.nv[own, None]
+            self.U[own], self.W[own] = plane_frames(self.normals[own])
 
     def points(self, P):
         return np.broadcast_to(P, (len(self.nv), 3))
@@ -573,14 +615,15 @@ def _merge_occluders(parts):
 def _pieces(T, C2, Cnv, Clabels, occluder_parts, target_of, epsilon):
     """Visible boundary pieces of targets C (2-D, in the frame of target row target_of[q]).
 
-    Returns (query, label, a2, b2) with seams of a face's convex split removed."""
+    Returns (query, label, a2, b2) with seams of a face's convex split removed (not the
+    crease of a face P sees folded)."""
     occ = _merge_occluders(occluder_parts)
     ext = _extent(C2, Cnv)
     bp, pt, ps = union_boundary(C2, Cnv, occ, coincidence_tolerance(ext, epsilon))
     lab = np.full(len(ps), DIAGONAL, np.int64)
     lab[pt] = Clabels[ps[pt], bp.slot[pt]]
     lab[~pt] = occ.labels[ps[~pt], bp.slot[~pt]]
-    keep = ~(pt & (lab == DIAGONAL))
+    keep = ~(pt & (lab == DIAGONAL) & ~T.crease[target_of[bp.query]])
     return bp.query[keep], lab[keep], bp.a[keep], bp.b[keep]
 
 
@@ -617,7 +660,20 @@ def _resolve_clip_labels(occ, T2, tnv, tlabels, rel_tol=1e-7):
     return lab
 
 
-def _back_occluders(P, C3, Cnv, a_src, rpool, T, b_of, eps):
+def _folded_faces(face, normals, offsets, eps):
+    """(max face + 1,) whether each face's convex pieces lie in more than one plane (a
+    non-planar quad built on its two triangles): such pieces can hide each other."""
+    n = int(face.max()) + 1 if len(face) else 0
+    first = np.full(n, -1, np.int64)
+    first[face[::-1]] = np.arange(len(face))[::-1]
+    r0 = first[face]
+    off = ((normals * normals[r0]).sum(1) < 1 - 1e-12) | (np.abs(offsets - offsets[r0]) > eps)
+    out = np.zeros(n, bool)
+    out[face[off]] = True
+    return out
+
+
+def _back_occluders(P, C3, Cnv, a_src, rpool, T, b_of, eps, folded=None):
     """Occluders between P and A (behind P) of each pair query, projected into B's frame.
 
     C3: the pair's region on B's plane; a_src: the reflected A piece (row of rpool) of the pair.
@@ -633,8 +689,9 @@ def _back_occluders(P, C3, Cnv, a_src, rpool, T, b_of, eps):
     CA = P + (C3 - P) * tt[..., None]
     u, w = plane_frames(nA)
     OA = CA[:, 0]
+    fold = np.zeros(len(a_src), bool) if folded is None else folded[rpool.face[a_src]]
     occ = project_occluders(np.broadcast_to(P, (len(nA), 3)), CA, Cnv, nA, OA, u, w, rpool,
-                            exclude_face=rpool.face[a_src], eps=eps)
+                            exclude_face=np.where(fold, -2, rpool.face[a_src]), exclude_row=a_src, eps=eps)
     if len(occ.query) == 0:
         return occ
     q = occ.query

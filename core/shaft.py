@@ -120,12 +120,14 @@ def _candidate_pairs(qlo, qhi, pool, pair_budget, points, targets, tvalid, eps, 
 
 
 def project_occluders(points, targets, tnv, tnormal, origin, u, v, pool: OccluderPool,
-                      exclude_face=None, eps=1e-9, pair_budget=400_000) -> ProjectedOccluders:
+                      exclude_face=None, eps=1e-9, pair_budget=400_000, exclude_row=None) -> ProjectedOccluders:
     """Project every pool piece that can hide part of target q from point q.
 
     points (Q,3); targets (Q,K,3) convex, CCW seen from the point; tnv (Q,); tnormal (Q,3) unit
     normal of the target with the point on its positive side; origin, u, v (Q,3) the target's
-    2-D frame. exclude_face (Q,) pool ``face`` id to skip per query (the target's own face).
+    2-D frame. exclude_face (Q,) pool ``face`` id to skip per query (the target's own face);
+    exclude_row (Q,) a pool row to skip per query (the target's own piece, where the pieces of
+    its face are not in one plane and so can hide each other).
     """
     Q, K, _ = targets.shape
     kidx = np.arange(K)
@@ -137,8 +139,12 @@ def project_occluders(points, targets, tnv, tnormal, origin, u, v, pool: Occlude
     # memory per pair grows with the vertices a clipped piece can reach (V + K)
     budget = max(2_000, min(pair_budget, 8_000_000 // (pool.verts.shape[1] + K)))
     for qi, pj in _candidate_pairs(qlo, qhi, pool, budget, points, targets, tvalid, eps):
-        if exclude_face is not None:
-            k = pool.face[pj] != exclude_face[qi]
+        if exclude_face is not None or exclude_row is not None:
+            k = np.ones(len(qi), bool)
+            if exclude_face is not None:
+                k &= pool.face[pj] != exclude_face[qi]
+            if exclude_row is not None:
+                k &= pj != exclude_row[qi]
             qi, pj = qi[k], pj[k]
         # plane tests: a piece whose plane holds P is seen edge-on; one whose plane leaves P
         # and the whole target on one side cannot come between them

@@ -191,3 +191,26 @@ def test_clip_at_a_near_duplicate_vertex_stays_in_its_slots():
     assert 3 <= nv[0] <= 6
     assert 0.2 * area(V) < area(out[0, :nv[0]]) < 0.8 * area(V)
 
+
+
+@pytest.mark.parametrize("offset", [[0, -2.0, 0], [0.3, -1.2, 0.5], [1.5, 0.2, -0.4], [-0.2, 0.9, 0.3]])
+def test_a_non_planar_mesh_seen_from_outside(offset):
+    """Suzanne (454 of its 500 quads not flat) from points in front of, beside and above it: a
+    face's triangles lie in planes of their own (each is seen in its own plane, a V-cell loop of
+    the face is formed through the frame's plane as seen from P), can hide each other, and where
+    P sees a face from both sides, folded over its crease, the crease bounds what is seen of
+    it. With the triangles seen in their first one's plane and never hiding each other, 238 to
+    289 chains stayed open at the first three points and 0.5 % to 1.6 % of the directions found
+    no cell (99.46 %, 98.36 %, 99.06 % agreement; every point fails this test); now at most 11
+    stay open and 99.87 % or more agree. This is short of the
+    planar scenes' 99.99 % (from inside the head, 93.6 %: see the README's "Not yet")."""
+    from scenes import suzanne
+
+    scene = suzanne()
+    P = 0.5 * (scene.vertices.min(0) + scene.vertices.max(0)) + np.array(offset)
+    vp = visibility_polyhedron(scene, P)
+    rng = np.random.default_rng(7)
+    d = rng.normal(size=(100_000, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    agree = vp.face_at(d) == scene.first_face(np.broadcast_to(P, d.shape), d, include_lights=True)
+    assert agree.mean() >= 0.998 and len(vp.open_chains) <= 12, (agree.mean(), len(vp.open_chains))
