@@ -3,7 +3,8 @@
 
     python benchmarks/bench_vertex_cells.py            # the scenes below, one after another
     python benchmarks/bench_vertex_cells.py --quick    # the three smallest
-    python benchmarks/bench_vertex_cells.py --suzanne  # Suzanne only (about 15 minutes)
+    python benchmarks/bench_vertex_cells.py --suzanne  # Suzanne only (over 25 minutes; not quoted:
+                                                       # V-cells at its vertices are not right yet)
 
 Per scene: polygons, vertices whose V-cells were built (one per point), their V-cell pieces, how
 many of those are made of the skeleton's own VE 1-cells (found by shafts, not by the families'
