@@ -88,26 +88,6 @@ def expand_ranges(lo, hi):
     return q, np.repeat(lo - (np.cumsum(cnt) - cnt), cnt) + np.arange(len(q))
 
 
-def union_roots(n, a, b):
-    """The groups of 0..n-1 that the pairs (a[k], b[k]) join: each index's root, the smallest
-    index of its group (n,). Union-find by arrays: each round hooks the larger of every pair's
-    two roots onto the smaller, then follows the links to the roots."""
-    lab = np.arange(n)
-    a, b = np.asarray(a, np.int64), np.asarray(b, np.int64)
-    while len(a):
-        la, lb = lab[a], lab[b]
-        apart = la != lb
-        if not apart.any():
-            break
-        np.minimum.at(lab, np.maximum(la, lb)[apart], np.minimum(la, lb)[apart])
-        while True:
-            up = lab[lab]
-            if np.array_equal(up, lab):
-                break
-            lab = up
-    return lab
-
-
 def unique_rows(a, return_inverse=False, return_counts=False):
     """``np.unique(a, axis=0, ...)`` of an integer array (N,k): the same sorted rows, inverse
     and counts, found by sorting one int64 per row (each row read as a mixed-radix number of

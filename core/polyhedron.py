@@ -169,7 +169,8 @@ class VisibilityPolyhedron:
         ``frames`` {face: (O, U, W, n)} are reused (made and stored when None)."""
         scene, P = self.scene, self.point
         verts, nv, face, normals, offsets, labels, pool = targets_and_pool(scene, include_lights)
-        self._folded = _folded_faces(face, normals, offsets, scene.epsilon)
+        # non-planar faces (lights are planar): their triangles lie in planes of their own
+        self._folded = np.concatenate([scene.nonplanar_faces(), np.zeros(int(face.max(initial=-1)) + 1 - scene.n_faces, bool)])
         folded = self._folded[face]
         pool_row = np.arange(len(nv))
         if len(drop_faces):
@@ -382,8 +383,8 @@ class VisibilityPolyhedron:
         point, its own face, not cast). The step stays clear of embree's float32 noise at
         the piece (at vertex 301 of 40 boxes rays 0.1 to 0.5 ε inside still hit the sliver
         the union left out; 1 ε is clean)."""
-        O, U, W, n = self.frames[f]
-        loop = np.concatenate([starts2, [[(hc.start - O) @ U, (hc.start - O) @ W]]])
+        n = self.frames[f][3]
+        loop = np.concatenate([starts2, self._in_frame(f, hc.start[None])])
         if thin_polygons(loop[None], np.array([len(loop)]), np.array([gap]))[0]:
             return False
         per = np.linalg.norm(np.roll(loop, -1, 0) - loop, axis=1).sum()
@@ -441,9 +442,8 @@ class VisibilityPolyhedron:
                     still.append(c)
                     continue
                 self.halfcells.append(hc)
-                O, U, W, _ = self.frames[int(f)]
-                a2 = np.concatenate([a2, [[(hc.start - O) @ U, (hc.start - O) @ W]]])
-                b2 = np.concatenate([b2, [[(hc.end - O) @ U, (hc.end - O) @ W]]])
+                a2 = np.concatenate([a2, self._in_frame(int(f), hc.start[None])])
+                b2 = np.concatenate([b2, self._in_frame(int(f), hc.end[None])])
                 idx = np.append(idx, hc.id)
                 loops.append(list(c) + [len(idx) - 1])
             open_ = still
@@ -658,19 +658,6 @@ def _resolve_clip_labels(occ, T2, tnv, tlabels, rel_tol=1e-7):
     best = np.argmin(np.where(ok, da + db, np.inf), axis=1)
     lab[r, k] = np.where(ok.any(1), tlabels[t, best], CLIP_SHAFT)
     return lab
-
-
-def _folded_faces(face, normals, offsets, eps):
-    """(max face + 1,) whether each face's convex pieces lie in more than one plane (a
-    non-planar quad built on its two triangles): such pieces can hide each other."""
-    n = int(face.max()) + 1 if len(face) else 0
-    first = np.full(n, -1, np.int64)
-    first[face[::-1]] = np.arange(len(face))[::-1]
-    r0 = first[face]
-    off = ((normals * normals[r0]).sum(1) < 1 - 1e-12) | (np.abs(offsets - offsets[r0]) > eps)
-    out = np.zeros(n, bool)
-    out[face[off]] = True
-    return out
 
 
 def _back_occluders(P, C3, Cnv, a_src, rpool, T, b_of, eps, folded=None):

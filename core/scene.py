@@ -235,6 +235,17 @@ class Scene:
             owner.append(self.piece_face[ok])
         return np.concatenate(tris), np.concatenate(owner)
 
+    def nonplanar_faces(self) -> np.ndarray:
+        """(F,) whether each face is not planar: a corner more than ε off its plane, so that it is
+        built on triangles in planes of their own."""
+        m = self.mesh
+        # each face's largest distance of a corner from its plane, over its half-edges
+        hf = m.left
+        dev = np.abs((self.vertices[m.start] * self.face_normals[hf]).sum(1) - self.face_offsets[hf])
+        far = np.zeros(self.n_faces)
+        np.maximum.at(far, hf, dev)
+        return (np.bincount(self.piece_face, minlength=self.n_faces) > 1) & (far > self.epsilon)
+
     def split_nonplanar(self):
         """This scene with every non-planar face replaced by its triangle pieces (as faces of
         their own, on the same vertices, ε and lights), and the face of this scene each of its
@@ -242,13 +253,7 @@ class Scene:
         convex or not, stay as they are. The crease between two triangles of a split face is
         then an edge of the mesh, where a line can graze it."""
         m = self.mesh
-        # each face's largest distance of a corner from its plane, over its half-edges
-        hf = m.left
-        dev = np.abs((self.vertices[m.start] * self.face_normals[hf]).sum(1) - self.face_offsets[hf])
-        far = np.zeros(self.n_faces)
-        np.maximum.at(far, hf, dev)
-        many = np.bincount(self.piece_face, minlength=self.n_faces) > 1
-        split = many & (far > self.epsilon)
+        split = self.nonplanar_faces()
         if not split.any():
             return None
         # the split faces' pieces (triangles), as vertex indices: their corners are copies of

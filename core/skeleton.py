@@ -39,7 +39,8 @@ import numpy as np
 
 from .errors import Cancelled, VisibilityError
 from .generators import (Generators, _cross, _dot, _norm, _unit, build_generators, expand_ranges,
-                         inside_face_strictly, union_roots, unique_rows)
+                         inside_face_strictly, unique_rows)
+from .halfedge import union_labels
 from .plucker import lines_through_four_batch, plucker
 from .rays import RayOracle
 from .vertex_one_cells import _SIDE, VERTEX_COLUMNS
@@ -1862,18 +1863,45 @@ def _join_boundary_cells(sk, n0, ends, scene, eps):
     ti = np.sort(np.einsum("mkd,md->mk", sk.segment[n0 + i], d[i]), 1)
     tj = np.sort(np.einsum("mkd,md->mk", sk.segment[n0 + j], d[i]), 1)
     m = np.minimum(ti[:, 1], tj[:, 1]) - np.maximum(ti[:, 0], tj[:, 0]) > 4 * eps
-    roots = union_roots(N - n0, i[m], j[m])
-    keep = roots == np.arange(N - n0)
+    # components numbered by their first row: the first of each stays, as 0-cell n0 + its label
+    lab = union_labels(N - n0, i[m], j[m])
+    keep = np.zeros(N - n0, bool)
+    keep[np.unique(lab, return_index=True)[1]] = True
     if keep.all():
         return ends
-    new_id = n0 + np.cumsum(keep) - 1
+    # the kept 0-cell's generators are all of its group's (the line touches each family's),
+    # ordered along it
+    G = sk._generators
+    first = n0 + np.flatnonzero(keep)[lab]                       # each row's kept row
+    joined = np.flatnonzero(first != n0 + np.arange(N - n0))
+    if G is not None and len(joined):
+        grp = np.unique(first[joined])
+        member = np.concatenate([grp, n0 + joined])
+        owner = np.concatenate([grp, first[joined]])
+        gl = [sk.generators[r] for r in member.tolist()]
+        cnt = np.array([len(g) for g in gl], np.int64)
+        gen = np.concatenate(gl).astype(np.int64) if cnt.sum() else np.zeros(0, np.int64)
+        own = np.repeat(owner, cnt)
+        pair = np.unique(np.stack([own, gen], 1), axis=0)
+        o, u = sk.line_point[pair[:, 0]], sk.line_dir[pair[:, 0]]
+        t = np.zeros(len(pair))
+        E = G.n_edges
+        ise = pair[:, 1] < E
+        if ise.any():
+            t[ise] = _line_edge_closest(G, o[ise], u[ise], pair[ise, 1])[0]
+        t[~ise] = _dot(G.point_pos[pair[~ise, 1] - E] - o[~ise], u[~ise])
+        order = np.lexsort((t, pair[:, 0]))
+        pair = pair[order]
+        cut = np.flatnonzero(np.diff(pair[:, 0])) + 1
+        for r, g in zip(pair[np.r_[0, cut], 0].tolist(), np.split(pair[:, 1], cut)):
+            sk.generators[r] = g
     rows = np.concatenate([np.ones(n0, bool), keep])
     sk.kind, sk.line_point, sk.line_dir = sk.kind[rows], sk.line_point[rows], sk.line_dir[rows]
     sk.segment, sk.blockers, sk.degenerate = sk.segment[rows], sk.blockers[rows], sk.degenerate[rows]
     sk.generators = [g for g, k in zip(sk.generators, rows.tolist()) if k]
     sk._gi = None
     sk.report["boundary_cells_joined"] = int((~keep).sum())
-    return np.where(ends >= n0, new_id[roots[np.maximum(ends - n0, 0)]], ends)
+    return np.where(ends >= n0, n0 + lab[np.maximum(ends - n0, 0)], ends)
 
 
 def _split_at_blockers(sk, G, faces, scene, eps, step):

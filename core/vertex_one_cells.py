@@ -46,7 +46,8 @@ import json
 import numpy as np
 
 from .errors import Cancelled, VisibilityError
-from .generators import expand_ranges, union_roots
+from .generators import expand_ranges
+from .halfedge import union_labels
 from .polyhedron import HORIZON, INTERSECTION, OWN
 
 #: why a V-cell boundary piece is a 1-cell of its own (VisibilitySkeleton.one_reason)
@@ -290,10 +291,9 @@ def _vertex_cells(sk, scene, ix, v):
         hi = np.searchsorted(xs, xs + np.arccos(cr), "right")
         pa, pb = expand_ranges(np.arange(len(order)) + 1, hi)
         near = np.abs((Cx[order[pb]] * Cx[order[pa]]).sum(1)) >= cr[pa]
-        roots = union_roots(len(rest), idx[order[pa[near]]], idx[order[pb[near]]])
-        first, local = np.unique(roots, return_inverse=True)
-        z[rest] = -1 - local.ravel()
-        n_corners = len(first)
+        local = union_labels(len(rest), idx[order[pa[near]]], idx[order[pb[near]]])
+        z[rest] = -1 - local
+        n_corners = int(local.max()) + 1
     else:
         n_corners = 0
     n_new = len(new)
@@ -474,13 +474,15 @@ def _shared_lines(sk, scene, z_vert, z_line, z_dir, z_seg, z_blk, z_gen):
     Returns (target, keep, widened, joined, on_skeleton): ``target`` (K,) the 0-cell id each
     new corner becomes (new corners numbered from ``sk.n_zero_cells`` in order, before the
     dropped ones are taken out), ``keep`` (K,) whether it stays a row, ``widened`` {0-cell:
-    (segment, blockers)} for the rows already in ``sk`` whose segment grows, and the counts of
-    new corners that became another corner and a skeleton 0-cell. A group's 0-cell is its
-    skeleton 0-cell if it has one (the lowest id), else a corner on a grazing cell's line (it
-    carries generators), else its first corner; the segment of a corner without generators
-    becomes the union of its group's plain corners' segments, each end with its blocker (the
-    corner of one vertex is where its pieces end, seen from one side: the line through both
-    vertices reaches as far as either sees it free)."""
+    (segment, blockers, generators or None)} for the rows already in ``sk`` that change, and the
+    counts of new corners that became another corner and a skeleton 0-cell. A group's 0-cell is
+    a 0-cell already in ``sk`` if it holds one, else a new one: of those, its skeleton 0-cell
+    (the lowest id), else a corner on a grazing cell's line (it carries generators), else its
+    first corner. A plain corner (no generators) becomes the grazing cell's line where its
+    group holds one, else its segment the union of its group's plain corners' segments, each
+    end with its blocker (the corner of one vertex is where its pieces end, seen from one side:
+    the line through both vertices reaches as far as either sees it free); a skeleton 0-cell
+    or a grazing cell's line keeps its segment."""
     from .skeleton import KINDS
 
     K = len(z_vert)
@@ -515,17 +517,18 @@ def _shared_lines(sk, scene, z_vert, z_line, z_dir, z_seg, z_blk, z_gen):
         shared = np.minimum(tk[:, 1], tt[:, 1]) - np.maximum(tk[:, 0], tt[:, 0]) > gap
         pairs.append((k[shared], t[shared]))
     a, b = (np.concatenate(x) for x in zip(*pairs)) if pairs else (np.zeros(0, np.int64),) * 2
-    roots = union_roots(n0 + K, a, b)
+    lab = union_labels(n0 + K, a, b)
     groups = {}
     for i in np.unique(np.concatenate([a, b])).tolist():
-        groups.setdefault(int(roots[i]), set()).update((i, int(roots[i])))
+        groups.setdefault(int(lab[i]), []).append(i)
     keep = np.ones(K, bool)
     widened = {}
     joined = on_skeleton = 0
     blk = lambda i, j: int(z_blk[i - n0][j] if i >= n0 else sk.blockers[i, j])
     for members in groups.values():
-        t = min(members, key=lambda i: (rank[i], i))
-        for i in sorted(members):
+        # a 0-cell already in sk keeps its id (cells end on it): the group becomes it
+        t = min([i for i in members if i < n0] or members, key=lambda i: (rank[i], i))
+        for i in members:
             if i >= n0 and i != t:
                 target[i - n0] = t
                 keep[i - n0] = False
@@ -533,11 +536,18 @@ def _shared_lines(sk, scene, z_vert, z_line, z_dir, z_seg, z_blk, z_gen):
                 on_skeleton += int(rank[t] == 0)
         if rank[t] != 2:
             continue
+        graze = [i for i in members if i >= n0 and rank[i] == 1]
+        if graze:
+            # a plain corner from an earlier call, on the line of a grazing cell cut now: it
+            # becomes that line, as it would have had the vertices been added at once
+            g = graze[0]
+            widened[t] = (Ls[g].copy(), np.array([blk(g, 0), blk(g, 1)], np.int64), z_gen[g - n0])
+            continue
         # the union of the plain corners' segments along t's line (a corner's segment runs along
         # its direction: from behind its vertex to the corner), each end with its blocker; t's
         # own end where another is within the gap of it
         d = Ld[t]
-        ends = [(float(Ls[i][j] @ d), i, j) for i in sorted(members) if rank[i] == 2 and (i >= n0 or i == t)
+        ends = [(float(Ls[i][j] @ d), i, j) for i in members if rank[i] == 2 and (i >= n0 or i == t)
                 for j in (0, 1)]
         seg, bl = [Ls[t][0].copy(), Ls[t][1].copy()], [blk(t, 0), blk(t, 1)]
         lo, hi = min(ends), max(ends)
@@ -548,7 +558,7 @@ def _shared_lines(sk, scene, z_vert, z_line, z_dir, z_seg, z_blk, z_gen):
         if t >= n0:
             z_seg[t - n0], z_blk[t - n0] = seg, bl
         elif not (np.array_equal(seg, Ls[t]) and bl == sk.blockers[t].tolist()):
-            widened[t] = (np.array(seg), np.array(bl, np.int64))
+            widened[t] = (np.array(seg), np.array(bl, np.int64), None)
     return target, keep, widened, joined, on_skeleton
 
 
@@ -734,8 +744,11 @@ def add_vertex_cells(sk, scene, vertices=None, progress=None, cancel=None) -> di
     rep["corners_new"] = int(keep.sum())
     # everything is computed: now change the skeleton
     _vertex_columns(sk)
-    for i, (seg, blk) in widened.items():
+    for i, (seg, blk, gens) in widened.items():
         sk.segment[i], sk.blockers[i] = seg, blk
+        if gens is not None:
+            sk.generators[i] = gens
+            sk._gi = None
     Z = len(z_line)
     if Z:
         sk.kind = np.concatenate([sk.kind, np.full(Z, KINDS.index("CORNER"), np.int64)])

@@ -2,9 +2,8 @@
 general star test (projected sectors and the nearest-feature solid test) it stands in for;
 the star test taken by sector count is the star test on every sector slot; the loops'
 single-vector cross product and the rows' cross product are numpy's; unique_rows is numpy's
-unique along rows; expand_ranges lists every index of every range; union_roots are the groups
-a graph search finds; the convex pieces' inside tests are the distances to their sides computed
-from scratch."""
+unique along rows; expand_ranges lists every index of every range; the convex pieces' inside
+tests are the distances to their sides computed from scratch."""
 import numpy as np
 import pytest
 import trimesh
@@ -105,36 +104,6 @@ def test_expand_ranges_lists_every_index_of_every_range_in_order():
         q, idx = expand_ranges(lo, hi)
         ref = [(i, k) for i in range(n) for k in range(lo[i], hi[i])]
         assert [(int(a), int(b)) for a, b in zip(q, idx)] == ref
-
-
-def test_union_roots_are_the_smallest_index_of_each_connected_group():
-    """union_roots(n, a, b) gives each index the smallest index connected to it by the pairs, as
-    a search over the graph does: no pairs, self pairs, repeated pairs, long chains in either
-    order and random graphs."""
-    from core.generators import union_roots
-
-    def reference(n, a, b):
-        nb = {i: set() for i in range(n)}
-        for x, y in zip(a, b):
-            nb[x].add(y), nb[y].add(x)
-        out = np.arange(n)
-        for s in range(n):
-            seen, todo = {s}, [s]
-            while todo:
-                for y in nb[todo.pop()] - seen:
-                    seen.add(y), todo.append(y)
-            out[s] = min(seen)
-        return out
-
-    rng = np.random.default_rng(5)
-    chain = np.arange(40)
-    cases = [(5, [], []), (4, [2, 2], [2, 2]), (6, [1, 5, 5], [5, 1, 5]), (41, chain[::-1], chain[::-1] + 1),
-             (41, chain, chain + 1)]
-    for n in (10, 100, 400):
-        m = rng.integers(0, n, size=(n // 2, 2))
-        cases.append((n, m[:, 0], m[:, 1]))
-    for n, a, b in cases:
-        assert union_roots(n, a, b).tolist() == reference(n, list(a), list(b)).tolist()
 
 
 def test_unique_rows_is_numpys_unique_along_rows():

@@ -158,6 +158,12 @@ def test_families_ending_on_one_line_end_on_one_boundary_zero_cell(built, name):
     joined = sk.report["boundary_cells_joined"]
     shared = [z for z in boundary if len({tuple(sk.one_support[c]) for c in sk.one_cells_of(z)}) > 1]
     assert joined > 0 and len(shared) > 0
+    # its generators are those of every family ending there, each once
+    for z in shared:
+        g = sk.generators[z].tolist()
+        for c in sk.one_cells_of(z):
+            assert set(sk.one_support[c][sk.one_support[c] >= 0].tolist()) <= set(g)
+        assert len(set(g)) == len(g)
 
 
 def kind_samples(sk, G, kind, n_per, seed):

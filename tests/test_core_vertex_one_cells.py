@@ -240,16 +240,13 @@ def _vertices_of_corner(sk, z):
     return np.unique(sk.one_vertex[ve[(sk.one_ends[ve] == z).any(1)]])
 
 
-def test_one_line_through_the_corners_of_two_vertices_is_one_0cell(built):
-    """A line through two vertices (of one face, or a box's corner seen from the floor) is a
-    corner of both vertices' V-cells: one 0-cell, which the cells of both end on. No CORNER
-    0-cell is left on another 0-cell's line (within 4 ε of each of its vertices, parallel
-    within ε over the scene's size) sharing more than 4 ε of its segment, over every pair."""
-    name, scene, sk, _, report = built
+def _corners_on_one_segment(scene, sk):
+    """Assert that no CORNER 0-cell lies on another 0-cell's line (within 4 ε of each of its
+    vertices, parallel within ε over the scene's size) sharing more than 4 ε of its segment,
+    over every pair; returns how many CORNERs the cells of more than one vertex end on."""
     eps, gap = scene.epsilon, 4 * scene.epsilon
-    C = np.flatnonzero(sk.kind == KINDS.index("CORNER"))
     shared = 0
-    for z in C:
+    for z in np.flatnonzero(sk.kind == KINDS.index("CORNER")):
         vs = _vertices_of_corner(sk, z)
         shared += len(vs) > 1
         d = sk.line_dir[z]
@@ -258,7 +255,17 @@ def test_one_line_through_the_corners_of_two_vertices_is_one_0cell(built):
                 w = P - sk.line_point[y]
                 tz, ty = np.sort((sk.segment[z] - P) @ d), np.sort((sk.segment[y] - P) @ d)
                 assert (y == z or np.linalg.norm(w - (w @ sk.line_dir[y]) * sk.line_dir[y]) > gap
-                        or min(tz[1], ty[1]) - max(tz[0], ty[0]) <= gap), (name, z, y)
+                        or min(tz[1], ty[1]) - max(tz[0], ty[0]) <= gap), (z, y)
+    return shared
+
+
+def test_one_line_through_the_corners_of_two_vertices_is_one_0cell(built):
+    """A line through two vertices (of one face, or a box's corner seen from the floor) is a
+    corner of both vertices' V-cells: one 0-cell, which the cells of both end on. No CORNER
+    0-cell is left on another 0-cell's line (within 4 ε of each of its vertices, parallel
+    within ε over the scene's size) sharing more than 4 ε of its segment, over every pair."""
+    name, scene, sk, _, report = built
+    shared = _corners_on_one_segment(scene, sk)
     want = {"box on the floor": (47, 12), "cornell 3x3": (1179, 30), "random tilted": (1307, 0)}[name]
     assert (report["corners_joined"], report["corners_on_skeleton_lines"]) == want
     assert shared > want[0] // 4
@@ -363,16 +370,21 @@ def test_build_with_vertex_cells_is_build_then_add():
 
 
 def test_adding_vertices_again_or_in_parts_changes_nothing_twice():
+    """Adding a vertex twice changes nothing; adding the vertices in two calls, split anywhere,
+    gives the counts of one call, and corners of the second call on a line of the first's are
+    one 0-cell with it (the first call's 0-cell, whose id cells already end on)."""
     scene = box_on_floor()
-    sk = build_skeleton(scene)
     vs = np.unique(scene.mesh.start)
-    sk.add_vertex_cells(scene, vs[:5])
-    n = sk.counts()
-    sk.add_vertex_cells(scene, vs[:5])
-    assert sk.counts() == n
-    sk.add_vertex_cells(scene, vs[5:])
     whole = build_skeleton(scene, vertex_cells=True)
-    assert sk.counts() == whole.counts()
+    for split in (5, 12, 22):
+        sk = build_skeleton(scene)
+        sk.add_vertex_cells(scene, vs[:split])
+        n = sk.counts()
+        sk.add_vertex_cells(scene, vs[:split])
+        assert sk.counts() == n
+        sk.add_vertex_cells(scene, vs[split:])
+        assert sk.counts() == whole.counts(), split
+        _corners_on_one_segment(scene, sk)
 
 
 def test_bad_vertices_and_cancel_leave_the_skeleton_as_it_was():
