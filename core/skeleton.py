@@ -1803,7 +1803,6 @@ def _add_one_cells(sk, G, faces, scene, eps, step, progress):
         _append_zero_cells(sk, G, faces, scene, [KINDS.index(n) for n in new["kind"]],
                            new["point"], new["dir"], new["support"], eps, step)
         one["ends"] = _join_boundary_cells(sk, n0, one["ends"], scene, eps)
-    C = len(one["kind"])
     sk.one_kind, sk.one_support, sk.one_s = one["kind"], one["support"], one["s"]
     sk.one_ends, sk.one_orientation = one["ends"], one["orientation"]
     # the blockers at each cell's middle: from its validity test where the cell is one

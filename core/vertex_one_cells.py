@@ -499,8 +499,10 @@ def _shared_lines(sk, scene, z_vert, z_line, z_dir, z_seg, z_blk, z_gen):
     Ls = np.concatenate([sk.segment, np.asarray(z_seg, float).reshape(-1, 2, 3)])
     owner = np.concatenate([np.full(n0, -1, np.int64), z_vert])
     # which 0-cell a group keeps: a skeleton 0-cell (0), a corner with generators (1), a plain one (2)
-    plain = np.array([not len(g) for g in list(sk.generators) + list(z_gen)], bool)
-    rank = np.where(np.concatenate([sk.kind == KINDS.index("CORNER"), np.ones(K, bool)]), np.where(plain, 2, 1), 0)
+    corner = np.concatenate([sk.kind == KINDS.index("CORNER"), np.ones(K, bool)])
+    rank = np.zeros(n0 + K, np.int64)
+    rank[corner] = [1 if len(g) else 2 for g in
+                    [sk.generators[i] for i in np.flatnonzero(corner[:n0]).tolist()] + list(z_gen)]
     pairs = []
     for v in np.unique(z_vert).tolist():
         P = np.asarray(scene.vertices[v], float)
@@ -736,9 +738,9 @@ def add_vertex_cells(sk, scene, vertices=None, progress=None, cancel=None) -> di
         sk, scene, z_vert, z_line, z_dir, z_seg, z_blk, z_gen)
     row = n0 + np.cumsum(keep) - 1                     # the new rows' ids, the dropped taken out
     final = np.where(target >= n0, row[np.maximum(target - n0, 0)], target)
-    at = lambda z: int(final[z - n0]) if z >= n0 else int(z)
-    cols["ends"] = [[at(a), at(b)] for a, b in cols["ends"]]
-    all_cuts = [(c, s_cut, at(z)) for c, s_cut, z in all_cuts]
+    at = lambda z: np.where(z >= n0, final[np.maximum(z - n0, 0)], z)
+    cols["ends"] = at(np.array(cols["ends"], np.int64).reshape(-1, 2))
+    all_cuts = [(c, s_cut, int(at(z))) for c, s_cut, z in all_cuts]
     z_line, z_dir, z_seg, z_blk, z_gen = ([x for x, k in zip(col, keep) if k]
                                           for col in (z_line, z_dir, z_seg, z_blk, z_gen))
     rep["corners_new"] = int(keep.sum())
