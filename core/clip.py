@@ -48,10 +48,13 @@ def clip_halfspace(verts: np.ndarray, nv: np.ndarray, n: np.ndarray, d: np.ndarr
     nv_out = np.where(nv_out >= 3, nv_out, 0)
     if labels is None:
         return out, nv_out
-    # the edge leaving a kept vertex continues its edge; the edge leaving a crossing point
-    # runs along the plane when the polygon was leaving the half-space there
+    # the edge leaving a kept vertex continues its edge, except where the vertex is on the
+    # plane and its edge leaves the half-space: the polygon then runs along the plane to where
+    # it comes back in; the edge leaving a crossing point runs along the plane when the
+    # polygon was leaving the half-space there
+    lab_kept = np.where((s == 0) & (s_next < 0), plane_label, labels)
     lab_cross = np.where(s >= 0, plane_label, labels)
-    cand_lab = np.stack([labels, lab_cross], axis=2).reshape(N, 2 * V)
+    cand_lab = np.stack([lab_kept, lab_cross], axis=2).reshape(N, 2 * V)
     return out, nv_out, np.take_along_axis(cand_lab, order, axis=1)
 
 

@@ -31,6 +31,10 @@ DIAGONAL = -1          # seam between convex pieces of one face (never a boundar
 HORIZON = -2           # the plane of P's own face: the up blocker's own boundary
 INTERSECTION = -3      # an occluder passing through the blocker face
 
+#: the label a crease of a face seen folded gets in the occluder pool while the pieces are
+#: made (a diagonal that is a boundary, not a seam, behind P as in front); DIAGONAL after
+CREASE = -6
+
 #: a VEHalfCell.upface value (not an e label): the up blocker of a vertex's segments that
 #: start at it, its own solid behind it (core.vertex_cells)
 OWN = -4
@@ -64,6 +68,9 @@ class VCell:
     v: np.ndarray
     downface: int
     boundaries: list = field(default_factory=list)
+    #: key of the 2-D frame its loops are in (``VisibilityPolyhedron.frames``): downface, or
+    #: one piece of it where a non-planar face is seen too widely for one frame
+    frame: int = -1
 
 
 def _point_in_loops(pt2, loops2):
@@ -82,6 +89,12 @@ def own_faces(scene, point, tol=None):
     """Faces whose closed polygon contains ``point`` (within ε): (k,) face indices, by the
     convex pieces (a point is in a convex piece when it is in its plane and on the inner side
     of every edge, within ε)."""
+    return np.unique(scene.piece_face[own_pieces(scene, point, tol)])
+
+
+def own_pieces(scene, point, tol=None):
+    """The convex pieces (rows of ``scene.piece_*``) whose closed polygon contains ``point``
+    within ε, in increasing order."""
     eps = scene.epsilon if tol is None else tol
     n, V, nv = scene.piece_normals, scene.piece_verts, scene.piece_nv
     cand = np.flatnonzero(np.abs(n @ point - scene.piece_offsets) <= eps)
@@ -96,7 +109,7 @@ def own_faces(scene, point, tol=None):
     dist = ((point - A) * inward).sum(-1) / np.where(L > 0, L, 1.0)
     valid = np.arange(V.shape[1])[None, :] < nv[cand][:, None]
     inside = np.all(np.where(valid & (L > 0), dist >= -eps, True), axis=1)
-    return np.unique(scene.piece_face[cand[inside]])
+    return cand[inside]
 
 
 def targets_and_pool(scene, include_lights=True):
@@ -156,25 +169,37 @@ class VisibilityPolyhedron:
     # ------------------------------------------------------------------ construction
     def _build(self, include_lights):
         clips = [] if self.normal is None else [(self.normal, HORIZON)]
-        down, up, lab, a3, b3 = self._visible_pieces(include_lights, clips, free_back=self.normal is None,
-                                                     up_value=self.upface)
-        self._finish(down, up, lab, a3, b3)
+        down, up, lab, a3, b3, group = self._visible_pieces(include_lights, clips, free_back=self.normal is None,
+                                                            up_value=self.upface)
+        self._finish(down, up, lab, a3, b3, group)
 
-    def _visible_pieces(self, include_lights, clips, free_back, up_value, drop_faces=(), frames=None):
+    def _visible_pieces(self, include_lights, clips, free_back, up_value, drop_rows=(), frames=None):
         """The VE half-cells' pieces (down face, up face, label, start, end in 3-D) of the
         directions inside the cone {d : n_i·d >= 0} given by ``clips`` [(n_i, label_i)].
 
         free_back: both blockers of each segment (a point in free space); otherwise every piece
-        gets ``up_value``. drop_faces: faces neither seen nor occluding (those through P).
-        ``frames`` {face: (O, U, W, n)} are reused (made and stored when None)."""
+        gets ``up_value``. drop_rows: rows of :func:`targets_and_pool` neither seen nor
+        occluding (the pieces through P, and the rest of their faces where a face is planar; the
+        other pieces of a non-planar face keep all of their diagonals, since a diagonal through
+        P's own piece is where P's own surface folds). ``frames`` {key: (O, U, W, n)} are
+        reused (made and stored when None, with ``_split_faces``): a face's, or where a
+        non-planar face has no :func:`loop_frame`, one per piece (key ``_group_base`` + row).
+        Returns (down, up, label, start, end, group): group is the frame key each piece's loops
+        are formed in."""
         scene, P = self.scene, self.point
         verts, nv, face, normals, offsets, labels, pool = targets_and_pool(scene, include_lights)
         # non-planar faces (lights are planar): their triangles lie in planes of their own
         self._folded = np.concatenate([scene.nonplanar_faces(), np.zeros(int(face.max(initial=-1)) + 1 - scene.n_faces, bool)])
         folded = self._folded[face]
+        self._group_base = base = len(self._folded)
+        if frames is None:
+            self._split_faces = np.zeros(len(self._folded), bool)
         pool_row = np.arange(len(nv))
-        if len(drop_faces):
-            k = ~np.isin(pool.face, np.asarray(drop_faces))
+        src = np.arange(len(nv))
+        dropped = np.zeros(len(nv), bool)
+        dropped[np.asarray(drop_rows, np.int64)] = True
+        if dropped.any():
+            k = ~dropped
             pool = OccluderPool(pool.verts[k], pool.nv[k], pool.normals[k], pool.offsets[k],
                                 pool.face[k], pool.edge[k])
             pool_row = np.where(k, np.cumsum(k) - 1, -1)
@@ -183,15 +208,18 @@ class VisibilityPolyhedron:
         eps = scene.epsilon
         # every face seen from P, oriented so that P is on its positive side (CCW seen from P)
         h = normals @ P - offsets
-        keep = (np.abs(h) > eps) & ~np.isin(face, np.asarray(drop_faces, np.int64))
+        keep = (np.abs(h) > eps) & ~dropped
+        partial = np.zeros(len(self._folded), bool)
+        partial[face[dropped]] = True
         verts, nv, face, normals, labels = verts[keep].copy(), nv[keep], face[keep], normals[keep].copy(), labels[keep].copy()
-        pool_row, folded = pool_row[keep], folded[keep]
+        pool_row, folded, src = pool_row[keep], folded[keep], src[keep]
         back = np.flatnonzero(h[keep] < 0)
         # a face whose pieces P sees from both sides is folded over its crease, seen from P:
         # the crease bounds what is seen of it there, and is kept
         sides = np.zeros((len(self._folded), 2), bool)
         sides[face, (h[keep] < 0).astype(np.int64)] = True
-        crease = folded & sides[face].all(1)
+        self._crease_face = self._folded & (sides.all(1) | partial)
+        crease = self._crease_face[face]
         reverse_rows(verts, nv, back, labels)
         normals[back] *= -1
         for cn, clabel in clips:
@@ -199,18 +227,29 @@ class VisibilityPolyhedron:
             verts, nv, labels = clip_halfspace(verts, nv, n, -(n * P).sum(1), labels, clabel)
         alive = nv >= 3
         T = _Targets(verts[alive], nv[alive], face[alive], normals[alive], labels[alive], pool_row[alive], folded[alive],
-                     crease[alive])
+                     crease[alive], src[alive])
         if frames is None:
             # one 2-D frame per blocker face so that the pieces of a face share coordinates
             frames = {}
             for f in np.unique(T.face):
-                r0 = np.flatnonzero(T.face == f)[0]
+                rows = np.flatnonzero(T.face == f)
+                r0 = rows[0]
                 u, v = plane_frame(T.normals[r0])
                 frames[int(f)] = (T.verts[r0, : T.nv[r0]].mean(0), u, v, T.normals[r0])
+                if T.folded[r0]:
+                    lf = loop_frame(P, T.verts[rows], T.nv[rows])
+                    if lf is not None:
+                        frames[int(f)] = lf
+                        continue
+                    self._split_faces[f] = True
+                    for r in rows:
+                        frames[base + int(T.src[r])] = piece_frame(T.verts[r, : T.nv[r]], T.normals[r])
             self.frames = frames
+        # the pieces of a face split for its loops are bounded by its diagonals too
+        T.crease = T.crease | self._split_faces[T.face]
         if not len(T.nv):
             z = np.zeros(0, np.int64)
-            return z, z, z, np.zeros((0, 3)), np.zeros((0, 3))
+            return z, z, z, np.zeros((0, 3)), np.zeros((0, 3)), z
         T.frame(frames)
         # a target clipped to a sliver thinner than ε (a face seen edge-on at the horizon) has
         # no directions of its own
@@ -221,7 +260,7 @@ class VisibilityPolyhedron:
             T.frame(frames)
         if not len(T.nv):
             z = np.zeros(0, np.int64)
-            return z, z, z, np.zeros((0, 3)), np.zeros((0, 3))
+            return z, z, z, np.zeros((0, 3)), np.zeros((0, 3)), z
         ex_face, ex_row = T.exclude()
         front = project_occluders(T.points(P), T.verts, T.nv, T.normals, T.O, T.U, T.W, pool,
                                   exclude_face=ex_face, exclude_row=ex_row, eps=eps)
@@ -234,25 +273,29 @@ class VisibilityPolyhedron:
         q, lab, a2, b2 = pieces
         a3 = T.O[q] + a2[:, :1] * T.U[q] + a2[:, 1:] * T.W[q]
         b3 = T.O[q] + b2[:, :1] * T.U[q] + b2[:, 1:] * T.W[q]
-        return T.face[q], np.asarray(up, np.int64), lab, a3, b3
+        group = np.where(self._split_faces[T.face[q]], base + T.src[q], T.face[q])
+        return T.face[q], np.asarray(up, np.int64), lab, a3, b3, group
 
-    def _finish(self, down, up, lab, a3, b3):
-        """Half-cells from the pieces, then the V-cells (FormLoops per blocker pair)."""
+    def _finish(self, down, up, lab, a3, b3, group):
+        """Half-cells from the pieces, then the V-cells (FormLoops per blocker pair, in the
+        frame of each piece's ``group``)."""
         P = self.point
         fwd = self._forward(lab, a3, b3)
         self.halfcells = [VEHalfCell(int(up[i]), P, int(lab[i]), int(down[i]), a3[i], b3[i], bool(fwd[i]), i)
                           for i in range(len(down))]
         a2 = np.zeros((len(down), 2))
         b2 = np.zeros((len(down), 2))
-        for f in np.unique(down):
-            m = down == f
-            a2[m], b2[m] = self._in_frame(int(f), a3[m]), self._in_frame(int(f), b3[m])
-        self._form_vcells(np.asarray(down), np.asarray(up), a2, b2)
+        group = np.asarray(group, np.int64)
+        for g in np.unique(group):
+            m = group == g
+            a2[m], b2[m] = self._in_frame(int(g), a3[m]), self._in_frame(int(g), b3[m])
+        self._form_vcells(np.asarray(down), np.asarray(up), a2, b2, group)
 
     def _in_frame(self, f, X):
         """2-D coordinates of points X (M,3) of face f in its frame. A face whose pieces lie in
-        several planes is seen through its frame's plane: X is carried there from P (so that
-        the loops in the frame are the directions from P, as ``cell_at`` tests them)."""
+        several planes is seen through its frame's plane (:func:`loop_frame`): X is carried
+        there from P (so that the loops in the frame are the directions from P, as ``cell_at``
+        tests them)."""
         O, U, W, n = self.frames[f]
         folded = getattr(self, "_folded", None)
         if folded is not None and f < len(folded) and folded[f]:
@@ -271,8 +314,11 @@ class VisibilityPolyhedron:
         scene, P, eps = self.scene, self.point, self.scene.epsilon
         Q = len(T.nv)
         # point reflection through P turns the back cone into the front cone
+        # (the crease of a face P sees folded, or through its own piece, bounds the directions
+        # behind P that see it too: CREASE keeps it apart from the seams of convex splits)
+        redge = np.where(self._crease_face[pool.face][:, None] & (pool.edge == DIAGONAL), CREASE, pool.edge)
         rpool = OccluderPool(2 * P - pool.verts, pool.nv, pool.normals, 2 * (pool.normals @ P) - pool.offsets,
-                             pool.face, pool.edge)
+                             pool.face, redge)
         # anti(T_A) ∩ T_B: project the reflected pieces onto a far copy of T_B (behind all of
         # the scene), then scale back: planes parallel to B map by a homothety about P
         hB = (T.normals * (P - T.O)).sum(1)
@@ -333,17 +379,18 @@ class VisibilityPolyhedron:
         fwd[have] = (me * mp).sum(1) >= 0
         return fwd
 
-    def _closing_piece(self, upf, f, end, start, gap):
+    def _closing_piece(self, upf, f, end, start, gap, g=None):
         """The VE half-cell from an open chain's ``end`` to its ``start`` (3-D, on face f)
         along a scene edge that both lie on seen from P, or None: each within 2 ``gap`` of
         the line where the plane through P and the edge meets f's plane and inside the edge's
         angle at P (by 2 ``gap``), with the edge no farther from P than the face there. Of
         several such edges the nearest to both (then the lowest half-edge). Two gaps as in
-        FormLoops: an occluder the union leaves out as thin is up to twice the gap wide."""
+        FormLoops: an occluder the union leaves out as thin is up to twice the gap wide. ``g``:
+        the key of the loop's frame (f's own by default)."""
         scene, P = self.scene, self.point
         if np.linalg.norm(start - end) <= gap:
             return None
-        n = self.frames[f][3]
+        n = self.frames[f if g is None else g][3]
         mesh = scene.mesh
         A, B = scene.vertices[mesh.start] - P, scene.vertices[mesh.end] - P
         m = np.cross(A, B)
@@ -373,7 +420,7 @@ class VisibilityPolyhedron:
         fwd = bool(self._forward(np.array([h]), end[None], start[None])[0])
         return VEHalfCell(upf, P, h, f, end.copy(), start.copy(), fwd, len(self.halfcells))
 
-    def _closure_seen(self, upf, f, starts2, hc, gap):
+    def _closure_seen(self, upf, f, starts2, hc, gap, g=None):
         """Whether a closing piece hc of the chain with piece starts ``starts2`` (2-D, on face
         f) looks like a boundary of the pair's cell (a check by rays, not a proof): closed by
         it the loop is not thin, and from P, along the directions just on its left (the
@@ -382,9 +429,11 @@ class VisibilityPolyhedron:
         behind P what the pair's up blocker says (v's own solid for ``OWN``; on a surface
         point, its own face, not cast). The step stays clear of embree's float32 noise at
         the piece (at vertex 301 of 40 boxes rays 0.1 to 0.5 ε inside still hit the sliver
-        the union left out; 1 ε is clean)."""
-        n = self.frames[f][3]
-        loop = np.concatenate([starts2, self._in_frame(f, hc.start[None])])
+        the union left out; 1 ε is clean). ``g``: the key of the loop's frame (f's own by
+        default)."""
+        g = f if g is None else g
+        n = self.frames[g][3]
+        loop = np.concatenate([starts2, self._in_frame(g, hc.start[None])])
         if thin_polygons(loop[None], np.array([len(loop)]), np.array([gap]))[0]:
             return False
         per = np.linalg.norm(np.roll(loop, -1, 0) - loop, axis=1).sum()
@@ -418,11 +467,14 @@ class VisibilityPolyhedron:
         then the check that asks fails, which keeps the chain open)."""
         return self.scene.first_face(self.point + 1e-7 * self.scene.size * d, d, self.include_lights)
 
-    def _form_vcells(self, down, up, a2, b2):
+    def _form_vcells(self, down, up, a2, b2, group=None):
+        """FormLoops per (up blocker, frame key ``group``: the down face's by default)."""
+        group = down if group is None else group
         self.oriented_cells, self.open_chains = [], []
-        pairs = np.unique(np.stack([up, down], 1), axis=0) if len(down) else np.zeros((0, 2), np.int64)
-        for upf, f in pairs:
-            idx = np.flatnonzero((down == f) & (up == upf))
+        pairs = np.unique(np.stack([up, group], 1), axis=0) if len(down) else np.zeros((0, 2), np.int64)
+        for upf, g in pairs:
+            idx = np.flatnonzero((group == g) & (up == upf))
+            f = int(down[idx[0]])
             ext = float(np.ptp(np.concatenate([a2[idx], b2[idx]]), axis=0).max())
             gap = float(coincidence_tolerance(ext, self.scene.epsilon))
             loops, open_ = _form_loops(a2[idx], b2[idx], gap=gap)
@@ -437,13 +489,13 @@ class VisibilityPolyhedron:
             still = []
             for c in open_:
                 first, last = self.halfcells[int(idx[c[0]])], self.halfcells[int(idx[c[-1]])]
-                hc = self._closing_piece(int(upf), int(f), last.end, first.start, gap) if len(c) >= 2 else None
-                if hc is None or not self._closure_seen(int(upf), int(f), a2[idx[c]], hc, gap):
+                hc = self._closing_piece(int(upf), f, last.end, first.start, gap, int(g)) if len(c) >= 2 else None
+                if hc is None or not self._closure_seen(int(upf), f, a2[idx[c]], hc, gap, int(g)):
                     still.append(c)
                     continue
                 self.halfcells.append(hc)
-                a2 = np.concatenate([a2, self._in_frame(int(f), hc.start[None])])
-                b2 = np.concatenate([b2, self._in_frame(int(f), hc.end[None])])
+                a2 = np.concatenate([a2, self._in_frame(int(g), hc.start[None])])
+                b2 = np.concatenate([b2, self._in_frame(int(g), hc.end[None])])
                 idx = np.append(idx, hc.id)
                 loops.append(list(c) + [len(idx) - 1])
             open_ = still
@@ -471,8 +523,9 @@ class VisibilityPolyhedron:
                 else:
                     self.open_chains.extend(int(idx[i]) for i in loops[hk])
             for k, members in cells.items():
-                self.oriented_cells.append(VCell(int(upf), self.point, int(f),
-                                                 [[self.halfcells[int(idx[i])] for i in loops[m]] for m in members]))
+                self.oriented_cells.append(VCell(int(upf), self.point, f,
+                                                 [[self.halfcells[int(idx[i])] for i in loops[m]] for m in members],
+                                                 int(g)))
         # a free point's cell (A, P, B) is also traced from the other side as (B, P, A)
         self.vcells = [c for c in self.oriented_cells
                        if self.normal is not None or c.upface < 0 or c.upface < c.downface]
@@ -504,9 +557,10 @@ class VisibilityPolyhedron:
         # flatten every loop edge of every cell, in the cell's 2-D frame
         ea, eb, ecell, cn, coff, cO, cU, cW = [], [], [], [], [], [], [], []
         for c, cell in enumerate(cells):
-            O, U, W, n = self.frames[cell.downface]
+            key = cell.downface if cell.frame < 0 else cell.frame
+            O, U, W, n = self.frames[key]
             for loop in cell.boundaries:
-                s2 = self._in_frame(cell.downface, np.array([hc.start for hc in loop]))
+                s2 = self._in_frame(key, np.array([hc.start for hc in loop]))
                 ea.append(s2)
                 eb.append(np.roll(s2, -1, 0))
                 ecell.append(np.full(len(s2), c))
@@ -559,19 +613,48 @@ class VisibilityPolyhedron:
         return -g / (2.0 * np.pi)
 
 
+def piece_frame(V, n):
+    """The 2-D frame (O, U, W, n) of one convex piece V (k,3) with unit normal n."""
+    u, w = plane_frame(n)
+    return (V.mean(0), u, w, n)
+
+
+def loop_frame(P, verts, nv):
+    """The frame (O, U, W, n) in which a non-planar face's loops are formed, seen from P: the
+    plane across the mean direction c from P to its pieces' corners verts (k,V,3), at their
+    mean depth along c, with n = -c towards P. Every corner is in front of it seen from P (the
+    central projection through P keeps the loops' turning there), where no single piece's plane
+    is when P sees the face folded, some pieces on either side of another's plane. None where
+    the corners do not lie within 85° of one direction (a face close to P, folded round it):
+    its loops are then formed piece by piece."""
+    valid = np.arange(verts.shape[1])[None, :] < np.asarray(nv)[:, None]
+    X = verts[valid] - P
+    X = X / np.linalg.norm(X, axis=1)[:, None]
+    c = X.sum(0)
+    if np.linalg.norm(c) == 0:
+        return None
+    c /= np.linalg.norm(c)
+    if (X @ c).min() <= np.cos(np.radians(85.0)):
+        return None
+    depth = float(((verts[valid] - P) @ c).mean())
+    n = -c
+    u, w = plane_frame(n)
+    return (P + depth * c, u, w, n)
+
+
 class _Targets:
     """Oriented convex target polygons seen from P, with their faces' 2-D frames; ``row`` each
     one's row in the occluder pool, ``folded`` whether its face's pieces lie in several planes
     (so that they can hide each other), ``crease`` whether P sees them from both sides (the
     face folds over its crease, seen from P, and the crease bounds what is seen of it)."""
 
-    def __init__(self, verts, nv, face, normals, labels, row, folded, crease):
+    def __init__(self, verts, nv, face, normals, labels, row, folded, crease, src):
         self.verts, self.nv, self.face, self.normals, self.labels = verts, nv, face, normals, labels
-        self.row, self.folded, self.crease = row, folded, crease
+        self.row, self.folded, self.crease, self.src = row, folded, crease, src
 
     def take(self, k):
         return _Targets(self.verts[k], self.nv[k], self.face[k], self.normals[k], self.labels[k], self.row[k],
-                        self.folded[k], self.crease[k])
+                        self.folded[k], self.crease[k], self.src[k])
 
     def exclude(self, rows=None):
         """(exclude_face, exclude_row) for project_occluders: a target's own face, or, where its
@@ -624,6 +707,7 @@ def _pieces(T, C2, Cnv, Clabels, occluder_parts, target_of, epsilon):
     lab[pt] = Clabels[ps[pt], bp.slot[pt]]
     lab[~pt] = occ.labels[ps[~pt], bp.slot[~pt]]
     keep = ~(pt & (lab == DIAGONAL) & ~T.crease[target_of[bp.query]])
+    lab = np.where(lab == CREASE, DIAGONAL, lab)
     return bp.query[keep], lab[keep], bp.a[keep], bp.b[keep]
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from .polygons import plane_frame
-from .polyhedron import HORIZON, OWN, VisibilityPolyhedron, own_faces, targets_and_pool
+from .polyhedron import HORIZON, OWN, VisibilityPolyhedron, loop_frame, own_pieces, piece_frame, targets_and_pool
 #: seam labels: -SEAM - i for the plane of star plane i
 SEAM = 100
 
@@ -33,15 +33,28 @@ def _components(scene):
     return comp, closed
 
 
-def local_sectors(scene, point, faces, tol):
-    """The angular sector of each face at ``point``: (a, b, n, full) with a, b unit directions
-    of its boundary (the face turns counter-clockwise about n from a to b), full where the
-    point is inside the face (the sector is the whole plane)."""
+def star_polygons(scene, pieces):
+    """The polygons of the star made of the pieces through a point: [(vertices (k,3), unit
+    normal, face)], each planar face whole (once), and each piece of a non-planar face through
+    the point on its own (a non-planar face is its triangles, in planes of their own)."""
+    folded = scene.nonplanar_faces()
+    out, seen = [], set()
+    for p in np.asarray(pieces)[np.argsort(scene.piece_face[pieces], kind="stable")]:
+        f = int(scene.piece_face[p])
+        if folded[f]:
+            out.append((scene.piece_verts[p, : scene.piece_nv[p]], scene.piece_normals[p], f))
+        elif f not in seen:
+            seen.add(f)
+            out.append((scene.vertices[scene.faces[f]], scene.face_normals[f], f))
+    return out
+
+
+def local_sectors(point, polygons, tol):
+    """The angular sector of each polygon (vertices, n, face) at ``point``: (a, b, n, full)
+    with a, b unit directions of its boundary (the polygon turns counter-clockwise about n
+    from a to b), full where the point is inside it (the sector is the whole plane)."""
     out = []
-    for f in faces:
-        idx = scene.faces[f]
-        V = scene.vertices[idx]
-        n = scene.face_normals[f]
+    for V, n, _ in polygons:
         d = np.linalg.norm(V - point, axis=1)
         k = int(np.argmin(d))
         if d[k] <= tol:
@@ -139,25 +152,36 @@ class VertexPolyhedron(VisibilityPolyhedron):
         self.point = P = np.asarray(point, np.float64).reshape(3)
         self.normal = None
         eps = scene.epsilon
-        own = own_faces(scene, P)
+        pieces = own_pieces(scene, P)
+        own = np.unique(scene.piece_face[pieces])
         self.own_faces = own
         self.upface = OWN if len(own) else -1
+        # the star: v's planar faces whole, and the pieces through v of its non-planar ones
+        star = star_polygons(scene, pieces)
+        star_face = np.array([f for _, _, f in star], np.int64)
         comp, closed = _components(scene)
         self.solid_stars = []
-        for c in np.unique(comp[own]) if len(own) else []:
+        for c in np.unique(comp[star_face]) if len(star) else []:
             if closed[c]:
-                self.solid_stars.append(local_sectors(scene, P, own[comp[own] == c], eps))
+                self.solid_stars.append(local_sectors(P, [s for s in star if comp[s[2]] == c], eps))
         # the star's planes, each once
         planes = []
-        for n in scene.face_normals[own]:
+        for _, n, _ in star:
             if not any(abs(n @ m) > 1 - 1e-9 for m in planes):
                 planes.append(n)
         self.planes = np.array(planes).reshape(-1, 3)
+        # rows neither seen nor occluding: v's pieces, and the rest of its planar faces (a
+        # non-planar face's other pieces are seen from v where its surface folds)
+        folded = scene.nonplanar_faces()
+        rows = np.isin(scene.piece_face, own[~folded[own]])
+        rows[pieces] = True
+        self._drop_rows = np.flatnonzero(rows)
         # inside an open sheet (its own faces in one plane cover the whole disk around it) every
         # line through v that is not in that plane crosses the sheet at v: the segments through
         # v end there on both sides, so v is their up blocker (OWN), as it is for a solid
-        self.inside_sheet = _covers_disk(local_sectors(scene, P, own, eps)) if len(own) else False
+        self.inside_sheet = _covers_disk(local_sectors(P, star, eps)) if len(star) else False
         self.cones = self._cones()
+        self._drop_seam_planes()
         self._build_cones(include_lights)
 
     # ------------------------------------------------------------------ the arrangement
@@ -171,6 +195,34 @@ class VertexPolyhedron(VisibilityPolyhedron):
 
     def _leaves_freely(self, d):
         return self.is_free(d)
+
+    def _kinds(self):
+        """{signs: (free, free_back)} of the cones (free_back None in a solid cone)."""
+        out = {}
+        for s, r in self.cones:
+            free = bool(self.is_free(r)[0])
+            out[tuple(s)] = (free, bool(self.is_free(-r)[0]) and not self.inside_sheet if free else None)
+        return out
+
+    def _drop_seam_planes(self):
+        """Leave out the planes that are seams wherever they bound a cone (the cones on their
+        two sides are alike: every plane of an open star's, and those of v's faces lying
+        inside a free region): the arrangement of the others has cones of one kind each, and
+        its fewer, wider cones cut the targets less (thin cones between planes a few degrees
+        apart cut them into slivers that the union leaves out)."""
+        kinds = self._kinds()
+        keep = []
+        for i in range(len(self.planes)):
+            for s, k in kinds.items():
+                other = list(s)
+                other[i] = -other[i]
+                o = kinds.get(tuple(other))
+                if o is not None and o != k:
+                    keep.append(i)
+                    break
+        if len(keep) < len(self.planes):
+            self.planes = self.planes[keep]
+            self.cones = self._cones()
 
     def _cones(self):
         """[(signs, representative direction)] of every cell of the planes' arrangement."""
@@ -213,12 +265,28 @@ class VertexPolyhedron(VisibilityPolyhedron):
     def _global_frames(self, include_lights):
         verts, nv, face, normals, offsets, _, _ = targets_and_pool(self.scene, include_lights)
         h = normals @ self.point - offsets
+        folded = np.concatenate([self.scene.nonplanar_faces(), np.zeros(len(self.scene.lights), bool)])
+        base = len(folded)
+        self._split_faces = np.zeros(base, bool)
         frames = {}
         for f in np.unique(face):
-            r0 = np.flatnonzero(face == f)[0]
+            rows = np.flatnonzero(face == f)
+            # a non-planar face's frame on a piece that is not through v (its plane is where
+            # the face is seen through, core.polyhedron._in_frame)
+            r0 = rows[np.argmax(np.abs(h[rows]))] if folded[f] else rows[0]
             n = normals[r0] * (1.0 if h[r0] >= 0 else -1.0)
             u, v = plane_frame(n)
             frames[int(f)] = (verts[r0, : nv[r0]].mean(0), u, v, n)
+            if folded[f]:
+                seen = rows[~np.isin(rows, self._drop_rows) & (np.abs(h[rows]) > self.scene.epsilon)]
+                lf = loop_frame(self.point, verts[seen], nv[seen])
+                if lf is not None:
+                    frames[int(f)] = lf
+                    continue
+                # seen too widely for one frame: its loops are formed piece by piece
+                self._split_faces[f] = True
+                for r in seen:
+                    frames[base + int(r)] = piece_frame(verts[r, : nv[r]], normals[r] * (1.0 if h[r] >= 0 else -1.0))
         return frames
 
     def _build_cones(self, include_lights):
@@ -234,9 +302,9 @@ class VertexPolyhedron(VisibilityPolyhedron):
             if not free:
                 continue
             clips = [(s * n, -SEAM - i) for i, (s, n) in enumerate(zip(signs, self.planes))]
-            down, up, lab, a3, b3 = self._visible_pieces(include_lights, clips, free_back=free_back,
-                                                         up_value=OWN, drop_faces=self.own_faces,
-                                                         frames=frames)
+            down, up, lab, a3, b3, grp = self._visible_pieces(include_lights, clips, free_back=free_back,
+                                                              up_value=OWN, drop_rows=self._drop_rows,
+                                                              frames=frames)
             # a plane between two free cones of the same kind is a seam, else v's horizon
             seam = lab <= -SEAM
             for i in np.unique(-SEAM - lab[seam]):
@@ -246,16 +314,16 @@ class VertexPolyhedron(VisibilityPolyhedron):
                 m = lab == -SEAM - i
                 if j is not None and info[j][1] and info[j][2] == free_back:
                     keep = ~m
-                    down, up, lab, a3, b3 = down[keep], up[keep], lab[keep], a3[keep], b3[keep]
+                    down, up, lab, a3, b3, grp = down[keep], up[keep], lab[keep], a3[keep], b3[keep], grp[keep]
                 else:
                     lab = np.where(m, HORIZON, lab)
-            parts.append((down, up, lab, a3, b3))
+            parts.append((down, up, lab, a3, b3, grp))
         if parts:
-            down, up, lab, a3, b3 = (np.concatenate([p[k] for p in parts]) for k in range(5))
+            down, up, lab, a3, b3, grp = (np.concatenate([p[k] for p in parts]) for k in range(6))
         else:
-            down = up = lab = np.zeros(0, np.int64)
+            down = up = lab = grp = np.zeros(0, np.int64)
             a3 = b3 = np.zeros((0, 3))
-        self._finish(down, up, lab, a3, b3)
+        self._finish(down, up, lab, a3, b3, grp)
 
     def face_at(self, directions) -> np.ndarray:
         """Face first seen along each direction; ``OWN`` where the direction enters the

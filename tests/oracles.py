@@ -96,6 +96,27 @@ def embree_faces(scene, p, d, own):
     return np.where(tri >= 0, owner[keep][np.maximum(tri, 0)], -1)
 
 
+def embree_faces_through(scene, p, d):
+    """Face embree hits first from p along d, only the triangles through p (within 1e-9 of the
+    scene's size) left out: the other triangles of a non-planar face through p are seen."""
+    tris, owner = scene.triangles()
+    tol = 1e-9 * scene.size
+    a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
+    n = np.cross(b - a, c - a)
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    off = np.abs(((p - a) * n).sum(1)) <= tol
+    # inside the triangle within tol: on the inner side of each edge's line in its plane
+    inside = np.ones(len(tris), bool)
+    for x, y in ((a, b), (b, c), (c, a)):
+        e = y - x
+        w = np.cross(n, e) / np.linalg.norm(e, axis=1)[:, None]
+        inside &= ((p - x) * w).sum(1) >= -tol
+    keep = ~(off & inside)
+    oracle = RayOracle(tris[keep])
+    tri, _ = oracle.first_hit(p + 1e-7 * scene.size * d, d)
+    return np.where(tri >= 0, owner[keep][np.maximum(tri, 0)], -1)
+
+
 def _sheet_normal(scene, P, faces):
     """The normal of a plane of ``faces`` (all through P, facing one way) whose angles at P add
     up to 2π: P is then inside a sheet of them. None for no such plane."""

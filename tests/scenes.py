@@ -100,3 +100,21 @@ def suzanne():
     ends = np.cumsum(z["face_sizes"])
     faces = [z["face_vertices"][e - k:e].tolist() for e, k in zip(ends, z["face_sizes"])]
     return core.Scene.from_polygons(z["vertices"], faces, lights=[])
+
+
+def wavy_sheets(seed, n=3, amp=0.15):
+    """Two open n×n grids of quads on the unit square, at heights 0 and 1, every corner
+    raised by normal noise of ``amp``: nearly every quad is not flat (two triangles folded
+    along a diagonal), and each sheet sees the other from both sides."""
+    rng = np.random.default_rng(seed)
+    V, F = [], []
+    for z0 in (0.0, 1.0):
+        base = len(V)
+        for i in range(n + 1):
+            for j in range(n + 1):
+                V.append([i / n, j / n, z0 + amp * rng.normal()])
+        for i in range(n):
+            for j in range(n):
+                a = base + i * (n + 1) + j
+                F.append([a, a + n + 1, a + n + 2, a + 1])
+    return core.Scene.from_polygons(np.array(V), F)

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from core.polyhedron import visibility_polyhedron
-from scenes import cornell_scene, random_tilted, shadow_hole_scene, surface_samples
+from scenes import cornell_scene, random_tilted, shadow_hole_scene, surface_samples, wavy_sheets
 
 ANGULAR_EPS = 1e-5   # radians: embree is float32, so its hits near an edge are this uncertain
 
@@ -202,8 +202,12 @@ def test_a_non_planar_mesh_seen_from_outside(offset):
     it. With the triangles seen in their first one's plane and never hiding each other, 238 to
     289 chains stayed open at the first three points and 0.5 % to 1.6 % of the directions found
     no cell (99.46 %, 98.36 %, 99.06 % agreement; every point fails this test); now at most 11
-    stay open and 99.87 % or more agree. This is short of the
-    planar scenes' 99.99 % (from inside the head, 93.6 %: see the README's "Not yet")."""
+    stay open and 99.87 % or more agree. A face folded round P so widely that no one plane
+    shows its loops has them formed piece by piece, and a shaft clip from a corner on the
+    shaft's plane labels the new side as the shaft's: now 99.985 % or more agree and at most 4
+    chains stay open. This is still short of the planar scenes' 99.99 % at the first two
+    points (from the head's center, on its symmetry plane where many of its edges lie, 94.8 %:
+    see the README's "Not yet")."""
     from scenes import suzanne
 
     scene = suzanne()
@@ -213,4 +217,42 @@ def test_a_non_planar_mesh_seen_from_outside(offset):
     d = rng.normal(size=(100_000, 3))
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     agree = vp.face_at(d) == scene.first_face(np.broadcast_to(P, d.shape), d, include_lights=True)
-    assert agree.mean() >= 0.998 and len(vp.open_chains) <= 12, (agree.mean(), len(vp.open_chains))
+    assert agree.mean() >= 0.9998 and len(vp.open_chains) <= 4, (agree.mean(), len(vp.open_chains))
+
+
+@pytest.mark.parametrize("seed,amp", [(0, 0.15), (3, 0.3)])
+def test_free_points_between_folded_sheets(seed, amp):
+    """Eight points between two open sheets of non-planar quads, on 100,000 directions: no
+    chain open and every direction's face is embree's. At the larger folds, faces close to a
+    point are folded round it (16 of them over the eight points) and have their loops formed
+    piece by piece. Before, at amplitude 0.3, 78.9 % to 98.5 % agreed, with 7 to 65 chains
+    open."""
+    scene = wavy_sheets(seed, amp=amp)
+    rng = np.random.default_rng(seed + 100)
+    d = np.random.default_rng(7).normal(size=(100_000, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    for k in range(8):
+        P = np.array([rng.uniform(0.05, 0.95), rng.uniform(0.05, 0.95), rng.uniform(0.3, 0.7)])
+        vp = visibility_polyhedron(scene, P)
+        assert not vp.open_chains, k
+        agree = vp.face_at(d) == scene.first_face(np.broadcast_to(P, d.shape), d, include_lights=True)
+        assert agree.mean() >= 0.9999, (k, agree.mean())
+
+
+def test_a_clip_from_a_corner_on_the_plane_runs_along_the_plane():
+    """A polygon whose corner lies on the clipping plane and whose next edge leaves the kept
+    side: the new side, from that corner to where the polygon comes back, lies on the plane
+    and carries the plane's label, not the edge's that left (at vertex 3 of Suzanne the back
+    face's corner lies on the shaft plane of the face in front: the pair region's side along
+    the front face's edge was labelled as the back face's diagonal, a seam, and dropped)."""
+    from core.clip import clip_halfspace
+    V = np.array([[[0.0, 1.0], [1.0, 0.0], [2.0, 1.0], [1.0, 3.0]]])
+    out, nv, lab = clip_halfspace(V, np.array([4]), np.array([[0.0, 1.0]]), np.array([-1.0]),
+                                  np.array([[10, 11, 12, 13]]), -7)
+    assert nv[0] == 3
+    np.testing.assert_allclose(out[0, :3], [[0, 1], [2, 1], [1, 3]])
+    assert lab[0, :3].tolist() == [-7, 12, 13]
+    # a corner on the plane whose edge stays inside keeps that edge's label
+    out, nv, lab = clip_halfspace(V, np.array([4]), np.array([[0.0, -1.0]]), np.array([1.0]),
+                                  np.array([[10, 11, 12, 13]]), -7)
+    assert nv[0] == 3 and lab[0, :3].tolist() == [10, 11, -7]

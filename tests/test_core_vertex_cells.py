@@ -10,8 +10,8 @@ import pytest
 import core
 from core.skeleton import build_skeleton
 from core.vertex_cells import OWN, vertex_polyhedron
-from oracles import box, cornell_box, embree_faces, grid, merge
-from scenes import box_on_floor
+from oracles import box, cornell_box, embree_faces, embree_faces_through, grid, merge
+from scenes import box_on_floor, wavy_sheets
 from test_core_skeleton import boxes_in_room, l_block, triangles
 
 
@@ -416,3 +416,40 @@ def test_thin_occluders_left_out_leave_no_chain_open(v):
     Every chain closes and the faces agree with embree."""
     from scenes import random_boxes
     closes_and_agrees_with_embree(random_boxes(40), v, min_free=0.1)
+
+
+@pytest.mark.parametrize("seed,amp", [(0, 0.15), (3, 0.3)])
+def test_every_vertex_of_folded_sheets(seed, amp):
+    """Every vertex of two open sheets of non-planar quads, on 100,000 directions: no chain
+    open, and the face each direction sees is embree's first hit, only the triangles through
+    the vertex left out (a quad's other triangle is seen from it where the quad folds; from
+    each vertex about one face is folded round it so widely that its loops are formed piece
+    by piece). With the vertex's faces left out whole, its cones cut by the faces'
+    planes and each face's loops formed in one plane, all 64 vertices fell short of 99.99 %
+    (63.5 % at worst) and 59 left chains open."""
+    scene = wavy_sheets(seed, amp=amp)
+    d = directions(100_000, 7)
+    for v in range(len(scene.vertices)):
+        p = scene.vertices[v]
+        vp = vertex_polyhedron(scene, p, include_lights=False)
+        assert not vp.open_chains, v
+        assert vp.is_free(d).all()                       # open sheets: nothing is solid
+        assert np.mean(vp.face_at(d) == embree_faces_through(scene, p, d)) >= 0.9999, v
+
+
+@pytest.mark.parametrize("v", [3, 77])
+def test_vertices_of_suzanne(v):
+    """Suzanne's vertices (454 of its 500 quads not flat, open at the eyes). At vertex 3 a quad
+    of the eye is 0.03 from the vertex and folded round it (no single plane shows its loops,
+    so they are formed piece by piece), and a shaft plane of its neighbour runs through a
+    corner of the back face. Measured on 100,000 directions: 99.994 % and 99.981 % agree with
+    embree, 2 and 4 chains open (21 vertices at 20,000 directions: 99.93 % to 100 %). Before,
+    53.8 % to 99.6 % (vertex 3: 82 %, 131 chains open)."""
+    from scenes import suzanne
+
+    scene = suzanne()
+    p = scene.vertices[v]
+    vp = vertex_polyhedron(scene, p, include_lights=False)
+    d = directions(100_000, 7)
+    agree = np.mean(vp.face_at(d) == embree_faces_through(scene, p, d))
+    assert agree >= 0.9995 and len(vp.open_chains) <= 4, (agree, len(vp.open_chains))
