@@ -118,3 +118,31 @@ def wavy_sheets(seed, n=3, amp=0.15):
                 a = base + i * (n + 1) + j
                 F.append([a, a + n + 1, a + n + 2, a + 1])
     return core.Scene.from_polygons(np.array(V), F)
+
+
+def noisy_cube_on_floor(seed, n=2, amp=0.06):
+    """A closed unit cube of n×n quads per side, 0.2 above a floor grid, every corner moved by
+    normal noise of ``amp``: a closed mesh whose quads are not flat, so that a vertex's solid is
+    bounded by the triangles through it, in planes of their own."""
+    rng = np.random.default_rng(seed)
+    index, V, F = {}, [], []
+
+    def vertex(p):
+        key = tuple(np.round(p, 9))
+        if key not in index:
+            index[key] = len(V)
+            V.append(p)
+        return index[key]
+
+    for axis in range(3):
+        for side in (0, 1):
+            for i in range(n):
+                for j in range(n):
+                    q = []
+                    for a, b in ((i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)):
+                        p = np.zeros(3)
+                        p[axis], p[(axis + 1) % 3], p[(axis + 2) % 3] = side, a / n, b / n
+                        q.append(vertex(p))
+                    F.append(q[::-1] if side == 0 else q)
+    V = np.array(V) + amp * rng.normal(size=(len(V), 3)) + np.array([0.0, 0.0, 0.2])
+    return core.Scene.from_polygons(*merge((V, F), grid(-1, 2, -1, 2, 0.0, 1)))

@@ -453,3 +453,41 @@ def test_vertices_of_suzanne(v):
     d = directions(100_000, 7)
     agree = np.mean(vp.face_at(d) == embree_faces_through(scene, p, d))
     assert agree >= 0.9995 and len(vp.open_chains) <= 4, (agree, len(vp.open_chains))
+
+
+def into_solid_by_rays(scene, p, d, solid_faces):
+    """(M,) bool: embree's first hit from p along d (the triangles through p left out) is one
+    of ``solid_faces`` seen from behind, from inside that closed mesh."""
+    from core.rays import RayOracle
+    tris, owner = scene.triangles()
+    a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
+    n = np.cross(b - a, c - a)
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    tol = 1e-9 * scene.size
+    through = np.abs(((p - a) * n).sum(1)) <= tol
+    for x, y in ((a, b), (b, c), (c, a)):
+        e = y - x
+        through &= ((p - x) * np.cross(n, e)).sum(1) / np.linalg.norm(e, axis=1) >= -tol
+    keep = ~through
+    tri, _ = RayOracle(tris[keep]).first_hit(p + 1e-7 * scene.size * d, d)
+    t = np.maximum(tri, 0)
+    return (tri >= 0) & ((n[keep][t] * d).sum(1) > 0) & np.isin(owner[keep][t], solid_faces)
+
+
+@pytest.mark.parametrize("seed", [0, 2])
+def test_every_vertex_of_a_closed_mesh_of_folded_quads(seed):
+    """Every corner of a closed cube of non-planar quads over a floor, on 100,000 directions:
+    the directions the vertex's star of triangles calls solid are those whose first hit is the
+    cube seen from inside (all but 1e-5), no chain is open, and every free direction's face is
+    embree's."""
+    from scenes import noisy_cube_on_floor
+    scene = noisy_cube_on_floor(seed)
+    cube = np.arange(24)
+    d = directions(100_000, 7)
+    for v in np.unique(np.concatenate([scene.faces[f] for f in cube])):
+        p = scene.vertices[v]
+        vp = vertex_polyhedron(scene, p, include_lights=False)
+        free = vp.is_free(d)
+        assert np.mean(into_solid_by_rays(scene, p, d, cube) == ~free) >= 1 - 1e-5, v
+        assert not vp.open_chains, v
+        assert np.mean(vp.face_at(d[free]) == embree_faces_through(scene, p, d[free])) >= 0.9999, v
