@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .polygons import plane_frame
+from .polygons import plane_frames
 from .polyhedron import HORIZON, OWN, VisibilityPolyhedron, loop_frame, own_pieces, piece_frame, targets_and_pool
 #: seam labels: -SEAM - i for the plane of star plane i
 SEAM = 100
@@ -268,25 +268,28 @@ class VertexPolyhedron(VisibilityPolyhedron):
         folded = np.concatenate([self.scene.nonplanar_faces(), np.zeros(len(self.scene.lights), bool)])
         base = len(folded)
         self._split_faces = np.zeros(base, bool)
-        frames = {}
-        for f in np.unique(face):
+        # a planar face's frame on its first piece, all at once
+        uf, r0 = np.unique(face, return_index=True)
+        n = normals[r0] * np.where(h[r0] >= 0, 1.0, -1.0)[:, None]
+        u, w = plane_frames(n)
+        valid = (np.arange(verts.shape[1])[None, :] < nv[r0][:, None])[..., None]
+        O = np.where(valid, verts[r0], 0.0).sum(1) / nv[r0][:, None]
+        frames = {int(f): (O[i], u[i], w[i], n[i]) for i, f in enumerate(uf)}
+        for f in uf[folded[uf]]:
             rows = np.flatnonzero(face == f)
-            # a non-planar face's frame on a piece that is not through v (its plane is where
-            # the face is seen through, core.polyhedron._in_frame)
-            r0 = rows[np.argmax(np.abs(h[rows]))] if folded[f] else rows[0]
-            n = normals[r0] * (1.0 if h[r0] >= 0 else -1.0)
-            u, v = plane_frame(n)
-            frames[int(f)] = (verts[r0, : nv[r0]].mean(0), u, v, n)
-            if folded[f]:
-                seen = rows[~np.isin(rows, self._drop_rows) & (np.abs(h[rows]) > self.scene.epsilon)]
-                lf = loop_frame(self.point, verts[seen], nv[seen])
-                if lf is not None:
-                    frames[int(f)] = lf
-                    continue
-                # seen too widely for one frame: its loops are formed piece by piece
-                self._split_faces[f] = True
-                for r in seen:
-                    frames[base + int(r)] = piece_frame(verts[r, : nv[r]], normals[r] * (1.0 if h[r] >= 0 else -1.0))
+            # a non-planar face's loops are in the frame of core.polyhedron.loop_frame, or,
+            # seen too widely for one, piece by piece (its own entry is then only the 2-D
+            # coordinates of its pieces, which each have their own; on the piece farthest from v)
+            seen = rows[~np.isin(rows, self._drop_rows) & (np.abs(h[rows]) > self.scene.epsilon)]
+            lf = loop_frame(self.point, verts[seen], nv[seen])
+            if lf is not None:
+                frames[int(f)] = lf
+                continue
+            r = rows[np.argmax(np.abs(h[rows]))]
+            frames[int(f)] = piece_frame(verts[r, : nv[r]], normals[r] * (1.0 if h[r] >= 0 else -1.0))
+            self._split_faces[f] = True
+            for r in seen:
+                frames[base + int(r)] = piece_frame(verts[r, : nv[r]], normals[r] * (1.0 if h[r] >= 0 else -1.0))
         return frames
 
     def _build_cones(self, include_lights):
