@@ -3,8 +3,8 @@
 
     python benchmarks/bench_vertex_cells.py            # the scenes below, one after another
     python benchmarks/bench_vertex_cells.py --quick    # the three smallest
-    python benchmarks/bench_vertex_cells.py --suzanne  # Suzanne only (over 25 minutes; not quoted:
-                                                       # V-cells at its vertices are not right yet)
+    python benchmarks/bench_vertex_cells.py --suzanne  # Suzanne only, every 20th vertex (--every K;
+                                                       # all 507 would take about half an hour)
 
 Per scene: polygons, vertices whose V-cells were built (one per point), their V-cell pieces, how
 many of those are made of the skeleton's own VE 1-cells (found by shafts, not by the families'
@@ -13,8 +13,9 @@ reason, CORNER 0-cells (after those of different vertices on one line became one
 became another vertex's corner, and a skeleton 0-cell), grazing cells cut where their edge's
 face changes, the V-cell loops' corners that run through one 0-cell of the skeleton's graph
 (from ``linked_vcells``, after the cuts), the rays of ``tests/oracles.vertex_cell_rays`` that agree with embree, and the seconds of
-``build_skeleton`` and of ``add_vertex_cells``. On Suzanne the two oracles (each builds every
-vertex's V-cells again) run on every 8th vertex, and the columns say so. Not a test.
+``build_skeleton`` and of ``add_vertex_cells``. On Suzanne the cells are built for every K-th
+vertex only (``--every``, 20 by default), the oracles run on those, and the columns say so. Not a
+test.
 """
 from __future__ import annotations
 
@@ -37,7 +38,8 @@ from bench_skeleton import random_boxes  # noqa: E402
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="the three smallest scenes")
-    ap.add_argument("--suzanne", action="store_true", help="Suzanne only, the oracles on every 8th vertex")
+    ap.add_argument("--suzanne", action="store_true", help="Suzanne only, every K-th vertex (--every)")
+    ap.add_argument("--every", type=int, default=20, help="with --suzanne: build the cells of every K-th vertex")
     args = ap.parse_args()
     scenes = [("box on the floor", box_on_floor), ("Cornell box 3x3", lambda: cornell_scene(3)),
               ("random tilted (seed 0)", lambda: random_tilted(0)),
@@ -59,12 +61,12 @@ def main():
         sk = core.build_skeleton(scene)
         t_build = time.perf_counter() - t
         t = time.perf_counter()
-        rep = sk.add_vertex_cells(scene)
+        some = np.unique(scene.mesh.start)[::args.every] if args.suzanne else None
+        rep = sk.add_vertex_cells(scene, vertices=some)
         t_add = time.perf_counter() - t
-        some = sk.cell_vertices[::8] if args.suzanne else None
-        linked, total, _, _ = vcell_loop_corners(scene, sk, vertices=some)
-        agree, rays = vertex_cell_rays(scene, sk, vertices=None if some is None else set(some.tolist()))
-        of = "" if some is None else f" ({len(some)} vertices)"
+        linked, total, _, _ = vcell_loop_corners(scene, sk)
+        agree, rays = vertex_cell_rays(scene, sk)
+        of = "" if some is None else f" (every {args.every}th vertex)"
         r = rep["by_reason"]
         row = (name, scene.n_faces, rep["vertices"], rep["half_cells"], rep["in_skeleton"], rep["unmatched_pieces"],
                rep["cells_new"], r["NON_SILHOUETTE"], r["OWN"], r["SELF_OCCLUSION"], r["HORIZON"], r["INTERSECTION"], r["NO_GENERATOR"],

@@ -183,7 +183,7 @@ class VisibilityPolyhedron:
         other pieces of a non-planar face keep all of their diagonals, since a diagonal through
         P's own piece is where P's own surface folds). ``frames`` {key: (O, U, W, n)} are
         reused (made and stored when None, with ``_split_faces``): a face's, or where a
-        non-planar face has no :func:`loop_frame`, one per piece (key ``_group_base`` + row).
+        non-planar face has no :func:`loop_frame`, one per piece (key :func:`group_base` + row).
         Returns (down, up, label, start, end, group): group is the frame key each piece's loops
         are formed in."""
         scene, P = self.scene, self.point
@@ -191,9 +191,9 @@ class VisibilityPolyhedron:
         # non-planar faces (lights are planar): their triangles lie in planes of their own
         self._folded = np.concatenate([scene.nonplanar_faces(), np.zeros(int(face.max(initial=-1)) + 1 - scene.n_faces, bool)])
         folded = self._folded[face]
-        self._group_base = base = len(self._folded)
+        base = group_base(scene)
         if frames is None:
-            self._split_faces = np.zeros(len(self._folded), bool)
+            self._split_faces = np.zeros(base, bool)
         pool_row = np.arange(len(nv))
         src = np.arange(len(nv))
         dropped = np.zeros(len(nv), bool)
@@ -264,6 +264,11 @@ class VisibilityPolyhedron:
         ex_face, ex_row = T.exclude()
         front = project_occluders(T.points(P), T.verts, T.nv, T.normals, T.O, T.U, T.W, pool,
                                   exclude_face=ex_face, exclude_row=ex_row, eps=eps)
+        # on a non-planar face's piece, an occluder's side that a shaft clip put along the
+        # piece's boundary is named by that edge (done on planar faces too, it left chains open
+        # on interpenetrating boxes; not followed: they keep CLIP_SHAFT there, as before)
+        folded_q = T.folded[front.query][:, None]
+        front.labels = np.where(folded_q, _resolve_clip_labels(front, T.T2(), T.nv, T.labels), front.labels)
         if not free_back:
             # a point on a surface: its own face is the up blocker of every direction
             pieces = _pieces(T, T.T2(), T.nv, T.labels, [front], np.arange(len(T.nv)), eps)
@@ -345,6 +350,8 @@ class VisibilityPolyhedron:
         fr = project_occluders(np.broadcast_to(P, (n_pair, 3)), C3, Cnv, T.normals[b_of], T.O[b_of], T.U[b_of],
                                T.W[b_of], pool, exclude_face=ex_face, exclude_row=ex_row, eps=eps)
         bk = _back_occluders(P, C3, Cnv, anti.src, rpool, T, b_of, eps, self._folded)
+        for o in (fr, bk):
+            o.labels = np.where(T.folded[b_of[o.query]][:, None], _resolve_clip_labels(o, C2, Cnv, anti.labels), o.labels)
         pairs = _pieces(T, C2, Cnv, anti.labels, [fr, bk], b_of, eps)
         up_pairs = a_face[pairs[0]]
         # nothing behind: T_B minus the front occluders and minus every anti(T_A)
@@ -611,6 +618,13 @@ class VisibilityPolyhedron:
                 b = np.array([hc.end for hc in loop]) - self.point
                 g += edge_terms(a, b, np.broadcast_to(n, a.shape)).sum()
         return -g / (2.0 * np.pi)
+
+
+def group_base(scene):
+    """The first frame key of the pieces of faces whose loops are formed piece by piece (key
+    base + row of :func:`targets_and_pool`): past every face and light id, with or without the
+    lights among the targets."""
+    return scene.n_faces + len(scene.lights)
 
 
 def piece_frame(V, n):

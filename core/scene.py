@@ -237,14 +237,19 @@ class Scene:
 
     def nonplanar_faces(self) -> np.ndarray:
         """(F,) whether each face is not planar: a corner more than ε off its plane, so that it is
-        built on triangles in planes of their own."""
+        built on triangles in planes of their own. Computed once (the scene does not change);
+        the array is shared, not to be written."""
+        cached = getattr(self, "_nonplanar", None)
+        if cached is not None:
+            return cached
         m = self.mesh
         # each face's largest distance of a corner from its plane, over its half-edges
         hf = m.left
         dev = np.abs((self.vertices[m.start] * self.face_normals[hf]).sum(1) - self.face_offsets[hf])
         far = np.zeros(self.n_faces)
         np.maximum.at(far, hf, dev)
-        return (np.bincount(self.piece_face, minlength=self.n_faces) > 1) & (far > self.epsilon)
+        self._nonplanar = (np.bincount(self.piece_face, minlength=self.n_faces) > 1) & (far > self.epsilon)
+        return self._nonplanar
 
     def split_nonplanar(self):
         """This scene with every non-planar face replaced by its triangle pieces (as faces of

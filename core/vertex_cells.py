@@ -17,7 +17,8 @@ from __future__ import annotations
 import numpy as np
 
 from .polygons import plane_frames
-from .polyhedron import HORIZON, OWN, VisibilityPolyhedron, loop_frame, own_pieces, piece_frame, targets_and_pool
+from .polyhedron import (HORIZON, OWN, VisibilityPolyhedron, group_base, loop_frame, own_pieces, piece_frame,
+                         targets_and_pool)
 #: seam labels: -SEAM - i for the plane of star plane i
 SEAM = 100
 
@@ -196,12 +197,17 @@ class VertexPolyhedron(VisibilityPolyhedron):
     def _leaves_freely(self, d):
         return self.is_free(d)
 
+    def _free_back(self, r):
+        """Whether the segments along cone representative r run on behind v (to a face there),
+        not ending at v: -r leaves freely, and v is inside no planar sheet."""
+        return bool(self.is_free(-r)[0]) and not self.inside_sheet
+
     def _kinds(self):
         """{signs: (free, free_back)} of the cones (free_back None in a solid cone)."""
         out = {}
         for s, r in self.cones:
             free = bool(self.is_free(r)[0])
-            out[tuple(s)] = (free, bool(self.is_free(-r)[0]) and not self.inside_sheet if free else None)
+            out[tuple(s)] = (free, self._free_back(r) if free else None)
         return out
 
     def _drop_seam_planes(self):
@@ -266,7 +272,7 @@ class VertexPolyhedron(VisibilityPolyhedron):
         verts, nv, face, normals, offsets, _, _ = targets_and_pool(self.scene, include_lights)
         h = normals @ self.point - offsets
         folded = np.concatenate([self.scene.nonplanar_faces(), np.zeros(len(self.scene.lights), bool)])
-        base = len(folded)
+        base = group_base(self.scene)
         self._split_faces = np.zeros(base, bool)
         # a planar face's frame on its first piece, all at once
         uf, r0 = np.unique(face, return_index=True)
@@ -297,7 +303,7 @@ class VertexPolyhedron(VisibilityPolyhedron):
         self.frames = frames
         info = []
         for signs, r in self.cones:
-            info.append((signs, bool(self.is_free(r)[0]), bool(self.is_free(-r)[0]) and not self.inside_sheet))
+            info.append((signs, bool(self.is_free(r)[0]), self._free_back(r)))
         self.cone_info = info
         index = {tuple(s): i for i, (s, _, _) in enumerate(info)}
         parts = []

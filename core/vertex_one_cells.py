@@ -48,7 +48,7 @@ import numpy as np
 from .errors import Cancelled, VisibilityError
 from .generators import expand_ranges
 from .halfedge import union_labels
-from .polyhedron import HORIZON, INTERSECTION, OWN
+from .polyhedron import DIAGONAL, HORIZON, INTERSECTION, OWN
 
 #: why a V-cell boundary piece is a 1-cell of its own (VisibilitySkeleton.one_reason)
 REASONS = ("NON_SILHOUETTE", "OWN", "SELF_OCCLUSION", "HORIZON", "INTERSECTION", "NO_GENERATOR", "UNMATCHED",
@@ -69,6 +69,33 @@ def _index(sk, scene):
     used = np.unique(scene.mesh.start)
     point_of = {int(v): q for q, vs in enumerate(sk.point_vertices) for v in vs}
     fedge_of = {int(h): e for e, hs in enumerate(sk.feature_edge_halfedges) for h in hs}
+    # the creases inside non-planar faces (feature edges of the triangles the skeleton is built
+    # on, on no mesh half-edge), by the face they cross
+    folded = scene.nonplanar_faces()
+    crease_of = {}
+    creases = np.flatnonzero(np.array([len(hs) == 0 for hs in sk.feature_edge_halfedges], bool))
+    if len(creases) and folded.any():
+        faces_at = {}
+        for f in np.flatnonzero(folded):
+            for u in scene.faces[f]:
+                faces_at.setdefault(int(u), set()).add(int(f))
+        # each crease end is a vertex of its face: the nearest one
+        ends = sk.feature_edge_ends[creases].reshape(-1, 3)
+        cand = np.array(sorted(faces_at))
+        X = scene.vertices[cand]
+        k = np.concatenate([np.argmin(((ends[i:i + 256, None, :] - X[None]) ** 2).sum(-1), axis=1)
+                            for i in range(0, len(ends), 256)])
+        near = cand[k].reshape(-1, 2)
+        at = (np.linalg.norm(X[k] - ends, axis=1) <= scene.epsilon).reshape(-1, 2).all(1)
+        for e, (a, b), ok in zip(creases.tolist(), near.tolist(), at.tolist()):
+            for f in faces_at[a] & faces_at[b] if ok else ():
+                # a diagonal of f: its ends are not neighbours round the face
+                loop = list(scene.faces[f])
+                i, j = loop.index(a), loop.index(b)
+                if (i - j) % len(loop) not in (1, len(loop) - 1):
+                    crease_of.setdefault(f, []).append(e)
+    pairs = [(e, f) for f, es in crease_of.items() for e in es]
+    creases = (np.array([p[0] for p in pairs], np.int64), np.array([p[1] for p in pairs], np.int64))
     ve = np.flatnonzero(sk.one_kind == 0)
     key = sk.one_support[ve, 0] * (E + 1) + sk.one_support[ve, 1]
     order = np.argsort(key, kind="stable")
@@ -76,8 +103,12 @@ def _index(sk, scene):
     first_at = {}
     for u in used[::-1].tolist():
         first_at[_place(scene, u)] = u
-    return dict(E=E, point_of=point_of, fedge_of=fedge_of, ve=ve[order], ve_key=key[order], used=used,
-                first_at=first_at,
+    # the convex piece each mesh half-edge is a side of
+    r, k = np.nonzero(scene.piece_edge >= 0)
+    piece_of = dict(zip(scene.piece_edge[r, k].tolist(), r.tolist()))
+    return dict(E=E, point_of=point_of, fedge_of=fedge_of, crease_of=crease_of, creases=creases, folded=folded,
+                piece_of=piece_of,
+                ve=ve[order], ve_key=key[order], used=used, first_at=first_at,
                 gens=gens, rows=rows)
 
 
@@ -114,9 +145,27 @@ def _classify(sk, scene, ix, q, vp):
     for h in vp.halfcells:
         lab, chain = int(h.e), none
         fe = ix["fedge_of"].get(lab, -1) if 0 <= lab < len(mesh) else -1
+        crease = _crease_at(sk, scene, ix, h) if lab == DIAGONAL and h.upface != OWN else None
         s = (0.0, 1.0)
         if h.upface == OWN:
             r = "OWN"
+        elif crease is not None:
+            # the crease of a non-planar face seen folded: a feature edge of the skeleton's
+            # triangles, between two of this face's (its side planes are theirs)
+            fe, f, planes = crease
+            a, b = G.edge_a[fe], G.edge_b[fe]
+            s0, s1 = _edge_param(P, h.start, a, b), _edge_param(P, h.end, a, b)
+            if np.isfinite(s0) and np.isfinite(s1):
+                s = (s0, s1)
+            if any(abs(float(n @ P - o)) <= eps for n, o in planes):
+                r = "SELF_OCCLUSION"
+            elif not _edge_wedge_ok(G, np.array([fe]), P[None])[0]:
+                r = "NON_SILHOUETTE"
+            elif q < 0 or not G.point_generator[q]:
+                r = "NO_GENERATOR"
+            else:
+                chain = _grazing_chain(sk, ix, q, fe, G, P, h, (f, f), eps)
+                r = None if len(chain) else "UNMATCHED"
         elif lab == HORIZON:
             r = "HORIZON"
         elif lab == INTERSECTION:
@@ -130,8 +179,7 @@ def _classify(sk, scene, ix, q, vp):
                 s = (s0, s1)
             f1, op = int(mesh.left[lab]), int(mesh.opp[lab])
             f2 = int(mesh.left[op]) if op >= 0 else -1
-            side = lambda f: float(scene.face_normals[f] @ P - scene.face_offsets[f])
-            h1, h2 = side(f1), (side(f2) if f2 >= 0 else None)
+            h1, h2 = _side(scene, ix, P, lab), (_side(scene, ix, P, op) if f2 >= 0 else None)
             if abs(h1) <= eps or (h2 is not None and abs(h2) <= eps):
                 r = "SELF_OCCLUSION"
             elif fe < 0 or not _edge_wedge_ok(G, np.array([fe]), P[None])[0]:
@@ -146,6 +194,78 @@ def _classify(sk, scene, ix, q, vp):
                 r = None if len(chain) else "UNMATCHED"
         out.append((-1 if r is None else REASONS.index(r), chain, fe, s))
     return out
+
+
+def _side(scene, ix, P, he):
+    """P's height over the plane of half-edge he's face (of the triangle holding he, where the
+    face is not planar)."""
+    f = int(scene.mesh.left[he])
+    if ix["folded"][f] and he in ix["piece_of"]:
+        r = ix["piece_of"][he]
+        return float(scene.piece_normals[r] @ P - scene.piece_offsets[r])
+    return float(scene.face_normals[f] @ P - scene.face_offsets[f])
+
+
+def _crease_at(sk, scene, ix, h):
+    """(feature edge, face, [(normal, offset)] of the triangles on its two sides) of the crease
+    of a non-planar face that piece h (labelled DIAGONAL) is bounded by, or None: the crease of its
+    down face that it lies along (the face seen folded), else the crease of another face (an
+    occluder's triangle whose neighbour across the crease hides nothing there) that lies in
+    the plane through P and the piece, nearer to P, with the piece's directions inside its
+    angle at P (within 4 ε)."""
+    eps = scene.epsilon
+    P = h.v
+
+    def planes_of(f, a, b):
+        out = []
+        for r in np.flatnonzero(scene.piece_face == f):
+            V = scene.piece_verts[r, : scene.piece_nv[r]]
+            if all(np.linalg.norm(V - x, axis=1).min() <= eps for x in (a, b)):
+                out.append((scene.piece_normals[r], scene.piece_offsets[r]))
+        return out
+
+    f = int(h.downface)
+    for e in ix["crease_of"].get(f, []) if 0 <= f < scene.n_faces else []:
+        a, b = sk.feature_edge_ends[e]
+        t = b - a
+        L = float(np.linalg.norm(t))
+        if L == 0:
+            continue
+        t = t / L
+        dist = [np.linalg.norm((x - a) - ((x - a) @ t) * t) for x in (h.start, h.end)]
+        if max(dist) <= 4 * eps:
+            return e, f, planes_of(f, a, b)
+    ids, owner = ix["creases"]
+    if not len(ids):
+        return None
+    A, B = sk.feature_edge_ends[ids, 0] - P, sk.feature_edge_ends[ids, 1] - P
+    nA, nB = np.linalg.norm(A, axis=1), np.linalg.norm(B, axis=1)
+    m = np.cross(h.start - P, h.end - P)
+    mn = float(np.linalg.norm(m))
+    if mn == 0:
+        return None
+    m = m / mn
+    ok = (np.abs(A @ m) <= 4 * eps) & (np.abs(B @ m) <= 4 * eps)
+    # each of the piece's ends seen between the crease's ends, and the crease in front of it
+    cA = np.cross(A, B)
+    ncA = np.linalg.norm(cA, axis=1)
+    for X in (h.start - P, h.end - P):
+        r = float(np.linalg.norm(X))
+        # (A × X)·cA is |A| r |cA| sin of X's angle past A: at least -4ε/r of an angle
+        sa = (np.cross(A, X) * cA).sum(1)
+        sb = (np.cross(X, B) * cA).sum(1)
+        ok &= (sa >= -4 * eps * nA * ncA) & (sb >= -4 * eps * nB * ncA)
+        # the crease's line meets the ray P + λ X at λ <= 1
+        w = np.cross(A - B, X)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lam = (np.cross(A, B - A) * w).sum(1) / (w * w).sum(1)
+        ok &= np.isfinite(lam) & (lam > 0) & (lam <= 1 + 4 * eps / max(r, 1e-300))
+    k = np.flatnonzero(ok)
+    if not len(k):
+        return None
+    i = int(k[np.argmin(np.minimum(nA[k], nB[k]))])
+    e = int(ids[i])
+    return e, int(owner[i]), planes_of(int(owner[i]), *sk.feature_edge_ends[e])
 
 
 def _grazing_chain(sk, ix, q, fe, G, P, h, faces_of_e, eps):

@@ -195,21 +195,36 @@ def vertex_cell_rays(scene, sk, seed=3, vertices=None):
         a, b = sk.one_points[mine, 1], sk.one_points[mine, 2]
         x = a + s[:, None] * (b - a)
         down, up = sk.one_blockers[mine, 1], sk.one_blockers[mine, 0]
-        n = scene.face_normals[down]
+        n = _piece_normals_at(scene, down, x, P)
         n = n * np.sign(((P - x) * n).sum(1))[:, None]            # toward the vertex
         left = np.cross(n, b - a)
         left /= np.linalg.norm(left, axis=1)[:, None]
         width = np.minimum(20 * scene.epsilon, 0.1 * np.linalg.norm(b - a, axis=1))
         d = x + width[:, None] * left - P
         d /= np.linalg.norm(d, axis=1)[:, None]
-        fwd = embree_faces(scene, P, d, vp.own_faces)
-        back = embree_faces(scene, P, -d, vp.own_faces)
+        fwd = embree_faces_through(scene, P, d)
+        back = embree_faces_through(scene, P, -d)
         sheet = _sheet_normal(scene, P, vp.own_faces)
         crosses = np.abs(d @ sheet) > 1e-9 if sheet is not None else np.zeros(len(d), bool)
         back_ok = np.where(up == OWN, ~vp.is_free(-d) | crosses, (back == up) & vp.is_free(-d))
         total += len(mine)
         agree += int(((fwd == down) & back_ok).sum())
     return agree, total
+
+
+def _piece_normals_at(scene, faces, x, P):
+    """(M,3) the unit normal of the convex piece of faces[i] whose plane passes nearest x[i]
+    (a planar face's own normal; one triangle's of a non-planar face), of those within 1e-9 of
+    the scene's size the one P is farthest from (on a crease, the triangle P sees, not the
+    one through P)."""
+    out = scene.face_normals[faces].copy()
+    folded = scene.nonplanar_faces()
+    for i in np.flatnonzero(folded[faces]):
+        rows = np.flatnonzero(scene.piece_face == faces[i])
+        dist = np.abs(scene.piece_normals[rows] @ x[i] - scene.piece_offsets[rows])
+        near = rows[dist <= dist.min() + 1e-9 * scene.size]
+        out[i] = scene.piece_normals[near[np.argmax(np.abs(scene.piece_normals[near] @ P - scene.piece_offsets[near]))]]
+    return out
 
 
 def brute_first_hit(scene, o, u, t_min, chunk=2048):

@@ -102,10 +102,11 @@ def suzanne():
     return core.Scene.from_polygons(z["vertices"], faces, lights=[])
 
 
-def wavy_sheets(seed, n=3, amp=0.15):
+def wavy_sheets(seed, n=3, amp=0.15, lights=0):
     """Two open n×n grids of quads on the unit square, at heights 0 and 1, every corner
     raised by normal noise of ``amp``: nearly every quad is not flat (two triangles folded
-    along a diagonal), and each sheet sees the other from both sides."""
+    along a diagonal), and each sheet sees the other from both sides. ``lights`` small area
+    lights beside them."""
     rng = np.random.default_rng(seed)
     V, F = [], []
     for z0 in (0.0, 1.0):
@@ -117,7 +118,9 @@ def wavy_sheets(seed, n=3, amp=0.15):
             for j in range(n):
                 a = base + i * (n + 1) + j
                 F.append([a, a + n + 1, a + n + 2, a + 1])
-    return core.Scene.from_polygons(np.array(V), F)
+    L = [core.AreaLight(np.array([[1.5 + k, 0.2, 0.5], [1.5 + k, 0.4, 0.5], [1.5 + k, 0.4, 0.7], [1.5 + k, 0.2, 0.7]]), 5.0)
+         for k in range(lights)]
+    return core.Scene.from_polygons(np.array(V), F, L)
 
 
 def noisy_cube_on_floor(seed, n=2, amp=0.06):

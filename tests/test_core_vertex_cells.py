@@ -418,23 +418,42 @@ def test_thin_occluders_left_out_leave_no_chain_open(v):
     closes_and_agrees_with_embree(random_boxes(40), v, min_free=0.1)
 
 
-@pytest.mark.parametrize("seed,amp", [(0, 0.15), (3, 0.3)])
-def test_every_vertex_of_folded_sheets(seed, amp):
+@pytest.mark.parametrize("seed,amp,piecewise", [(0, 0.15, False), (3, 0.3, True)])
+def test_every_vertex_of_folded_sheets(seed, amp, piecewise):
     """Every vertex of two open sheets of non-planar quads, on 100,000 directions: no chain
     open, and the face each direction sees is embree's first hit, only the triangles through
-    the vertex left out (a quad's other triangle is seen from it where the quad folds; from
-    each vertex about one face is folded round it so widely that its loops are formed piece
-    by piece). With the vertex's faces left out whole, its cones cut by the faces'
-    planes and each face's loops formed in one plane, all 64 vertices fell short of 99.99 %
-    (63.5 % at worst) and 59 left chains open."""
+    the vertex left out (a quad's other triangle is seen from it where the quad folds; at the
+    larger folds a few faces are folded round a vertex so widely that their loops are formed
+    piece by piece: 7 cells over the 32 vertices). With the vertex's faces left out whole, its
+    cones cut by the faces' planes and each face's loops formed in one plane, all 64 vertices
+    fell short of 99.99 % (63.5 % at worst) and 59 left chains open. (Nothing is solid in an
+    open sheet: every direction is free.)"""
     scene = wavy_sheets(seed, amp=amp)
     d = directions(100_000, 7)
+    by_piece = 0
     for v in range(len(scene.vertices)):
         p = scene.vertices[v]
         vp = vertex_polyhedron(scene, p, include_lights=False)
         assert not vp.open_chains, v
-        assert vp.is_free(d).all()                       # open sheets: nothing is solid
+        assert vp.is_free(d).all()
         assert np.mean(vp.face_at(d) == embree_faces_through(scene, p, d)) >= 0.9999, v
+        by_piece += sum(c.frame >= scene.n_faces for c in vp.oriented_cells)
+    assert (by_piece > 0) == piecewise
+
+
+@pytest.mark.parametrize("v", [10, 30])
+def test_loops_formed_piece_by_piece_in_a_lit_scene(v):
+    """Vertices of folded sheets where a face's loops are formed piece by piece, with two
+    lights in the scene and the cells built without them (as VE_V cells are): the pieces' frame
+    keys are past every face and light either way (they were past the faces only when the
+    lights were left out: a lookup failed, or with one light took a neighbour's frame)."""
+    scene = wavy_sheets(3, amp=0.3, lights=2)
+    p = scene.vertices[v]
+    vp = vertex_polyhedron(scene, p, include_lights=False)
+    assert any(c.frame >= scene.n_faces for c in vp.oriented_cells)
+    assert not vp.open_chains
+    d = directions(100_000, 7)
+    assert np.mean(vp.face_at(d) == embree_faces_through(scene, p, d)) >= 0.9999
 
 
 @pytest.mark.parametrize("v", [3, 77])

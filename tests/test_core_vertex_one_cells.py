@@ -446,3 +446,26 @@ def test_a_vertex_inside_an_open_sheet_is_the_up_blocker_of_its_segments():
     assert vp.is_free(np.array([[0, 0, -1.0], [0, 0, 1.0]])).all()
     edge = int(np.flatnonzero(np.all(np.isclose(scene.vertices, [0.55 / 3, 0.0, 0.0]), 1))[0])
     assert not vertex_polyhedron(scene, scene.vertices[edge], include_lights=False).inside_sheet
+
+
+def test_vertex_cells_of_folded_sheets_use_the_creases():
+    """VE_V cells on two open sheets of non-planar quads (the skeleton is built on their
+    triangles, whose creases are feature edges). A V-cell piece along a crease (of its down
+    face, seen folded, or of an occluder's triangle) is matched to that crease's feature edge,
+    and one whose vertex lies in the plane of the triangle holding its edge is SELF_OCCLUSION:
+    on the previous code 211 of the 2,223 pieces were UNLABELLED (crease pieces had no edge)
+    and 7 in 8 of them were not matched to skeleton cells; now 16 are, 692 pieces are the
+    skeleton's own VE cells (596 before), every VE_V cell's rays agree with embree and all but 3
+    of 2,209 loop corners run through one 0-cell. (The rays take the face embree meets behind
+    the vertex for the up blocker, as V_P does: a line crossing the sheet at the vertex, which
+    should end there, is not told apart; see the README's "Not yet".)"""
+    from scenes import wavy_sheets
+    scene = wavy_sheets(0, amp=0.15)
+    sk = build_skeleton(scene)
+    rep = sk.add_vertex_cells(scene)
+    assert rep["by_reason"]["UNLABELLED"] <= 0.01 * rep["half_cells"]
+    assert rep["in_skeleton"] >= 650
+    agree, rays = vertex_cell_rays(scene, sk)
+    assert agree == rays > 0
+    linked, total, _, _ = vcell_loop_corners(scene, sk)
+    assert linked >= 0.998 * total
