@@ -237,13 +237,12 @@ class VisibilityPolyhedron:
                 u, v = plane_frame(T.normals[r0])
                 frames[int(f)] = (T.verts[r0, : T.nv[r0]].mean(0), u, v, T.normals[r0])
                 if T.folded[r0]:
-                    lf = loop_frame(P, T.verts[rows], T.nv[rows])
+                    lf, pieces = folded_face_frames(P, T.verts[rows], T.nv[rows], T.normals[rows], base + T.src[rows])
                     if lf is not None:
                         frames[int(f)] = lf
-                        continue
-                    self._split_faces[f] = True
-                    for r in rows:
-                        frames[base + int(T.src[r])] = piece_frame(T.verts[r, : T.nv[r]], T.normals[r])
+                    else:
+                        self._split_faces[f] = True
+                        frames.update(pieces)
             self.frames = frames
         # the pieces of a face split for its loops are bounded by its diagonals too
         T.crease = T.crease | self._split_faces[T.face]
@@ -618,6 +617,17 @@ class VisibilityPolyhedron:
                 b = np.array([hc.end for hc in loop]) - self.point
                 g += edge_terms(a, b, np.broadcast_to(n, a.shape)).sum()
         return -g / (2.0 * np.pi)
+
+
+def folded_face_frames(P, verts, nv, normals, keys):
+    """The loop frames of a non-planar face whose pieces P sees are verts (k,V,3) (unit normals
+    towards P, frame keys ``keys``): (its :func:`loop_frame`, {}), or (None, {key: the piece's
+    own frame}) where its loops are formed piece by piece. The face's own entry in ``frames``
+    is then only where its pieces' 2-D coordinates come from, which each piece overrides."""
+    lf = loop_frame(P, verts, nv)
+    if lf is not None:
+        return lf, {}
+    return None, {int(k): piece_frame(V[:n], m) for V, n, m, k in zip(verts, nv, normals, keys)}
 
 
 def group_base(scene):

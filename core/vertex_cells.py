@@ -17,8 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from .polygons import plane_frames
-from .polyhedron import (HORIZON, OWN, VisibilityPolyhedron, group_base, loop_frame, own_pieces, piece_frame,
-                         targets_and_pool)
+from .polyhedron import HORIZON, OWN, VisibilityPolyhedron, folded_face_frames, group_base, own_pieces, targets_and_pool
 #: seam labels: -SEAM - i for the plane of star plane i
 SEAM = 100
 
@@ -282,20 +281,16 @@ class VertexPolyhedron(VisibilityPolyhedron):
         O = np.where(valid, verts[r0], 0.0).sum(1) / nv[r0][:, None]
         frames = {int(f): (O[i], u[i], w[i], n[i]) for i, f in enumerate(uf)}
         for f in uf[folded[uf]]:
+            # a non-planar face's, from the pieces v sees of it
             rows = np.flatnonzero(face == f)
-            # a non-planar face's loops are in the frame of core.polyhedron.loop_frame, or,
-            # seen too widely for one, piece by piece (its own entry is then only the 2-D
-            # coordinates of its pieces, which each have their own; on the piece farthest from v)
             seen = rows[~np.isin(rows, self._drop_rows) & (np.abs(h[rows]) > self.scene.epsilon)]
-            lf = loop_frame(self.point, verts[seen], nv[seen])
+            toward = normals[seen] * np.where(h[seen] >= 0, 1.0, -1.0)[:, None]
+            lf, pieces = folded_face_frames(self.point, verts[seen], nv[seen], toward, base + seen)
             if lf is not None:
                 frames[int(f)] = lf
-                continue
-            r = rows[np.argmax(np.abs(h[rows]))]
-            frames[int(f)] = piece_frame(verts[r, : nv[r]], normals[r] * (1.0 if h[r] >= 0 else -1.0))
-            self._split_faces[f] = True
-            for r in seen:
-                frames[base + int(r)] = piece_frame(verts[r, : nv[r]], normals[r] * (1.0 if h[r] >= 0 else -1.0))
+            else:
+                self._split_faces[f] = True
+                frames.update(pieces)
         return frames
 
     def _build_cones(self, include_lights):
