@@ -147,25 +147,14 @@ def _classify(sk, scene, ix, q, vp):
         fe = ix["fedge_of"].get(lab, -1) if 0 <= lab < len(mesh) else -1
         crease = _crease_at(sk, scene, ix, h) if lab == DIAGONAL and h.upface != OWN else None
         s = (0.0, 1.0)
+        grazed = None                     # (edge ends, v's heights over its faces' planes, faces)
         if h.upface == OWN:
             r = "OWN"
         elif crease is not None:
             # the crease of a non-planar face seen folded: a feature edge of the skeleton's
             # triangles, between two of this face's (its side planes are theirs)
             fe, f, planes = crease
-            a, b = G.edge_a[fe], G.edge_b[fe]
-            s0, s1 = _edge_param(P, h.start, a, b), _edge_param(P, h.end, a, b)
-            if np.isfinite(s0) and np.isfinite(s1):
-                s = (s0, s1)
-            if any(abs(float(n @ P - o)) <= eps for n, o in planes):
-                r = "SELF_OCCLUSION"
-            elif not _edge_wedge_ok(G, np.array([fe]), P[None])[0]:
-                r = "NON_SILHOUETTE"
-            elif q < 0 or not G.point_generator[q]:
-                r = "NO_GENERATOR"
-            else:
-                chain = _grazing_chain(sk, ix, q, fe, G, P, h, (f, f), eps)
-                r = None if len(chain) else "UNMATCHED"
+            grazed = (G.edge_a[fe], G.edge_b[fe]), [float(n @ P - o) for n, o in planes], (f, f)
         elif lab == HORIZON:
             r = "HORIZON"
         elif lab == INTERSECTION:
@@ -173,14 +162,16 @@ def _classify(sk, scene, ix, q, vp):
         elif not 0 <= lab < len(mesh):
             r = "UNLABELLED"
         else:
-            a, b = scene.vertices[mesh.start[lab]], scene.vertices[mesh.end[lab]]
+            f1, op = int(mesh.left[lab]), int(mesh.opp[lab])
+            f2 = int(mesh.left[op]) if op >= 0 else -1
+            heights = [_side(scene, ix, P, lab)] + ([_side(scene, ix, P, op)] if f2 >= 0 else [])
+            grazed = (scene.vertices[mesh.start[lab]], scene.vertices[mesh.end[lab]]), heights, (f1, f2)
+        if grazed is not None:
+            (a, b), heights, faces = grazed
             s0, s1 = _edge_param(P, h.start, a, b), _edge_param(P, h.end, a, b)
             if np.isfinite(s0) and np.isfinite(s1):
                 s = (s0, s1)
-            f1, op = int(mesh.left[lab]), int(mesh.opp[lab])
-            f2 = int(mesh.left[op]) if op >= 0 else -1
-            h1, h2 = _side(scene, ix, P, lab), (_side(scene, ix, P, op) if f2 >= 0 else None)
-            if abs(h1) <= eps or (h2 is not None and abs(h2) <= eps):
+            if any(abs(x) <= eps for x in heights):
                 r = "SELF_OCCLUSION"
             elif fe < 0 or not _edge_wedge_ok(G, np.array([fe]), P[None])[0]:
                 # a flat edge, or a feature edge that no line from v grazes: v sees into the
@@ -190,7 +181,7 @@ def _classify(sk, scene, ix, q, vp):
             elif q < 0 or not G.point_generator[q]:
                 r = "NO_GENERATOR"
             else:
-                chain = _grazing_chain(sk, ix, q, fe, G, P, h, (f1, f2), eps)
+                chain = _grazing_chain(sk, ix, q, fe, G, P, h, faces, eps)
                 r = None if len(chain) else "UNMATCHED"
         out.append((-1 if r is None else REASONS.index(r), chain, fe, s))
     return out
