@@ -646,9 +646,9 @@ def piece_frame(V, n):
 def loop_frame(P, verts, nv):
     """The frame (O, U, W, n) in which a non-planar face's loops are formed, seen from P: the
     plane across the mean direction c from P to its pieces' corners verts (k,V,3), at their
-    mean depth along c, with n = -c towards P. Every corner is in front of it seen from P (the
-    central projection through P keeps the loops' turning there), where no single piece's plane
-    is when P sees the face folded, some pieces on either side of another's plane. None where
+    mean depth along c, with n = -c towards P. Every corner lies ahead of P along c, so the
+    central projection through P onto this plane keeps the loops' turning; a single piece's plane
+    may not (where P sees the face folded, some pieces on either side of another's plane). None where
     the corners do not lie within 85° of one direction (a face close to P, folded round it):
     its loops are then formed piece by piece."""
     valid = np.arange(verts.shape[1])[None, :] < np.asarray(nv)[:, None]

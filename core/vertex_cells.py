@@ -296,9 +296,8 @@ class VertexPolyhedron(VisibilityPolyhedron):
     def _build_cones(self, include_lights):
         frames = self._global_frames(include_lights)
         self.frames = frames
-        info = []
-        for signs, r in self.cones:
-            info.append((signs, bool(self.is_free(r)[0]), self._free_back(r)))
+        kinds = self._kinds()
+        info = [(signs,) + kinds[tuple(signs)] for signs, _ in self.cones]
         self.cone_info = info
         index = {tuple(s): i for i, (s, _, _) in enumerate(info)}
         parts = []

@@ -96,9 +96,9 @@ def embree_faces(scene, p, d, own):
     return np.where(tri >= 0, owner[keep][np.maximum(tri, 0)], -1)
 
 
-def embree_faces_through(scene, p, d):
-    """Face embree hits first from p along d, only the triangles through p (within 1e-9 of the
-    scene's size) left out: the other triangles of a non-planar face through p are seen."""
+def first_hits_past(scene, p, d):
+    """Embree's first hit from p along d with only the triangles through p (within 1e-9 of the
+    scene's size) left out: (face (M,), -1 for none; the hit triangle's unit normal (M,3))."""
     tris, owner = scene.triangles()
     tol = 1e-9 * scene.size
     a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
@@ -112,9 +112,15 @@ def embree_faces_through(scene, p, d):
         w = np.cross(n, e) / np.linalg.norm(e, axis=1)[:, None]
         inside &= ((p - x) * w).sum(1) >= -tol
     keep = ~(off & inside)
-    oracle = RayOracle(tris[keep])
-    tri, _ = oracle.first_hit(p + 1e-7 * scene.size * d, d)
-    return np.where(tri >= 0, owner[keep][np.maximum(tri, 0)], -1)
+    tri, _ = RayOracle(tris[keep]).first_hit(p + 1e-7 * scene.size * d, d)
+    t = np.maximum(tri, 0)
+    return np.where(tri >= 0, owner[keep][t], -1), n[keep][t]
+
+
+def embree_faces_through(scene, p, d):
+    """Face embree hits first from p along d, only the triangles through p left out: the other
+    triangles of a non-planar face through p are seen."""
+    return first_hits_past(scene, p, d)[0]
 
 
 def _sheet_normal(scene, P, faces):

@@ -10,7 +10,7 @@ import pytest
 import core
 from core.skeleton import build_skeleton
 from core.vertex_cells import OWN, vertex_polyhedron
-from oracles import box, cornell_box, embree_faces, embree_faces_through, grid, merge
+from oracles import box, cornell_box, embree_faces, embree_faces_through, first_hits_past, grid, merge
 from scenes import box_on_floor, wavy_sheets
 from test_core_skeleton import boxes_in_room, l_block, triangles
 
@@ -477,20 +477,8 @@ def test_vertices_of_suzanne(v):
 def into_solid_by_rays(scene, p, d, solid_faces):
     """(M,) bool: embree's first hit from p along d (the triangles through p left out) is one
     of ``solid_faces`` seen from behind, from inside that closed mesh."""
-    from core.rays import RayOracle
-    tris, owner = scene.triangles()
-    a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
-    n = np.cross(b - a, c - a)
-    n /= np.linalg.norm(n, axis=1)[:, None]
-    tol = 1e-9 * scene.size
-    through = np.abs(((p - a) * n).sum(1)) <= tol
-    for x, y in ((a, b), (b, c), (c, a)):
-        e = y - x
-        through &= ((p - x) * np.cross(n, e)).sum(1) / np.linalg.norm(e, axis=1) >= -tol
-    keep = ~through
-    tri, _ = RayOracle(tris[keep]).first_hit(p + 1e-7 * scene.size * d, d)
-    t = np.maximum(tri, 0)
-    return (tri >= 0) & ((n[keep][t] * d).sum(1) > 0) & np.isin(owner[keep][t], solid_faces)
+    face, n = first_hits_past(scene, p, d)
+    return (face >= 0) & ((n * d).sum(1) > 0) & np.isin(face, solid_faces)
 
 
 @pytest.mark.parametrize("seed", [0, 2])
