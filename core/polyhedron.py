@@ -230,19 +230,8 @@ class VisibilityPolyhedron:
                      crease[alive], src[alive])
         if frames is None:
             # one 2-D frame per blocker face so that the pieces of a face share coordinates
-            frames = {}
-            for f in np.unique(T.face):
-                rows = np.flatnonzero(T.face == f)
-                r0 = rows[0]
-                u, v = plane_frame(T.normals[r0])
-                frames[int(f)] = (T.verts[r0, : T.nv[r0]].mean(0), u, v, T.normals[r0])
-                if T.folded[r0]:
-                    lf, pieces = folded_face_frames(P, T.verts[rows], T.nv[rows], T.normals[rows], base + T.src[rows])
-                    if lf is not None:
-                        frames[int(f)] = lf
-                    else:
-                        self._split_faces[f] = True
-                        frames.update(pieces)
+            frames, self._split_faces = face_frames(P, T.verts, T.nv, T.face, T.normals, np.ones(len(T.nv), bool),
+                                                    T.src, self._folded, base)
             self.frames = frames
         # the pieces of a face split for its loops are bounded by its diagonals too
         T.crease = T.crease | self._split_faces[T.face]
@@ -617,6 +606,33 @@ class VisibilityPolyhedron:
                 b = np.array([hc.end for hc in loop]) - self.point
                 g += edge_terms(a, b, np.broadcast_to(n, a.shape)).sum()
         return -g / (2.0 * np.pi)
+
+
+def face_frames(P, verts, nv, face, normals, seen, src, folded, base):
+    """The 2-D frames of the faces of rows (verts, nv, face, unit normals towards P) seen from
+    P, and which faces have their loops formed piece by piece: ({key: (O, U, W, n)}, split
+    (base,) bool). A planar face's frame is on its first row; a non-planar face's comes from its
+    rows marked ``seen`` (:func:`folded_face_frames`, piece keys base + ``src``). ``folded``
+    (base,): the non-planar faces."""
+    split = np.zeros(base, bool)
+    uf, r0 = np.unique(face, return_index=True)
+    u, w = plane_frames(normals[r0])
+    valid = (np.arange(verts.shape[1])[None, :] < nv[r0][:, None])[..., None]
+    O = np.where(valid, verts[r0], 0.0).sum(1) / nv[r0][:, None]
+    frames = {int(f): (O[i], u[i], w[i], normals[r0[i]]) for i, f in enumerate(uf)}
+    order = np.argsort(face, kind="stable")
+    lo = np.searchsorted(face[order], uf)
+    hi = np.searchsorted(face[order], uf, "right")
+    for i in np.flatnonzero(folded[uf]):
+        rows = order[lo[i]:hi[i]]
+        rows = rows[seen[rows]]
+        lf, pieces = folded_face_frames(P, verts[rows], nv[rows], normals[rows], base + src[rows])
+        if lf is not None:
+            frames[int(uf[i])] = lf
+        else:
+            split[uf[i]] = True
+            frames.update(pieces)
+    return frames, split
 
 
 def folded_face_frames(P, verts, nv, normals, keys):

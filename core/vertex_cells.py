@@ -16,8 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .polygons import plane_frames
-from .polyhedron import HORIZON, OWN, VisibilityPolyhedron, folded_face_frames, group_base, own_pieces, targets_and_pool
+from .polyhedron import HORIZON, OWN, VisibilityPolyhedron, face_frames, group_base, own_pieces, targets_and_pool
 #: seam labels: -SEAM - i for the plane of star plane i
 SEAM = 100
 
@@ -271,26 +270,12 @@ class VertexPolyhedron(VisibilityPolyhedron):
         verts, nv, face, normals, offsets, _, _ = targets_and_pool(self.scene, include_lights)
         h = normals @ self.point - offsets
         folded = np.concatenate([self.scene.nonplanar_faces(), np.zeros(len(self.scene.lights), bool)])
-        base = group_base(self.scene)
-        self._split_faces = np.zeros(base, bool)
-        # a planar face's frame on its first piece, all at once
-        uf, r0 = np.unique(face, return_index=True)
-        n = normals[r0] * np.where(h[r0] >= 0, 1.0, -1.0)[:, None]
-        u, w = plane_frames(n)
-        valid = (np.arange(verts.shape[1])[None, :] < nv[r0][:, None])[..., None]
-        O = np.where(valid, verts[r0], 0.0).sum(1) / nv[r0][:, None]
-        frames = {int(f): (O[i], u[i], w[i], n[i]) for i, f in enumerate(uf)}
-        for f in uf[folded[uf]]:
-            # a non-planar face's, from the pieces v sees of it
-            rows = np.flatnonzero(face == f)
-            seen = rows[~np.isin(rows, self._drop_rows) & (np.abs(h[rows]) > self.scene.epsilon)]
-            toward = normals[seen] * np.where(h[seen] >= 0, 1.0, -1.0)[:, None]
-            lf, pieces = folded_face_frames(self.point, verts[seen], nv[seen], toward, base + seen)
-            if lf is not None:
-                frames[int(f)] = lf
-            else:
-                self._split_faces[f] = True
-                frames.update(pieces)
+        toward = normals * np.where(h >= 0, 1.0, -1.0)[:, None]
+        # a non-planar face's frame from the pieces v sees of it
+        seen = np.abs(h) > self.scene.epsilon
+        seen[self._drop_rows] = False
+        frames, self._split_faces = face_frames(self.point, verts, nv, face, toward, seen, np.arange(len(nv)),
+                                                folded, group_base(self.scene))
         return frames
 
     def _build_cones(self, include_lights):
