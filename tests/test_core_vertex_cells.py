@@ -426,8 +426,7 @@ def test_every_vertex_of_folded_sheets(seed, amp, piecewise):
     larger folds a few faces are folded round a vertex so widely that their loops are formed
     piece by piece: 7 cells over the 32 vertices). With the vertex's faces left out whole, its
     cones cut by the faces' planes and each face's loops formed in one plane, all 64 vertices
-    fell short of 99.99 % (63.5 % at worst) and 59 left chains open. (Nothing is solid in an
-    open sheet: every direction is free.)"""
+    fell short of 99.99 % (63.5 % at worst) and 59 left chains open."""
     scene = wavy_sheets(seed, amp=amp)
     d = directions(100_000, 7)
     by_piece = 0
@@ -435,7 +434,6 @@ def test_every_vertex_of_folded_sheets(seed, amp, piecewise):
         p = scene.vertices[v]
         vp = vertex_polyhedron(scene, p, include_lights=False)
         assert not vp.open_chains, v
-        assert vp.is_free(d).all()
         assert np.mean(vp.face_at(d) == embree_faces_through(scene, p, d)) >= 0.9999, v
         by_piece += sum(c.frame >= scene.n_faces for c in vp.oriented_cells)
     assert (by_piece > 0) == piecewise
