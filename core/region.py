@@ -222,10 +222,12 @@ def union_boundary(T2, tnv, occ, tol, pair_budget=2_000_000):
     memory whatever the polygons' sizes. Returns the BoundaryPieces and, per piece, whether it
     lies on the target and the row (target q, or occluder row of ``occ``) it lies on."""
     Q = len(T2)
+    rows = None
     if len(occ.query):
         keep = ~thin_polygons(occ.poly, occ.nv, tol[occ.query])
         if not keep.all():
             occ = occ.take(keep)
+            rows = np.flatnonzero(keep)          # an occluder's row in the ``occ`` given
     Vm = max(T2.shape[1], occ.poly.shape[1])
     n_occ = np.bincount(occ.query, minlength=Q)
     edges = tnv + np.bincount(occ.query, weights=occ.nv, minlength=Q).astype(np.int64)
@@ -244,7 +246,10 @@ def union_boundary(T2, tnv, occ, tol, pair_budget=2_000_000):
     bps, is_t, src = zip(*parts)
     cat = lambda name: np.concatenate([getattr(b, name) for b in bps])
     bp = BoundaryPieces(**{k: cat(k) for k in ("query", "poly", "slot", "a", "b", "t0", "t1", "reversed")})
-    return bp, np.concatenate(is_t), np.concatenate(src)
+    is_t, src = np.concatenate(is_t), np.concatenate(src)
+    if rows is not None:
+        src = np.where(is_t, src, rows[np.where(is_t, 0, src)])
+    return bp, is_t, src
 
 
 def _union_group(T2, tnv, opoly, onv, oq, tol, Vm, q_offset, row_offset):
