@@ -173,7 +173,7 @@ class VisibilityPolyhedron:
                                                             up_value=self.upface)
         self._finish(down, up, lab, a3, b3, group)
 
-    def _visible_pieces(self, include_lights, clips, free_back, up_value, drop_rows=(), frames=None):
+    def _visible_pieces(self, include_lights, clips, free_back, up_value, drop_rows=(), frames=None, regions=()):
         """The VE half-cells' pieces (down face, up face, label, start, end in 3-D) of the
         directions inside the cone {d : n_i·d >= 0} given by ``clips`` [(n_i, label_i)].
 
@@ -184,8 +184,9 @@ class VisibilityPolyhedron:
         P's own piece is where P's own surface folds). ``frames`` {key: (O, U, W, n)} are
         reused (made and stored when None, with ``_split_faces``): a face's, or where a
         non-planar face has no :func:`loop_frame`, one per piece (key :func:`group_base` + row).
-        Returns (down, up, label, start, end, group): group is the frame key each piece's loops
-        are formed in."""
+        ``regions`` [(m (c,3), labels (c,))]: convex cones {d : m_j·d >= 0} of directions left
+        out (their sides get the labels). Returns (down, up, label, start, end, group): group is
+        the frame key each piece's loops are formed in."""
         scene, P = self.scene, self.point
         verts, nv, face, normals, offsets, labels, pool = targets_and_pool(scene, include_lights)
         # non-planar faces (lights are planar): their triangles lie in planes of their own
@@ -242,6 +243,8 @@ class VisibilityPolyhedron:
         # a target clipped to a sliver thinner than ε (a face seen edge-on at the horizon) has
         # no directions of its own
         thin = thin_polygons(T.T2(), T.nv, coincidence_tolerance(_extent(T.T2(), T.nv), eps))
+        # a target wholly inside a region left out has no directions here either
+        thin |= _inside_cones(P, T.verts, T.nv, regions)
         if thin.any():
             k = ~thin
             T = T.take(k)
@@ -257,12 +260,13 @@ class VisibilityPolyhedron:
         # on interpenetrating boxes; not followed: they keep CLIP_SHAFT there, as before)
         folded_q = T.folded[front.query][:, None]
         front.labels = np.where(folded_q, _resolve_clip_labels(front, T.T2(), T.nv, T.labels), front.labels)
+        left_out = _cone_occluders(P, T.T2(), T.nv, T.labels, T.O, T.U, T.W, regions)
         if not free_back:
             # a point on a surface: its own face is the up blocker of every direction
-            pieces = _pieces(T, T.T2(), T.nv, T.labels, [front], np.arange(len(T.nv)), eps)
+            pieces = _pieces(T, T.T2(), T.nv, T.labels, [front, left_out], np.arange(len(T.nv)), eps)
             up = np.full(len(pieces[0]), up_value, np.int64)
         else:
-            pieces, up = self._free_point_pieces(T, front, pool)
+            pieces, up = self._free_point_pieces(T, front, pool, left_out, regions)
         q, lab, a2, b2 = pieces
         a3 = T.O[q] + a2[:, :1] * T.U[q] + a2[:, 1:] * T.W[q]
         b3 = T.O[q] + b2[:, :1] * T.U[q] + b2[:, 1:] * T.W[q]
@@ -297,13 +301,15 @@ class VisibilityPolyhedron:
             X = self.point + (X - self.point) * t[:, None]
         return np.stack([(X - O) @ U, (X - O) @ W], 1)
 
-    def _free_point_pieces(self, T, front, pool):
+    def _free_point_pieces(self, T, front, pool, left_out=None, regions=()):
         """V-cells of a point in free space: the segments through P have a blocker at each end.
 
         For every pair of faces (A behind, B in front) the directions d with B first along d
         and A first along -d form T_B ∩ anti(T_A) minus the occluders in front (between P and
         B) and behind (between P and A), all in B's plane; anti() is the central projection
-        through P. Directions whose back ray leaves the scene get up blocker -1."""
+        through P. Directions whose back ray leaves the scene get up blocker -1. ``left_out``:
+        the occluders of ``regions`` (:func:`_cone_occluders`) on the targets; the regions are
+        left out of every pair region too."""
         scene, P, eps = self.scene, self.point, self.scene.epsilon
         Q = len(T.nv)
         # point reflection through P turns the back cone into the front cone
@@ -327,6 +333,10 @@ class VisibilityPolyhedron:
         # a pair region thinner than ε is an edge-on touch between two faces' cones, no cell
         keep = ~thin_polygons(anti.poly, anti.nv, coincidence_tolerance(_extent(T.T2(), T.nv), eps)[anti.query])
         anti = anti.take(keep)
+        # and so is one wholly inside a region left out (the union would leave specks of it)
+        q = anti.query
+        X = T.O[q][:, None, :] + anti.poly[..., :1] * T.U[q][:, None, :] + anti.poly[..., 1:] * T.W[q][:, None, :]
+        anti = anti.take(~_inside_cones(P, X, anti.nv, regions))
         # queries: one per (B piece, A piece) pair, plus one per B for "nothing behind"
         n_pair = len(anti.query)
         C2 = anti.poly
@@ -340,10 +350,12 @@ class VisibilityPolyhedron:
         bk = _back_occluders(P, C3, Cnv, anti.src, rpool, T, b_of, eps, self._folded)
         for o in (fr, bk):
             o.labels = np.where(T.folded[b_of[o.query]][:, None], _resolve_clip_labels(o, C2, Cnv, anti.labels), o.labels)
-        pairs = _pieces(T, C2, Cnv, anti.labels, [fr, bk], b_of, eps)
+        cut = _cone_occluders(P, C2, Cnv, anti.labels, T.O[b_of], T.U[b_of], T.W[b_of], regions)
+        pairs = _pieces(T, C2, Cnv, anti.labels, [fr, bk, cut], b_of, eps)
         up_pairs = a_face[pairs[0]]
         # nothing behind: T_B minus the front occluders and minus every anti(T_A)
-        esc = _pieces(T, T.T2(), T.nv, T.labels, [front, anti], np.arange(Q), eps)
+        esc = _pieces(T, T.T2(), T.nv, T.labels, [front, anti] + ([left_out] if left_out is not None else []),
+                      np.arange(Q), eps)
         up_esc = np.full(len(esc[0]), -1, np.int64)
         q = np.concatenate([b_of[pairs[0]], esc[0]])
         lab = np.concatenate([pairs[1], esc[1]])
@@ -447,8 +459,13 @@ class VisibilityPolyhedron:
         if self.normal is not None:
             return True
         if upf == OWN:
-            return not self._leaves_freely(-d).any()
+            return bool(self._ends_at_point(d).all())
         return bool(np.all(self._seen(-d) == upf))
+
+    def _ends_at_point(self, d):
+        """(M,) bool: the segments through P along directions d end at P behind it (P is
+        their up blocker, ``OWN``): -d enters a solid of P's own."""
+        return ~self._leaves_freely(-d)
 
     def _leaves_freely(self, d):
         """(M,) bool: directions d leave P without entering a solid of its own (always, for
@@ -719,6 +736,43 @@ class _Targets:
     def T2(self):
         d = self.verts - self.O[:, None]
         return np.stack([(d * self.U[:, None]).sum(-1), (d * self.W[:, None]).sum(-1)], -1)
+
+
+def _inside_cones(P, X, nv, cones):
+    """(N,) bool: every corner of each padded 3-D polygon X (N,V,3) is in one and the same
+    convex cone of directions from P of ``cones`` (on its boundary counts as in): the polygon
+    is inside the cone."""
+    out = np.zeros(len(nv), bool)
+    valid = np.arange(X.shape[1])[None, :] < nv[:, None]
+    D = X - P
+    L = np.linalg.norm(D, axis=-1)
+    for m, _ in cones:
+        s = (D @ np.asarray(m).T) >= -1e-12 * L[..., None]          # (N,V,c)
+        out |= np.all(s.all(-1) | ~valid, axis=1) & (nv >= 3)
+    return out
+
+
+def _cone_occluders(P, C2, Cnv, Clabels, O, U, W, cones):
+    """ProjectedOccluders: each query polygon C2 (2-D in the frame O, U, W, CCW) clipped to
+    each convex cone of directions from P in ``cones`` [(m (c,3), labels (c,))], {d : m·d >= 0}:
+    the part of the query those directions meet, as an occluder of it (its sides along the
+    cone's planes get the cone's labels, the rest keep the query's)."""
+    Q = len(Cnv)
+    parts = []
+    for m, labs in cones:
+        poly, nv, lab = C2, Cnv, Clabels
+        for mj, lj in zip(m, labs):
+            # m·(O + x U + y W - P) >= 0 in the query's frame
+            n2 = np.stack([U @ mj, W @ mj], 1)
+            poly, nv, lab = clip_halfspace(poly, nv, n2, (O - P) @ mj, lab, int(lj))
+        k = np.flatnonzero(nv >= 3)
+        if len(k):
+            poly, nv, lab = poly[k].copy(), nv[k], lab[k].copy()
+            # counter-clockwise in the frame, as the union takes occluders
+            flip = polygon_area_2d(poly, nv) < 0
+            reverse_rows(poly, nv, np.flatnonzero(flip), lab)
+            parts.append(ProjectedOccluders(poly, nv, k, np.full(len(k), -1, np.int64), flip, lab))
+    return _merge_occluders(parts) if Q else ProjectedOccluders.empty()
 
 
 def _merge_occluders(parts):

@@ -11,6 +11,13 @@ the paper's "v serves as the up member") when −C is solid, and the face behind
 (a line grazing v). Cone boundaries between two free cones of the same kind are seams: their
 pieces cancel, and FormLoops joins the chains across them; the other cone boundaries are v's
 horizon (``HORIZON``).
+
+Inside an open sheet (v's faces close into one fan round it, and no solid), a line through v
+either crosses the sheet there, and its segments end at v (``OWN``), or grazes it and runs on
+behind v. In a planar sheet every line off its plane crosses (``inside_sheet``); in a folded or
+bent one (a non-planar mesh, a room's edge or corner) the two kinds are parted by convex cones
+(:func:`sheet_lunes`, else :func:`fan_cones`), which are left out of the pieces of the other kind
+as occluders are, so they do not cut the targets into thin cones.
 """
 from __future__ import annotations
 
@@ -19,6 +26,10 @@ import numpy as np
 from .polyhedron import HORIZON, OWN, VisibilityPolyhedron, face_frames, group_base, own_pieces, targets_and_pool
 #: seam labels: -SEAM - i for the plane of star plane i
 SEAM = 100
+#: the label of a sheet lune's sides along its meridians (seams: the pieces are dropped)
+LUNE = -50
+#: the star's planes at most this far from its mean normal, for :func:`sheet_lunes`
+SHEET_TILT = np.cos(np.radians(84.0))
 
 
 def _components(scene):
@@ -73,6 +84,163 @@ def local_sectors(point, polygons, tol):
             out.append((on_edge, -on_edge, n, False))
         else:
             out.append((np.array([1.0, 0, 0]), np.array([1.0, 0, 0]), n, True))
+    return out
+
+
+def closed_fan(sectors) -> bool:
+    """Whether the sectors (:func:`local_sectors`) close into one fan round the vertex, each
+    sector's end ray the start ray of one other, all in one cycle (v is inside one sheet that
+    turns one way), none a whole plane."""
+    if not len(sectors) or any(full for *_, full in sectors):
+        return False
+    A = np.array([a for a, *_ in sectors])
+    B = np.array([b for _, b, *_ in sectors])
+    match = B @ A.T > 1 - 1e-9
+    if not np.all(match.sum(1) == 1):
+        return False
+    nxt, i, seen = np.argmax(match, axis=1), 0, 1
+    while nxt[i] != 0 and seen <= len(A):
+        i, seen = nxt[i], seen + 1
+    return seen == len(A) and nxt[i] == 0
+
+
+def crosses_fan(sectors, d):
+    """(M,) bool: the lines along d (M,3) cross the closed fan ``sectors`` at v: d and -d are
+    on its two sides (by the nearest-feature test of :func:`enters_solid`)."""
+    d = np.asarray(d, float).reshape(-1, 3)
+    return enters_solid(sectors, d) != enters_solid(sectors, -d)
+
+
+def fan_cones(sectors):
+    """{crossing: [(m, labels)]}: the cells of the arrangement of the fan's planes, convex
+    cones {d : m·d >= 0}, split by whether their lines cross the fan at v (any closed fan;
+    :func:`sheet_lunes` gives fewer, wider cones where the fan is a height field)."""
+    N = []
+    for _, _, n, _ in sectors:
+        if not any(abs(n @ m) > 1 - 1e-9 for m in N):
+            N.append(n)
+    N = np.array(N)
+    out = {True: [], False: []}
+    for signs, r in arrangement_cells(N):
+        out[bool(crosses_fan(sectors, r)[0])].append((signs[:, None] * N, np.full(len(N), HORIZON)))
+    return out
+
+
+def sheet_lunes(sectors):
+    """The lunes of a vertex inside an open, non-planar sheet, or None.
+
+    ``sectors`` (:func:`local_sectors`) of the star, one open sheet round v (:func:`closed_fan`)
+    whose normals all lie within 84° of their mean n̄ (``SHEET_TILT``), turning once about it. On the
+    sphere of directions the sheet is a closed curve S of great-circle arcs (one per sector),
+    and the line along d crosses the sheet at v (v is its up blocker, ``OWN``) where d and -d
+    are on opposite sides of S. Cut the sphere at the azimuths about n̄ of the fan's rays and of
+    their opposites: in each lune S is the arc of one sector i and -S that of one sector k, so
+    d (in the lune) crosses where sign(n_i·d) == sign(n_k·d) and grazes (the segment runs on
+    behind v) where they differ.
+
+    Returns (n̄, x, y, breaks (L,) sorted azimuths in [0, 2π), ni (L,3), nk (L,3)): lune j runs
+    from breaks[j] to breaks[j+1] (cyclic)."""
+    A = np.array([a for a, *_ in sectors])
+    B = np.array([b for _, b, *_ in sectors])
+    N = np.array([n for _, _, n, _ in sectors])
+    ang = np.arctan2(np.einsum("ij,ij->i", np.cross(A, B), N), np.einsum("ij,ij->i", A, B)) % (2 * np.pi)
+    nbar = (ang[:, None] * N).sum(0)
+    if np.linalg.norm(nbar) == 0:
+        return None
+    nbar /= np.linalg.norm(nbar)
+    if np.min(N @ nbar) <= SHEET_TILT:
+        return None
+    x = np.cross(nbar, [1.0, 0, 0] if abs(nbar[0]) < 0.9 else [0, 1.0, 0])
+    x /= np.linalg.norm(x)
+    y = np.cross(nbar, x)
+    az = lambda D: np.arctan2(D @ y, D @ x) % (2 * np.pi)
+    pa, pb = az(A), az(B)
+    span = (pb - pa) % (2 * np.pi)
+    # each sector turns positively about n̄ (less than half a turn), and together once
+    if np.any(span <= 0) or np.any(span >= np.pi) or abs(span.sum() - 2 * np.pi) > 1e-6:
+        return None
+    if np.all(np.abs(N - N[0]).max(1) < 1e-12):
+        return None                                  # planar: inside_sheet
+    br = np.sort(np.concatenate([pa, (pa + np.pi) % (2 * np.pi)]))
+    br = br[np.concatenate([[True], np.diff(br) > 1e-9])]
+    if len(br) > 1 and br[-1] - br[0] > 2 * np.pi - 1e-9:
+        br = br[:-1]
+    mid = (br + np.diff(np.append(br, br[0] + 2 * np.pi)) / 2) % (2 * np.pi)
+    of = lambda phi: np.argmax(((phi[:, None] - pa[None]) % (2 * np.pi)) < span[None], axis=1)
+    return nbar, x, y, br, N[of(mid)], N[of((mid + np.pi) % (2 * np.pi))]
+
+
+def lune_cones(lunes, crossing):
+    """The convex cones [(m (4,3), labels (4,))] of the directions of :func:`sheet_lunes` whose
+    line crosses the sheet at v (``crossing``), or grazes it there (not crossing): per lune,
+    the two meridian planes (label ``LUNE``) and the planes of its arcs of S and -S
+    (``HORIZON``). Lunes where S and -S are one arc have no grazing directions. The crossing
+    directions also get the two convex cones about ±n̄ above (below) every sector's plane:
+    they lie in the crossing region and cover the poles, where every lune's cone meets the
+    others at one point (the union left specks of the pair regions there)."""
+    nbar, x, y, br, ni, nk = lunes
+    lo = br
+    hi = np.append(br[1:], br[0] + 2 * np.pi)
+    w = lambda phi: np.cos(phi)[:, None] * y - np.sin(phi)[:, None] * x      # n̄ × u(φ)
+    wl, wh = w(lo), -w(hi)
+    out = []
+    for j in range(len(br)):
+        same = np.abs(ni[j] - nk[j]).max() < 1e-12
+        if not crossing and same:
+            continue
+        for s, t in ((1.0, 1.0), (-1.0, -1.0)) if crossing else ((1.0, -1.0), (-1.0, 1.0)):
+            m = np.array([wl[j], wh[j], s * ni[j], t * nk[j]])
+            lab = np.array([LUNE, LUNE, HORIZON, HORIZON])
+            out.append((m[:3], lab[:3]) if same else (m, lab))
+    if crossing:
+        n = np.unique(np.concatenate([ni, nk]), axis=0)
+        out += [(s * n, np.full(len(n), HORIZON)) for s in (1.0, -1.0)]
+    return out
+
+
+def in_crossing(lunes, d):
+    """(M,) bool: the lines along directions d (M,3) cross the sheet of :func:`sheet_lunes`."""
+    nbar, x, y, br, ni, nk = lunes
+    phi = np.arctan2(d @ y, d @ x) % (2 * np.pi)
+    j = (np.searchsorted(br, phi, side="right") - 1) % len(br)
+    return np.sign(np.einsum("ij,ij->i", d, ni[j])) == np.sign(np.einsum("ij,ij->i", d, nk[j]))
+
+
+def arrangement_cells(N):
+    """[(signs (k,), representative direction)] of every cell of the arrangement of the planes
+    through the origin with normals N (k,3)."""
+    k = len(N)
+    if k == 0:
+        return [(np.zeros(0), np.array([0, 0, 1.0]))]
+    reps = []
+    if k == 1:
+        reps = [N[0], -N[0]]
+    else:
+        for i in range(k):
+            for j in range(i + 1, k):
+                x = np.cross(N[i], N[j])
+                if np.linalg.norm(x) < 1e-9:
+                    continue
+                x /= np.linalg.norm(x)
+                ni = N[i] - (N[i] @ x) * x
+                nj = N[j] - (N[j] @ x) * x
+                for s in (1.0, -1.0):
+                    for si in (1.0, -1.0):
+                        for sj in (1.0, -1.0):
+                            r = s * x + 1e-4 * (si * ni / np.linalg.norm(ni) + sj * nj / np.linalg.norm(nj))
+                            reps.append(r / np.linalg.norm(r))
+        if not reps:            # all planes through one line and parallel: k == 1 really
+            reps = [N[0], -N[0]]
+    reps = np.array(reps)
+    sg = np.sign(reps @ N.T)
+    ok = np.all(sg != 0, axis=1)
+    reps, sg = reps[ok], sg[ok]
+    keys, inv = np.unique(sg, axis=0, return_inverse=True)
+    inv = inv.ravel()
+    out = []
+    for c in range(len(keys)):
+        r = reps[inv == c].sum(0)
+        out.append((keys[c], r / np.linalg.norm(r)))
     return out
 
 
@@ -143,7 +311,10 @@ class VertexPolyhedron(VisibilityPolyhedron):
     (v lies inside an open sheet of its own faces, and is the up blocker of every segment through
     it), ``planes`` (k,3) the
     star's planes, ``cones`` [(signs (k,), free, free_back)] the cells of their arrangement,
-    and ``sectors`` per closed component of the star (for :meth:`is_free`)."""
+    and ``sectors`` per closed component of the star (for :meth:`is_free`); inside an open
+    sheet that is not planar, ``sheet`` its sectors (else None), ``lunes`` its
+    :func:`sheet_lunes` (None where it is no height field) and ``sheet_cones`` {crossing:
+    cones} the directions whose lines cross it at v and those that graze it."""
 
     def __init__(self, scene, point, include_lights=True):
         self.scene = scene
@@ -178,7 +349,18 @@ class VertexPolyhedron(VisibilityPolyhedron):
         # inside an open sheet (its own faces in one plane cover the whole disk around it) every
         # line through v that is not in that plane crosses the sheet at v: the segments through
         # v end there on both sides, so v is their up blocker (OWN), as it is for a solid
-        self.inside_sheet = _covers_disk(local_sectors(P, star, eps)) if len(star) else False
+        sectors = local_sectors(P, star, eps) if len(star) else []
+        self.inside_sheet = _covers_disk(sectors) if len(star) else False
+        # inside an open sheet that is not planar (``sheet``: its sectors), the lines that
+        # cross it at v end there, the others (grazing it) run on behind v. ``sheet_cones``
+        # {crossing: convex cones} parts the two: by lunes about the sheet's mean normal where
+        # it is a height field over it (``lunes``), else by the arrangement of its planes
+        self.sheet = self.lunes = self.sheet_cones = None
+        if not self.solid_stars and not self.inside_sheet and closed_fan(sectors):
+            self.sheet = sectors
+            self.lunes = sheet_lunes(sectors)
+            self.sheet_cones = ({c: lune_cones(self.lunes, crossing=c) for c in (True, False)}
+                                if self.lunes is not None else fan_cones(sectors))
         self.cones = self._cones()
         self._drop_seam_planes()
         self._build_cones(include_lights)
@@ -194,6 +376,17 @@ class VertexPolyhedron(VisibilityPolyhedron):
 
     def _leaves_freely(self, d):
         return self.is_free(d)
+
+    def _ends_at_point(self, d):
+        """(M,) bool: the segments along d end at v behind it (v is their up blocker)."""
+        d = np.asarray(d, float).reshape(-1, 3)
+        if self.inside_sheet:
+            return np.ones(len(d), bool)
+        if self.lunes is not None:
+            return in_crossing(self.lunes, d)
+        if self.sheet is not None:
+            return crosses_fan(self.sheet, d)
+        return ~self.is_free(-d)
 
     def _free_back(self, r):
         """Whether the segments along cone representative r run on behind v (to a face there),
@@ -230,40 +423,7 @@ class VertexPolyhedron(VisibilityPolyhedron):
 
     def _cones(self):
         """[(signs, representative direction)] of every cell of the planes' arrangement."""
-        N = self.planes
-        k = len(N)
-        if k == 0:
-            return [(np.zeros(0), np.array([0, 0, 1.0]))]
-        reps = []
-        if k == 1:
-            reps = [N[0], -N[0]]
-        else:
-            for i in range(k):
-                for j in range(i + 1, k):
-                    x = np.cross(N[i], N[j])
-                    if np.linalg.norm(x) < 1e-9:
-                        continue
-                    x /= np.linalg.norm(x)
-                    ni = N[i] - (N[i] @ x) * x
-                    nj = N[j] - (N[j] @ x) * x
-                    for s in (1.0, -1.0):
-                        for si in (1.0, -1.0):
-                            for sj in (1.0, -1.0):
-                                r = s * x + 1e-4 * (si * ni / np.linalg.norm(ni) + sj * nj / np.linalg.norm(nj))
-                                reps.append(r / np.linalg.norm(r))
-            if not reps:            # all planes through one line and parallel: k == 1 really
-                reps = [N[0], -N[0]]
-        reps = np.array(reps)
-        sg = np.sign(reps @ N.T)
-        ok = np.all(sg != 0, axis=1)
-        reps, sg = reps[ok], sg[ok]
-        keys, inv = np.unique(sg, axis=0, return_inverse=True)
-        inv = inv.ravel()
-        out = []
-        for c in range(len(keys)):
-            r = reps[inv == c].sum(0)
-            out.append((keys[c], r / np.linalg.norm(r)))
-        return out
+        return arrangement_cells(self.planes)
 
     # ------------------------------------------------------------------ V-cells per cone
     def _global_frames(self, include_lights):
@@ -290,9 +450,19 @@ class VertexPolyhedron(VisibilityPolyhedron):
             if not free:
                 continue
             clips = [(s * n, -SEAM - i) for i, (s, n) in enumerate(zip(signs, self.planes))]
-            down, up, lab, a3, b3, grp = self._visible_pieces(include_lights, clips, free_back=free_back,
-                                                              up_value=OWN, drop_rows=self._drop_rows,
-                                                              frames=frames)
+            if self.sheet is not None:
+                # the lines crossing the sheet at v end there (OWN), the others run on behind
+                got = [self._visible_pieces(include_lights, clips, free_back=fb, up_value=OWN,
+                                            drop_rows=self._drop_rows, frames=frames,
+                                            regions=self.sheet_cones[fb])
+                       for fb in (False, True)]
+                down, up, lab, a3, b3, grp = (np.concatenate([g[k] for g in got]) for k in range(6))
+                keep = lab != LUNE
+                down, up, lab, a3, b3, grp = down[keep], up[keep], lab[keep], a3[keep], b3[keep], grp[keep]
+            else:
+                down, up, lab, a3, b3, grp = self._visible_pieces(include_lights, clips, free_back=free_back,
+                                                                  up_value=OWN, drop_rows=self._drop_rows,
+                                                                  frames=frames)
             # a plane between two free cones of the same kind is a seam, else v's horizon
             seam = lab <= -SEAM
             for i in np.unique(-SEAM - lab[seam]):

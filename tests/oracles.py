@@ -123,30 +123,68 @@ def embree_faces_through(scene, p, d):
     return first_hits_past(scene, p, d)[0]
 
 
-def _sheet_normal(scene, P, faces):
-    """The normal of a plane of ``faces`` (all through P, facing one way) whose angles at P add
-    up to 2π: P is then inside a sheet of them. None for no such plane."""
-    sums = []
-    for f in faces:
-        V = scene.vertices[scene.faces[f]]
-        n = scene.face_normals[f]
-        k = int(np.argmin(np.linalg.norm(V - P, axis=1)))
-        if np.linalg.norm(V[k] - P) <= 1e-9 * scene.size:
-            a, b = V[(k + 1) % len(V)] - P, V[k - 1] - P
-            ang = np.arctan2(np.cross(a, b) @ n, a @ b) % (2 * np.pi)
-        else:
-            # on an edge of the face (half the disk) or inside it (all of it)
-            W = np.roll(V, -1, axis=0)
-            t = np.clip(((P - V) * (W - V)).sum(1) / ((W - V) ** 2).sum(1), 0, 1)
-            on_edge = (np.linalg.norm(V + t[:, None] * (W - V) - P, axis=1) <= 1e-9 * scene.size).any()
-            ang = np.pi if on_edge else 2 * np.pi
-        for s in sums:
-            if s[0] @ n > 1 - 1e-9:
-                s[1] += ang
-                break
-        else:
-            sums.append([n, ang])
-    return next((n for n, s in sums if s >= 2 * np.pi - 1e-6), None)
+def line_crosses_surface(scene, p, d, chunk=20_000):
+    """(M,) bool: the line through p along d crosses the surface at p, by projecting the
+    triangles through p along d (what a ray beside the line meets): seen along d each is a
+    wedge at p (p its corner), a half-plane (p on its side) or the whole plane (p inside it),
+    and a ray parallel to d, an infinitesimal step from p towards any side, meets an odd number
+    of them. A line through a vertex on the surface's boundary has a side where the rays meet
+    none (it grazes the surface at p); inside a surface every side gets one, or three where the
+    surface folds over itself seen along d, or two where the line grazes a fold."""
+    tris, _ = scene.triangles()
+    tol = 1e-9 * scene.size
+    a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
+    n = np.cross(b - a, c - a)
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    # the triangles through p, and where p is on each: a corner (the wedge between the other
+    # two), a side (the half-plane towards the opposite corner) or inside (every side)
+    on = np.abs(((p - a) * n).sum(1)) <= tol
+    for x, y in ((a, b), (b, c), (c, a)):
+        w = np.cross(n, y - x) / np.linalg.norm(y - x, axis=1)[:, None]
+        on &= ((p - x) * w).sum(1) >= -tol
+    T = tris[on]
+    at = np.linalg.norm(T - p, axis=2) <= tol
+    full = np.zeros(0, bool)
+    A, B = [], []
+    for t, k in zip(T, at):
+        if k.any():                                    # a corner: the wedge from A to B
+            i = int(np.argmax(k))
+            A.append(t[(i + 1) % 3] - p)
+            B.append(t[(i + 2) % 3] - p)
+            continue
+        side = [i for i in range(3) if np.linalg.norm(np.cross(t[(i + 1) % 3] - t[i], p - t[i])) <=
+                tol * np.linalg.norm(t[(i + 1) % 3] - t[i])]
+        if side:                                       # a side: half-planes, as two wedges
+            i = side[0]
+            e, o = t[(i + 1) % 3] - t[i], t[(i + 2) % 3] - p
+            mid = o - (o @ e) / (e @ e) * e
+            A += [e, mid]
+            B += [mid, -e]
+        else:                                          # inside: the whole plane, parity + 1
+            full = np.append(full, True)
+    flip = len(full) % 2
+    d = np.asarray(d, float).reshape(-1, 3)
+    out = np.zeros(len(d), bool)
+    if not A:
+        out[:] = flip == 1
+        return out
+    A, B = np.array(A), np.array(B)
+    for s in range(0, len(d), chunk):
+        dd = d[s:s + chunk]
+        x = np.cross(dd, np.where(np.abs(dd[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
+        x /= np.linalg.norm(x, axis=1)[:, None]
+        y = np.cross(dd, x)
+        ang = lambda V: np.arctan2(y @ V.T, x @ V.T)                       # (m,T) seen along d
+        ta, tb = ang(A), ang(B)
+        ends = np.sort(np.concatenate([ta, tb], 1), axis=1)                # (m,2T)
+        arc = np.diff(np.concatenate([ends, ends[:, :1] + 2 * np.pi], 1), axis=1)   # between sides
+        mid = (ends + arc / 2)[:, :, None]
+        # a side θ is inside a wedge where it is within the wedge's angle (< π) from ta to tb
+        span = (tb - ta + np.pi) % (2 * np.pi) - np.pi                     # signed, short way
+        rel = (mid - ta[:, None, :]) % (2 * np.pi)
+        inside = np.where(span[:, None, :] >= 0, rel < span[:, None, :], (rel - 2 * np.pi) > span[:, None, :])
+        out[s:s + chunk] = np.all(((inside.sum(2) + flip) % 2 == 1) | (arc < 1e-12), axis=1)
+    return out
 
 
 def vcell_loop_corners(scene, sk, vertices=None):
@@ -180,10 +218,10 @@ def vertex_cell_rays(scene, sk, seed=3, vertices=None):
     of its piece (s in 0.2-0.8) moved just inside the V-cell on its left (seen from the vertex:
     20 ε, or a tenth of the piece where it is shorter). Embree's first face along the ray must
     be the cell's down blocker, and along the reversed ray its up blocker (OWN: the reversed
-    direction enters the vertex's own solid, or the vertex lies inside a sheet of its own faces
-    in one plane, whose angles at it add up to 2π, and the ray is not in that plane: either way
-    the segment ends at the vertex). ``vertices``: only those vertices' cells (default all).
-    Returns (agreeing, total)."""
+    direction enters the vertex's own solid, or the line crosses the vertex's surface there,
+    :func:`line_crosses_surface`: either way the segment ends at the vertex; a face behind
+    only where the line does not cross it). ``vertices``: only those vertices' cells (default
+    all). Returns (agreeing, total)."""
     from core.polyhedron import OWN
     from core.vertex_cells import vertex_polyhedron
     from core.vertex_one_cells import VE_V
@@ -210,9 +248,8 @@ def vertex_cell_rays(scene, sk, seed=3, vertices=None):
         d /= np.linalg.norm(d, axis=1)[:, None]
         fwd = embree_faces_through(scene, P, d)
         back = embree_faces_through(scene, P, -d)
-        sheet = _sheet_normal(scene, P, vp.own_faces)
-        crosses = np.abs(d @ sheet) > 1e-9 if sheet is not None else np.zeros(len(d), bool)
-        back_ok = np.where(up == OWN, ~vp.is_free(-d) | crosses, (back == up) & vp.is_free(-d))
+        crosses = line_crosses_surface(scene, P, d)
+        back_ok = np.where(up == OWN, ~vp.is_free(-d) | crosses, (back == up) & vp.is_free(-d) & ~crosses)
         total += len(mine)
         agree += int(((fwd == down) & back_ok).sum())
     return agree, total

@@ -10,7 +10,8 @@ import pytest
 import core
 from core.skeleton import build_skeleton
 from core.vertex_cells import OWN, vertex_polyhedron
-from oracles import box, cornell_box, embree_faces, embree_faces_through, first_hits_past, grid, merge
+from oracles import (box, cornell_box, line_crosses_surface, embree_faces, embree_faces_through, first_hits_past,
+                     grid, merge)
 from scenes import box_on_floor, wavy_sheets
 from test_core_skeleton import boxes_in_room, l_block, triangles
 
@@ -423,6 +424,46 @@ def test_thin_occluders_left_out_leave_no_chain_open(v):
     closes_and_agrees_with_embree(random_boxes(40), v, min_free=0.1)
 
 
+def up_blockers(scene, vp, p, d):
+    """(up blocker of the V-cell holding each direction, the rays' up blocker) over the
+    free directions d that see a face (the vertex's cells hold those): ``OWN`` where the line
+    crosses v's surface at v (:func:`oracles.line_crosses_surface`) and so ends there, else
+    embree's first hit along -d."""
+    cell = vp.cell_at(d)
+    has = (cell >= 0) & vp.is_free(d)
+    got = np.array([c.upface for c in vp.oriented_cells] + [-99])[cell[has]]
+    ref = np.where(line_crosses_surface(scene, p, d[has]), OWN, first_hits_past(scene, p, -d[has])[0])
+    return got, ref
+
+
+def test_lines_through_the_edges_and_corners_of_a_room_end_there_where_they_cross_its_walls():
+    """The Cornell box's room is open sheets of planar faces: at a vertex where two walls meet
+    (or three, at a corner) the walls close into a bent fan round it, and a line from inside the
+    room to behind the walls crosses them there and ends at the vertex (``OWN``), while one that
+    stays on one side grazes them and runs on to the face behind. At every vertex with no solid
+    of its own (walls, their edges and corners, the open front's rim), on 100,000 directions,
+    each cell's up blocker is the rays' and each face embree's: 78 vertices, 44 of them on the
+    room's edges and corners. Before, every line through those 44 ran on behind the vertex, and
+    not one of their cells had the rays' up blocker (from inside the room a line through a
+    concave edge of the walls always crosses them)."""
+    from scenes import cornell_scene
+
+    scene = cornell_scene(3)
+    d = directions(100_000, 5)
+    bent = 0
+    for v in np.unique(scene.mesh.start):
+        p = scene.vertices[v]
+        vp = vertex_polyhedron(scene, p, include_lights=False)
+        if vp.solid_stars:
+            continue
+        free = vp.is_free(d)
+        assert np.mean(vp.face_at(d[free]) == embree_faces_through(scene, p, d[free])) >= 0.9999, v
+        got, ref = up_blockers(scene, vp, p, d)
+        assert np.all(got == ref), (v, np.mean(got == ref))
+        bent += vp.sheet is not None
+    assert bent == 44
+
+
 @pytest.mark.parametrize("seed,amp,piecewise", [(0, 0.15, False), (3, 0.3, True)])
 def test_every_vertex_of_folded_sheets(seed, amp, piecewise):
     """Every vertex of two open sheets of non-planar quads, on 100,000 directions: no chain
@@ -431,17 +472,28 @@ def test_every_vertex_of_folded_sheets(seed, amp, piecewise):
     larger folds a few faces are folded round a vertex so widely that their loops are formed
     piece by piece: 7 cells over the 32 vertices). With the vertex's faces left out whole, its
     cones cut by the faces' planes and each face's loops formed in one plane, all 64 vertices
-    fell short of 99.99 % (63.5 % at worst) and 59 left chains open."""
+    fell short of 99.99 % (63.5 % at worst) and 59 left chains open.
+
+    Every cell's up blocker is the rays' too (:func:`up_blockers`): at the 8 vertices inside a
+    sheet the lines that cross it end at the vertex (``OWN``), the others (22 % to 92 % of the
+    directions at amplitude 0.3) graze it and run on behind. Before, every line through such a
+    vertex ran on behind it: 31 % to 65 % of the directions had the right up blocker."""
     scene = wavy_sheets(seed, amp=amp)
     d = directions(100_000, 7)
-    by_piece = 0
+    by_piece = inside = 0
     for v in range(len(scene.vertices)):
         p = scene.vertices[v]
         vp = vertex_polyhedron(scene, p, include_lights=False)
         assert not vp.open_chains, v
         assert np.mean(vp.face_at(d) == embree_faces_through(scene, p, d)) >= 0.9999, v
         by_piece += sum(c.frame >= scene.n_faces for c in vp.oriented_cells)
+        got, ref = up_blockers(scene, vp, p, d)
+        assert np.all(got == ref), (v, np.mean(got == ref))
+        if vp.sheet is not None:
+            inside += 1
+            assert 0 < np.mean(ref == OWN) < 1, v
     assert (by_piece > 0) == piecewise
+    assert inside == 8
 
 
 @pytest.mark.parametrize("v", [10, 30])
@@ -475,6 +527,10 @@ def test_vertices_of_suzanne(v):
     d = directions(100_000, 7)
     agree = np.mean(vp.face_at(d) == embree_faces_through(scene, p, d))
     assert agree >= 0.9995 and len(vp.open_chains) <= 4, (agree, len(vp.open_chains))
+    # v is inside an open sheet: the lines crossing it end at v, the others run on behind
+    assert vp.sheet is not None
+    got, ref = up_blockers(scene, vp, p, d)
+    assert np.mean(got == ref) >= 0.9999, np.mean(got == ref)
 
 
 def into_solid_by_rays(scene, p, d, solid_faces):

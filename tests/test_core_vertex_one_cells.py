@@ -145,13 +145,14 @@ def _closest_s(P, x, A, B):
 def test_grazing_pieces_are_the_skeletons_own_ve_cells(built):
     """A V-cell piece whose segments graze a generator point and a silhouette edge is made of
     skeleton VE 1-cells with its blockers, found by an independent construction (shafts, not
-    the families' walks). Where they disagree (UNMATCHED) it is counted: on these scenes, 202
+    the families' walks). Where they disagree (UNMATCHED) it is counted: on these scenes, 62
     pieces on the Cornell box, whose aligned walls have families of lines the skeleton leaves
-    out as not isolated; none on the tilted scene (2 at its vertex 71 before the union's labels
-    were mended: the labels of the occluder after a thin one)."""
+    out as not isolated (202 before the lines through a vertex where two walls meet ended
+    there where they cross the walls); none on the tilted scene (2 at its vertex 71 before the
+    union's labels were mended: the labels of the occluder after a thin one)."""
     name, scene, sk, _, report = built
     unmatched = report["unmatched_pieces"]
-    want = {"random tilted": (4000, 0), "box on the floor": (100, 0), "cornell 3x3": (500, 202)}[name]
+    want = {"random tilted": (4000, 0), "box on the floor": (100, 0), "cornell 3x3": (500, 62)}[name]
     assert report["in_skeleton"] > want[0] and unmatched == want[1]
     # each matched piece's cells hold its blockers: checked again here from linked_vcells
     for v in sk.cell_vertices[::4]:
