@@ -475,9 +475,10 @@ def test_every_vertex_of_folded_sheets(seed, amp, piecewise):
     fell short of 99.99 % (63.5 % at worst) and 59 left chains open.
 
     Every cell's up blocker is the rays' too (:func:`up_blockers`): at the 8 vertices inside a
-    sheet the lines that cross it end at the vertex (``OWN``), the others (22 % to 92 % of the
-    directions at amplitude 0.3) graze it and run on behind. Before, every line through such a
-    vertex ran on behind it: 31 % to 65 % of the directions had the right up blocker."""
+    sheet the lines that cross it (3 % to 85 % of the directions that see a face) end at the
+    vertex (``OWN``), the others graze it and run on behind. Before, every line through such a
+    vertex ran on behind it, and 14.8 % to 96.6 % of those directions had the rays' up
+    blocker."""
     scene = wavy_sheets(seed, amp=amp)
     d = directions(100_000, 7)
     by_piece = inside = 0
@@ -516,9 +517,11 @@ def test_vertices_of_suzanne(v):
     """Suzanne's vertices (454 of its 500 quads not flat, open at the eyes). At vertex 3 a quad
     of the eye is 0.03 from the vertex and folded round it (no single plane shows its loops,
     so they are formed piece by piece), and a shaft plane of its neighbour runs through a
-    corner of the back face. Measured on 100,000 directions: 99.994 % and 99.981 % agree with
-    embree, 2 and 4 chains open (21 vertices at 20,000 directions: 99.93 % to 100 %). Before,
-    53.8 % to 99.6 % (vertex 3: 82 %, 131 chains open)."""
+    corner of the back face. Measured on 100,000 directions: 100 % and 99.981 % agree with
+    embree, no chain and 4 open (21 vertices at 20,000 directions: 99.93 % to 100 %). Before,
+    53.8 % to 99.6 % (vertex 3: 82 %, 131 chains open; 99.994 % and 2 open until the union's
+    labels were mended). Both lie inside an open sheet of the head: the lines that cross it
+    end at the vertex, and every cell's up blocker is the rays' (before, none ended there)."""
     from scenes import suzanne
 
     scene = suzanne()
@@ -526,11 +529,11 @@ def test_vertices_of_suzanne(v):
     vp = vertex_polyhedron(scene, p, include_lights=False)
     d = directions(100_000, 7)
     agree = np.mean(vp.face_at(d) == embree_faces_through(scene, p, d))
-    assert agree >= 0.9995 and len(vp.open_chains) <= 4, (agree, len(vp.open_chains))
+    assert agree >= 0.9995 and len(vp.open_chains) <= {3: 0, 77: 4}[v], (agree, len(vp.open_chains))
     # v is inside an open sheet: the lines crossing it end at v, the others run on behind
     assert vp.sheet is not None
     got, ref = up_blockers(scene, vp, p, d)
-    assert np.mean(got == ref) >= 0.9999, np.mean(got == ref)
+    assert np.all(got == ref), np.mean(got == ref)
 
 
 def into_solid_by_rays(scene, p, d, solid_faces):
