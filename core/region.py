@@ -248,7 +248,7 @@ def union_boundary(T2, tnv, occ, tol, pair_budget=2_000_000):
     bp = BoundaryPieces(**{k: cat(k) for k in ("query", "poly", "slot", "a", "b", "t0", "t1", "reversed")})
     is_t, src = np.concatenate(is_t), np.concatenate(src)
     if rows is not None:
-        src = np.where(is_t, src, rows[np.where(is_t, 0, src)])
+        src[~is_t] = rows[src[~is_t]]
     return bp, is_t, src
 
 

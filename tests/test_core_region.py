@@ -20,3 +20,6 @@ def test_a_thin_occluder_left_out_does_not_shift_the_rows_of_the_others():
     assert np.all(row[~on_target] == 1)
     labels = occ.labels[row[~on_target], bp.slot[~on_target]]
     assert sorted(labels.tolist()) == [20, 21, 22, 23]
+    # every occluder thin: the target whole (a light whose only occluder is seen edge-on)
+    bp, on_target, row = union_boundary(T2, np.array([4]), occ.take([0]), np.array([1e-9]))
+    assert on_target.all() and len(bp.query) == 4 and np.all(row == 0)
