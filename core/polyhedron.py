@@ -460,7 +460,7 @@ class VisibilityPolyhedron:
             return True
         if upf == OWN:
             return bool(self._ends_at_point(d).all())
-        return bool(np.all(self._seen(-d) == upf))
+        return bool(np.all(self._seen(-d) == upf)) and not self._ends_at_point(d).any()
 
     def _ends_at_point(self, d):
         """(M,) bool: the segments through P along directions d end at P behind it (P is

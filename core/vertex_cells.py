@@ -87,49 +87,68 @@ def local_sectors(point, polygons, tol):
     return out
 
 
-def closed_fan(sectors) -> bool:
-    """Whether the sectors (:func:`local_sectors`) close into one fan round the vertex, each
-    sector's end ray the start ray of one other, all in one cycle (v is inside one sheet that
-    turns one way), none a whole plane."""
+def fan_cycles(sectors):
+    """The closed fans among the sectors (:func:`local_sectors`) round the vertex: lists of
+    sector indices, each sector's end ray the start ray of the next, back to the first (v is
+    inside each of those sheets, turning one way). Sectors of an open fan (v on that sheet's
+    border) are in none. [] where a ray is the start or end of two sectors (the fans are not
+    told apart) or one sector is a whole plane."""
     if not len(sectors) or any(full for *_, full in sectors):
-        return False
+        return []
     A = np.array([a for a, *_ in sectors])
     B = np.array([b for _, b, *_ in sectors])
     match = B @ A.T > 1 - 1e-9
-    if not np.all(match.sum(1) == 1):
-        return False
-    nxt, i, seen = np.argmax(match, axis=1), 0, 1
-    while nxt[i] != 0 and seen <= len(A):
-        i, seen = nxt[i], seen + 1
-    return seen == len(A) and nxt[i] == 0
+    if match.sum(1).max() > 1 or match.sum(0).max() > 1:
+        return []
+    nxt = np.where(match.any(1), np.argmax(match, axis=1), -1)
+    cycles, seen = [], np.zeros(len(A), bool)
+    for s in range(len(A)):
+        if seen[s]:
+            continue
+        path, i = [], s
+        while i >= 0 and not seen[i]:
+            seen[i] = True
+            path.append(i)
+            i = nxt[i]
+        if i == s:
+            cycles.append(path)
+    return cycles
 
 
-def crosses_fan(sectors, d):
-    """(M,) bool: the lines along d (M,3) cross the closed fan ``sectors`` at v: d and -d are
-    on its two sides (by the nearest-feature test of :func:`enters_solid`)."""
+def crosses_fans(fans, d):
+    """(M,) bool: the lines along d (M,3) cross one of the closed fans (each a list of sectors)
+    at v: d and -d are on its two sides (by the nearest-feature test of :func:`enters_solid`)."""
     d = np.asarray(d, float).reshape(-1, 3)
-    return enters_solid(sectors, d) != enters_solid(sectors, -d)
+    out = np.zeros(len(d), bool)
+    for f in fans:
+        out |= enters_solid(f, d) != enters_solid(f, -d)
+    return out
 
 
-def fan_cones(sectors):
-    """{crossing: [(m, labels)]}: the cells of the arrangement of the fan's planes, convex
-    cones {d : m·d >= 0}, split by whether their lines cross the fan at v (any closed fan;
-    :func:`sheet_lunes` gives fewer, wider cones where the fan is a height field)."""
+def unique_planes(normals):
+    """The planes through v of the unit normals, each once (a normal and its opposite are one)."""
     N = []
-    for _, _, n, _ in sectors:
+    for n in normals:
         if not any(abs(n @ m) > 1 - 1e-9 for m in N):
             N.append(n)
-    N = np.array(N)
+    return np.array(N).reshape(-1, 3)
+
+
+def fan_cones(fans):
+    """{crossing: [(m, labels)]}: the cells of the arrangement of the closed fans' planes,
+    convex cones {d : m·d >= 0}, split by whether their lines cross one of the fans at v (any
+    closed fans; :func:`sheet_lunes` gives fewer, wider cones where one fan is a height field)."""
+    N = unique_planes([n for f in fans for _, _, n, _ in f])
     out = {True: [], False: []}
     for signs, r in arrangement_cells(N):
-        out[bool(crosses_fan(sectors, r)[0])].append((signs[:, None] * N, np.full(len(N), HORIZON)))
+        out[bool(crosses_fans(fans, r)[0])].append((signs[:, None] * N, np.full(len(N), HORIZON)))
     return out
 
 
 def sheet_lunes(sectors):
     """The lunes of a vertex inside an open, non-planar sheet, or None.
 
-    ``sectors`` (:func:`local_sectors`) of the star, one open sheet round v (:func:`closed_fan`)
+    ``sectors`` (:func:`local_sectors`) of one closed fan round v (:func:`fan_cycles`)
     whose normals all lie within 84° of their mean n̄ (``SHEET_TILT``), turning once about it. On the
     sphere of directions the sheet is a closed curve S of great-circle arcs (one per sector),
     and the line along d crosses the sheet at v (v is its up blocker, ``OWN``) where d and -d
@@ -159,8 +178,6 @@ def sheet_lunes(sectors):
     # each sector turns positively about n̄ (less than half a turn), and together once
     if np.any(span <= 0) or np.any(span >= np.pi) or abs(span.sum() - 2 * np.pi) > 1e-6:
         return None
-    if np.all(np.abs(N - N[0]).max(1) < 1e-12):
-        return None                                  # planar: inside_sheet
     br = np.sort(np.concatenate([pa, (pa + np.pi) % (2 * np.pi)]))
     br = br[np.concatenate([[True], np.diff(br) > 1e-9])]
     if len(br) > 1 and br[-1] - br[0] > 2 * np.pi - 1e-9:
@@ -335,11 +352,7 @@ class VertexPolyhedron(VisibilityPolyhedron):
             if closed[c]:
                 self.solid_stars.append(local_sectors(P, [s for s in star if comp[s[2]] == c], eps))
         # the star's planes, each once
-        planes = []
-        for _, n, _ in star:
-            if not any(abs(n @ m) > 1 - 1e-9 for m in planes):
-                planes.append(n)
-        self.planes = np.array(planes).reshape(-1, 3)
+        self.planes = unique_planes([n for _, n, _ in star])
         # rows neither seen nor occluding: v's pieces, and the rest of its planar faces (a
         # non-planar face's other pieces are seen from v where its surface folds)
         folded = scene.nonplanar_faces()
@@ -351,16 +364,18 @@ class VertexPolyhedron(VisibilityPolyhedron):
         # v end there on both sides, so v is their up blocker (OWN), as it is for a solid
         sectors = local_sectors(P, star, eps) if len(star) else []
         self.inside_sheet = _covers_disk(sectors) if len(star) else False
-        # inside an open sheet that is not planar (``sheet``: its sectors), the lines that
-        # cross it at v end there, the others (grazing it) run on behind v. ``sheet_cones``
-        # {crossing: convex cones} parts the two: by lunes about the sheet's mean normal where
-        # it is a height field over it (``lunes``), else by the arrangement of its planes
+        # inside open sheets that are not planar (``sheet``: the sectors of each closed fan),
+        # the lines that cross one at v end there, the others (grazing them) run on behind v.
+        # ``sheet_cones`` {crossing: convex cones} parts the two: by lunes about the sheet's
+        # mean normal where v is inside one sheet, a height field over it (``lunes``), else by
+        # the arrangement of the sheets' planes
         self.sheet = self.lunes = self.sheet_cones = None
-        if not self.solid_stars and not self.inside_sheet and closed_fan(sectors):
-            self.sheet = sectors
-            self.lunes = sheet_lunes(sectors)
+        cycles = [] if self.solid_stars or self.inside_sheet else fan_cycles(sectors)
+        if cycles:
+            self.sheet = [[sectors[i] for i in c] for c in cycles]
+            self.lunes = sheet_lunes(self.sheet[0]) if len(cycles) == 1 else None
             self.sheet_cones = ({c: lune_cones(self.lunes, crossing=c) for c in (True, False)}
-                                if self.lunes is not None else fan_cones(sectors))
+                                if self.lunes is not None else fan_cones(self.sheet))
         self.cones = self._cones()
         self._drop_seam_planes()
         self._build_cones(include_lights)
@@ -378,14 +393,16 @@ class VertexPolyhedron(VisibilityPolyhedron):
         return self.is_free(d)
 
     def _ends_at_point(self, d):
-        """(M,) bool: the segments along d end at v behind it (v is their up blocker)."""
+        """(M,) bool: the segments along d end at v behind it (v is their up blocker): -d
+        enters v's solid, or the line crosses the sheet v is inside (every direction inside a
+        planar sheet: those in its plane are a set of measure zero, and no cell is there)."""
         d = np.asarray(d, float).reshape(-1, 3)
         if self.inside_sheet:
             return np.ones(len(d), bool)
         if self.lunes is not None:
             return in_crossing(self.lunes, d)
         if self.sheet is not None:
-            return crosses_fan(self.sheet, d)
+            return crosses_fans(self.sheet, d)
         return ~self.is_free(-d)
 
     def _free_back(self, r):

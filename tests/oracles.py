@@ -96,22 +96,28 @@ def embree_faces(scene, p, d, own):
     return np.where(tri >= 0, owner[keep][np.maximum(tri, 0)], -1)
 
 
-def first_hits_past(scene, p, d):
-    """Embree's first hit from p along d with only the triangles through p (within 1e-9 of the
-    scene's size) left out: (face (M,), -1 for none; the hit triangle's unit normal (M,3))."""
+def _through(scene, p):
+    """(triangles (T,3,3), owner faces (T,), unit normals (T,3), (T,) bool: the triangle passes
+    through p, within 1e-9 of the scene's size: in its plane and inside it or on its boundary)."""
     tris, owner = scene.triangles()
     tol = 1e-9 * scene.size
     a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
     n = np.cross(b - a, c - a)
     n /= np.linalg.norm(n, axis=1)[:, None]
-    off = np.abs(((p - a) * n).sum(1)) <= tol
+    on = np.abs(((p - a) * n).sum(1)) <= tol
     # inside the triangle within tol: on the inner side of each edge's line in its plane
-    inside = np.ones(len(tris), bool)
     for x, y in ((a, b), (b, c), (c, a)):
         e = y - x
         w = np.cross(n, e) / np.linalg.norm(e, axis=1)[:, None]
-        inside &= ((p - x) * w).sum(1) >= -tol
-    keep = ~(off & inside)
+        on &= ((p - x) * w).sum(1) >= -tol
+    return tris, owner, n, on
+
+
+def first_hits_past(scene, p, d):
+    """Embree's first hit from p along d with only the triangles through p (within 1e-9 of the
+    scene's size) left out: (face (M,), -1 for none; the hit triangle's unit normal (M,3))."""
+    tris, owner, n, on = _through(scene, p)
+    keep = ~on
     tri, _ = RayOracle(tris[keep]).first_hit(p + 1e-7 * scene.size * d, d)
     t = np.maximum(tri, 0)
     return np.where(tri >= 0, owner[keep][t], -1), n[keep][t]
@@ -128,23 +134,36 @@ def line_crosses_surface(scene, p, d, chunk=20_000):
     triangles through p along d (what a ray beside the line meets): seen along d each is a
     wedge at p (p its corner), a half-plane (p on its side) or the whole plane (p inside it),
     and a ray parallel to d, an infinitesimal step from p towards any side, meets an odd number
-    of them. A line through a vertex on the surface's boundary has a side where the rays meet
-    none (it grazes the surface at p); inside a surface every side gets one, or three where the
-    surface folds over itself seen along d, or two where the line grazes a fold."""
-    tris, _ = scene.triangles()
+    of those of one sheet (the triangles through p joined by shared vertices other than p). A
+    line through a vertex on a sheet's boundary has a side where the rays meet none of it (it
+    grazes the sheet at p); inside a sheet every side gets one, or three where the sheet folds
+    over itself seen along d, or two where the line grazes a fold. Where separate sheets meet
+    at p, a line that crosses any of them crosses the surface."""
+    tris, _, _, on = _through(scene, p)
     tol = 1e-9 * scene.size
-    a, b, c = tris[:, 0], tris[:, 1], tris[:, 2]
-    n = np.cross(b - a, c - a)
-    n /= np.linalg.norm(n, axis=1)[:, None]
-    # the triangles through p, and where p is on each: a corner (the wedge between the other
-    # two), a side (the half-plane towards the opposite corner) or inside (every side)
-    on = np.abs(((p - a) * n).sum(1)) <= tol
-    for x, y in ((a, b), (b, c), (c, a)):
-        w = np.cross(n, y - x) / np.linalg.norm(y - x, axis=1)[:, None]
-        on &= ((p - x) * w).sum(1) >= -tol
     T = tris[on]
+    # sheets: the triangles through p joined where they share a vertex other than p
+    group = np.arange(len(T))
+    root = lambda i: i if group[i] == i else root(group[i])
+    for i in range(len(T)):
+        for j in range(i):
+            share = np.linalg.norm(T[i][:, None] - T[j][None], axis=2) <= tol
+            share &= (np.linalg.norm(T[i] - p, axis=1) > tol)[:, None]
+            if share.any():
+                group[root(i)] = root(j)
+    roots = np.array([root(i) for i in range(len(T))], np.int64)
+    d = np.asarray(d, float).reshape(-1, 3)
+    out = np.zeros(len(d), bool)
+    for g in np.unique(roots):
+        out |= _odd_all_round(T[roots == g], p, d, tol, chunk)
+    return out
+
+
+def _odd_all_round(T, p, d, tol, chunk):
+    """(M,) bool: seen along each d, the triangles T through p cover every side of p an odd
+    number of times (:func:`line_crosses_surface`, one sheet)."""
     at = np.linalg.norm(T - p, axis=2) <= tol
-    full = np.zeros(0, bool)
+    full = 0
     A, B = [], []
     for t, k in zip(T, at):
         if k.any():                                    # a corner: the wedge from A to B
@@ -154,19 +173,17 @@ def line_crosses_surface(scene, p, d, chunk=20_000):
             continue
         side = [i for i in range(3) if np.linalg.norm(np.cross(t[(i + 1) % 3] - t[i], p - t[i])) <=
                 tol * np.linalg.norm(t[(i + 1) % 3] - t[i])]
-        if side:                                       # a side: half-planes, as two wedges
+        if side:                                       # a side: a half-plane, as two wedges
             i = side[0]
             e, o = t[(i + 1) % 3] - t[i], t[(i + 2) % 3] - p
             mid = o - (o @ e) / (e @ e) * e
             A += [e, mid]
             B += [mid, -e]
-        else:                                          # inside: the whole plane, parity + 1
-            full = np.append(full, True)
-    flip = len(full) % 2
-    d = np.asarray(d, float).reshape(-1, 3)
-    out = np.zeros(len(d), bool)
+        else:                                          # inside: the whole plane
+            full += 1
+    flip = full % 2
+    out = np.full(len(d), flip == 1)
     if not A:
-        out[:] = flip == 1
         return out
     A, B = np.array(A), np.array(B)
     for s in range(0, len(d), chunk):
@@ -216,7 +233,10 @@ def vcell_loop_corners(scene, sk, vertices=None):
 def vertex_cell_rays(scene, sk, seed=3, vertices=None):
     """Rays for the VE_V 1-cells of skeleton sk: from each cell's vertex through a random point
     of its piece (s in 0.2-0.8) moved just inside the V-cell on its left (seen from the vertex:
-    20 ε, or a tenth of the piece where it is shorter). Embree's first face along the ray must
+    20 ε, or a tenth of the piece where it is shorter, or half the distance to the nearest other
+    side of the piece's V-cell where that is nearer: a ray farther in than that can leave a thin
+    cell on its other side; only the step is taken from the V-cell, the verdict is embree's).
+    Embree's first face along the ray must
     be the cell's down blocker, and along the reversed ray its up blocker (OWN: the reversed
     direction enters the vertex's own solid, or the line crosses the vertex's surface there,
     :func:`line_crosses_surface`: either way the segment ends at the vertex; a face behind
@@ -244,6 +264,7 @@ def vertex_cell_rays(scene, sk, seed=3, vertices=None):
         left = np.cross(n, b - a)
         left /= np.linalg.norm(left, axis=1)[:, None]
         width = np.minimum(20 * scene.epsilon, 0.1 * np.linalg.norm(b - a, axis=1))
+        width = np.minimum(width, 0.5 * _to_other_sides(vp, sk.one_piece[mine], x))
         d = x + width[:, None] * left - P
         d /= np.linalg.norm(d, axis=1)[:, None]
         fwd = embree_faces_through(scene, P, d)
@@ -253,6 +274,26 @@ def vertex_cell_rays(scene, sk, seed=3, vertices=None):
         total += len(mine)
         agree += int(((fwd == down) & back_ok).sum())
     return agree, total
+
+
+def _to_other_sides(vp, pieces, x):
+    """(M,) the distance from each point x[i] on half-cell ``pieces[i]`` of vp to the nearest
+    other piece of the loops of the V-cell that piece bounds (inf for a piece in no cell)."""
+    loops = {}
+    for c in vp.oriented_cells:
+        hs = [h for lp in c.boundaries for h in lp]
+        for h in hs:
+            loops[h.id] = hs
+    out = np.full(len(x), np.inf)
+    for i, (k, p) in enumerate(zip(pieces, x)):
+        hs = [h for h in loops.get(int(k), []) if h.id != int(k)]
+        if not hs:
+            continue
+        A = np.array([h.start for h in hs])
+        D = np.array([h.end for h in hs]) - A
+        t = np.clip(((p - A) * D).sum(1) / np.maximum((D * D).sum(1), 1e-300), 0.0, 1.0)
+        out[i] = np.linalg.norm(p - A - t[:, None] * D, axis=1).min()
+    return out
 
 
 def _piece_normals_at(scene, faces, x, P):

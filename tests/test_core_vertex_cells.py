@@ -442,26 +442,27 @@ def test_lines_through_the_edges_and_corners_of_a_room_end_there_where_they_cros
     room to behind the walls crosses them there and ends at the vertex (``OWN``), while one that
     stays on one side grazes them and runs on to the face behind. At every vertex with no solid
     of its own (walls, their edges and corners, the open front's rim), on 100,000 directions,
-    each cell's up blocker is the rays' and each face embree's: 78 vertices, 44 of them on the
-    room's edges and corners. Before, every line through those 44 ran on behind the vertex, and
-    not one of their cells had the rays' up blocker (from inside the room a line through a
-    concave edge of the walls always crosses them)."""
+    each cell's up blocker is the rays' and each face embree's: 50 points (the walls are separate
+    sheets that share their corners), 20 of them on the room's edges and corners. Before, every
+    line through those 20 ran on behind the vertex, and not one of their cells had the rays' up
+    blocker (from inside the room a line through a concave edge of the walls always crosses
+    them)."""
     from scenes import cornell_scene
 
     scene = cornell_scene(3)
     d = directions(100_000, 5)
-    bent = 0
-    for v in np.unique(scene.mesh.start):
-        p = scene.vertices[v]
+    bent = seen = 0
+    for p in np.unique(scene.vertices[np.unique(scene.mesh.start)].round(9), axis=0):
         vp = vertex_polyhedron(scene, p, include_lights=False)
         if vp.solid_stars:
             continue
+        seen += 1
         free = vp.is_free(d)
         assert np.mean(vp.face_at(d[free]) == embree_faces_through(scene, p, d[free])) >= 0.9999, v
         got, ref = up_blockers(scene, vp, p, d)
         assert np.all(got == ref), (v, np.mean(got == ref))
         bent += vp.sheet is not None
-    assert bent == 44
+    assert (seen, bent) == (50, 20)
 
 
 @pytest.mark.parametrize("seed,amp,piecewise", [(0, 0.15, False), (3, 0.3, True)])
@@ -519,8 +520,8 @@ def test_vertices_of_suzanne(v):
     so they are formed piece by piece), and a shaft plane of its neighbour runs through a
     corner of the back face. Measured on 100,000 directions: 100 % and 99.981 % agree with
     embree, no chain and 4 open (21 vertices at 20,000 directions: 99.93 % to 100 %). Before,
-    53.8 % to 99.6 % (vertex 3: 82 %, 131 chains open; 99.994 % and 2 open until the union's
-    labels were mended). Both lie inside an open sheet of the head: the lines that cross it
+    53.8 % to 99.6 % (vertex 3: 82 %, 131 chains open; 99.994 % and 2 open before the lines
+    crossing its sheet ended there). Both lie inside an open sheet of the head: the lines that cross it
     end at the vertex, and every cell's up blocker is the rays' (before, none ended there)."""
     from scenes import suzanne
 
@@ -560,3 +561,70 @@ def test_every_vertex_of_a_closed_mesh_of_folded_quads(seed):
         assert np.mean(into_solid_by_rays(scene, p, d, cube) == ~free) >= 1 - 1e-5, v
         assert not vp.open_chains, v
         assert np.mean(vp.face_at(d[free]) == embree_faces_through(scene, p, d[free])) >= 0.9999, v
+
+
+def _fan(heights):
+    """A scene of one closed fan of triangles round the origin, its rim at the given heights
+    (a saddle when they alternate), over a floor far below."""
+    k = len(heights)
+    V = [[0.0, 0, 0]] + [[np.cos(2 * np.pi * i / k), np.sin(2 * np.pi * i / k), h] for i, h in enumerate(heights)]
+    F = [[0, 1 + i, 1 + (i + 1) % k] for i in range(k)]
+    G = np.array([[-3, -3, -2], [3, -3, -2], [3, 3, -2], [-3, 3, -2]], float)
+    return core.Scene.from_polygons(np.concatenate([np.array(V), G]), F + [[k + 1, k + 2, k + 3, k + 4]])
+
+
+@pytest.mark.parametrize("heights", [[0.3, -0.3, 0.3, -0.3], [0.4, -0.2, 0.5, -0.6, 0.1, -0.3], [0.9, 0.8, 0.9, 0.7, 0.8]])
+def test_the_lunes_part_crossing_lines_from_grazing_ones_as_the_rays_do(heights):
+    """At the apex of a fan (a saddle, a monkey saddle, a cone) the lunes' test, the
+    nearest-feature test of the closed fan and the projection oracle agree on 100,000
+    directions; every direction lies in a cone of its own kind (lunes and arrangement cells)
+    and in none of the other kind, off the cones' boundaries."""
+    from core.vertex_cells import crosses_fans, fan_cones, in_crossing, lune_cones
+    from oracles import line_crosses_surface
+
+    scene = _fan(heights)
+    vp = vertex_polyhedron(scene, np.zeros(3), include_lights=False)
+    assert vp.sheet is not None and len(vp.sheet) == 1 and vp.lunes is not None
+    d = directions(100_000, 11)
+    ref = line_crosses_surface(scene, np.zeros(3), d)
+    assert 0.01 < ref.mean() < 0.99
+    assert np.all(in_crossing(vp.lunes, d) == ref)
+    assert np.all(crosses_fans(vp.sheet, d) == ref)
+    for cones in ({c: lune_cones(vp.lunes, c) for c in (True, False)}, fan_cones(vp.sheet)):
+        inside = {c: np.zeros(len(d), bool) for c in cones}
+        near = np.zeros(len(d), bool)
+        for c, cs in cones.items():
+            for m, _ in cs:
+                s = d @ m.T
+                inside[c] |= (s > 0).all(1)
+                near |= (np.abs(s) < 1e-9).any(1)
+        assert np.all(inside[True][~near] == ref[~near]) and np.all(inside[False][~near] == ~ref[~near])
+    got, want = up_blockers(scene, vp, np.zeros(3), d)
+    assert np.all(got == want) and not vp.open_chains
+
+
+def test_lines_through_a_point_where_two_sheets_touch():
+    """Two open cones touching at their apex (two closed fans round one point): a line that
+    crosses either ends there. The cells of the arrangement of both fans' planes part them;
+    on 100,000 directions every cell's up blocker and face is the rays'."""
+    from core.vertex_cells import crosses_fans
+    from oracles import line_crosses_surface
+
+    def cone(h, k, tilt):
+        V = [[0.0, 0, 0]] + [[np.cos(2 * np.pi * i / k), np.sin(2 * np.pi * i / k), h + tilt * np.cos(2 * np.pi * i / k)]
+                             for i in range(k)]
+        return np.array(V), [[0, 1 + i, 1 + (i + 1) % k] for i in range(k)]
+
+    (Va, Fa), (Vb, Fb) = cone(0.5, 6, 0.0), cone(-0.4, 5, 0.1)
+    G = np.array([[-3, -3, -2], [3, -3, -2], [3, 3, -2], [-3, 3, -2]], float)
+    V = np.concatenate([Va, Vb, G])
+    F = Fa + [[len(Va) + i for i in f] for f in Fb] + [[len(Va) + len(Vb) + i for i in range(4)]]
+    scene = core.Scene.from_polygons(V, F)
+    p = np.zeros(3)
+    vp = vertex_polyhedron(scene, p, include_lights=False)
+    assert vp.sheet is not None and len(vp.sheet) == 2 and vp.lunes is None
+    d = directions(100_000, 1)
+    assert np.all(crosses_fans(vp.sheet, d) == line_crosses_surface(scene, p, d))
+    got, want = up_blockers(scene, vp, p, d)
+    assert np.all(got == want) and not vp.open_chains
+    assert np.mean(vp.face_at(d) == embree_faces_through(scene, p, d)) >= 0.9999
