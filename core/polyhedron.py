@@ -255,11 +255,9 @@ class VisibilityPolyhedron:
         ex_face, ex_row = T.exclude()
         front = project_occluders(T.points(P), T.verts, T.nv, T.normals, T.O, T.U, T.W, pool,
                                   exclude_face=ex_face, exclude_row=ex_row, eps=eps)
-        # on a non-planar face's piece, an occluder's side that a shaft clip put along the
-        # piece's boundary is named by that edge (done on planar faces too, it left chains open
-        # on interpenetrating boxes; not followed: they keep CLIP_SHAFT there, as before)
-        folded_q = T.folded[front.query][:, None]
-        front.labels = np.where(folded_q, _resolve_clip_labels(front, T.T2(), T.nv, T.labels), front.labels)
+        # an occluder's side that a shaft clip put along the target's boundary is named by
+        # that edge of the target
+        front.labels = _resolve_clip_labels(front, T.T2(), T.nv, T.labels)
         left_out = _cone_occluders(P, T.T2(), T.nv, T.labels, T.O, T.U, T.W, regions)
         if not free_back:
             # a point on a surface: its own face is the up blocker of every direction
@@ -349,7 +347,7 @@ class VisibilityPolyhedron:
                                T.W[b_of], pool, exclude_face=ex_face, exclude_row=ex_row, eps=eps)
         bk = _back_occluders(P, C3, Cnv, anti.src, rpool, T, b_of, eps, self._folded)
         for o in (fr, bk):
-            o.labels = np.where(T.folded[b_of[o.query]][:, None], _resolve_clip_labels(o, C2, Cnv, anti.labels), o.labels)
+            o.labels = _resolve_clip_labels(o, C2, Cnv, anti.labels)
         cut = _cone_occluders(P, C2, Cnv, anti.labels, T.O[b_of], T.U[b_of], T.W[b_of], regions)
         pairs = _pieces(T, C2, Cnv, anti.labels, [fr, bk, cut], b_of, eps)
         up_pairs = a_face[pairs[0]]
