@@ -1008,23 +1008,27 @@ def _form_loops(a, b, gap=0.0):
                 if nxt[ends[i]] < 0 and not taken[starts[j]]:
                     nxt[ends[i]] = starts[j]
                     taken[starts[j]] = True
-    seen = np.zeros(n, bool)
-    loops, open_ = [], []
     # an open chain whole, from its piece that no end leads to; then the loops (no open chain
     # runs into a loop: each piece is the next of at most one)
-    for s in np.concatenate([np.flatnonzero(~taken), np.arange(n)]):
+    return successor_walks(nxt, np.concatenate([np.flatnonzero(~taken), np.arange(n)]))
+
+
+def successor_walks(nxt, starts):
+    """(cycles, chains): the pieces followed from each of ``starts`` in turn through the
+    successor array ``nxt`` (the piece after i, -1 for none) while they are not yet taken; a
+    walk back to its start is a cycle, any other a chain (each piece the next of at most one)."""
+    seen = np.zeros(len(nxt), bool)
+    cycles, chains = [], []
+    for s in starts:
         if seen[s]:
             continue
-        chain, i = [], s
+        path, i = [], s
         while i >= 0 and not seen[i]:
             seen[i] = True
-            chain.append(i)
+            path.append(i)
             i = nxt[i]
-        if i == s:
-            loops.append(chain)
-        else:
-            open_.append(chain)
-    return loops, open_
+        (cycles if i == s else chains).append(path)
+    return cycles, chains
 
 
 def visibility_polyhedron(scene, point, normal=None, include_lights=True) -> VisibilityPolyhedron:

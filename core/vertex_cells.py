@@ -23,7 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .polyhedron import HORIZON, OWN, VisibilityPolyhedron, face_frames, group_base, own_pieces, targets_and_pool
+from .polyhedron import (HORIZON, OWN, VisibilityPolyhedron, face_frames, group_base, own_pieces, successor_walks,
+                         targets_and_pool)
 #: seam labels: -SEAM - i for the plane of star plane i
 SEAM = 100
 #: the label of a sheet lune's sides along its meridians (seams: the pieces are dropped)
@@ -101,18 +102,7 @@ def fan_cycles(sectors):
     if match.sum(1).max() > 1 or match.sum(0).max() > 1:
         return []
     nxt = np.where(match.any(1), np.argmax(match, axis=1), -1)
-    cycles, seen = [], np.zeros(len(A), bool)
-    for s in range(len(A)):
-        if seen[s]:
-            continue
-        path, i = [], s
-        while i >= 0 and not seen[i]:
-            seen[i] = True
-            path.append(i)
-            i = nxt[i]
-        if i == s:
-            cycles.append(path)
-    return cycles
+    return successor_walks(nxt, np.concatenate([np.flatnonzero(~match.any(0)), np.arange(len(A))]))[0]
 
 
 def crosses_fans(fans, d):
