@@ -299,7 +299,7 @@ class VisibilityPolyhedron:
             X = self.point + (X - self.point) * t[:, None]
         return np.stack([(X - O) @ U, (X - O) @ W], 1)
 
-    def _free_point_pieces(self, T, front, pool, left_out=None, regions=()):
+    def _free_point_pieces(self, T, front, pool, left_out, regions):
         """V-cells of a point in free space: the segments through P have a blocker at each end.
 
         For every pair of faces (A behind, B in front) the directions d with B first along d
@@ -352,8 +352,7 @@ class VisibilityPolyhedron:
         pairs = _pieces(T, C2, Cnv, anti.labels, [fr, bk, cut], b_of, eps)
         up_pairs = a_face[pairs[0]]
         # nothing behind: T_B minus the front occluders and minus every anti(T_A)
-        esc = _pieces(T, T.T2(), T.nv, T.labels, [front, anti] + ([left_out] if left_out is not None else []),
-                      np.arange(Q), eps)
+        esc = _pieces(T, T.T2(), T.nv, T.labels, [front, anti, left_out], np.arange(Q), eps)
         up_esc = np.full(len(esc[0]), -1, np.int64)
         q = np.concatenate([b_of[pairs[0]], esc[0]])
         lab = np.concatenate([pairs[1], esc[1]])

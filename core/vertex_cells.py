@@ -129,9 +129,11 @@ def fan_cones(fans):
     convex cones {d : m·d >= 0}, split by whether their lines cross one of the fans at v (any
     closed fans; :func:`sheet_lunes` gives fewer, wider cones where one fan is a height field)."""
     N = unique_planes([n for f in fans for _, _, n, _ in f])
+    cells = arrangement_cells(N)
+    crossing = crosses_fans(fans, np.array([r for _, r in cells]))
     out = {True: [], False: []}
-    for signs, r in arrangement_cells(N):
-        out[bool(crosses_fans(fans, r)[0])].append((signs[:, None] * N, np.full(len(N), HORIZON)))
+    for (signs, _), c in zip(cells, crossing):
+        out[bool(c)].append((signs[:, None] * N, np.full(len(N), HORIZON)))
     return out
 
 
