@@ -8,11 +8,11 @@
 
 Per scene: polygons, vertices whose V-cells were built (one per point), their V-cell pieces, how
 many of those are made of the skeleton's own VE 1-cells (found by shafts, not by the families'
-walks) and how many grazing pieces no skeleton cell holds (UNMATCHED), the new VE_V cells by
-reason, CORNER 0-cells (after those of different vertices on one line became one: how many
+walks), how many grazing pieces no skeleton cell holds (UNMATCHED) and how many lie in loops
+dropped as thin (no cells), the new VE_V cells by reason, CORNER 0-cells (after those of different vertices on one line became one: how many
 became another vertex's corner, and a skeleton 0-cell), grazing cells cut where their edge's
 face changes, the V-cell loops' corners that run through one 0-cell of the skeleton's graph
-(from ``linked_vcells``, after the cuts), the rays of ``tests/oracles.vertex_cell_rays`` that agree with embree, and the seconds of
+(from ``linked_vcells``, after the cuts), the rays of ``tests/oracles.vertex_cell_rays`` that agree (float64 ray casting), and the seconds of
 ``build_skeleton`` and of ``add_vertex_cells``. On Suzanne the cells are built for every K-th
 vertex only (``--every``, 20 by default), the oracles run on those, and the columns say so. Not a
 test.
@@ -49,7 +49,8 @@ def main():
         scenes = scenes[:3]
     if args.suzanne:
         scenes = [("Suzanne", suzanne)]
-    cols = ("scene", "polygons", "vertices", "pieces", "made of skeleton VE cells", "unmatched", "VE_V",
+    cols = ("scene", "polygons", "vertices", "pieces", "made of skeleton VE cells", "unmatched", "in thin loops",
+            "VE_V",
             "NON_SILHOUETTE", "OWN", "SELF_OCCLUSION", "HORIZON", "INTERSECTION", "NO_GENERATOR", "CORNER",
             "corners joined", "corners on skeleton 0-cells", "VE cells cut",
             "loop corners through one 0-cell", "rays agree", "build s", "vertex cells s")
@@ -69,7 +70,7 @@ def main():
         of = "" if some is None else f" (every {args.every}th vertex)"
         r = rep["by_reason"]
         row = (name, scene.n_faces, rep["vertices"], rep["half_cells"], rep["in_skeleton"], rep["unmatched_pieces"],
-               rep["cells_new"], r["NON_SILHOUETTE"], r["OWN"], r["SELF_OCCLUSION"], r["HORIZON"], r["INTERSECTION"], r["NO_GENERATOR"],
+               rep["thin_pieces"], rep["cells_new"], r["NON_SILHOUETTE"], r["OWN"], r["SELF_OCCLUSION"], r["HORIZON"], r["INTERSECTION"], r["NO_GENERATOR"],
                rep["corners_new"], rep["corners_joined"], rep["corners_on_skeleton_lines"], rep["cells_cut"],
                f"{linked:,} of {total:,}{of}", f"{agree:,} of {rays:,}{of}",
                f"{t_build:.2f}", f"{t_add:.2f}")

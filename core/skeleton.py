@@ -1079,7 +1079,9 @@ class VisibilitySkeleton:
         with the 1-cells of this skeleton that make up each half-cell, ``vp.one_cells`` (a list
         of int arrays, from the half-cell's start to its end), and the 0-cells at its start and
         end, ``vp.corner_cells`` (H,2) (-1 where none is found): after :meth:`add_vertex_cells`
-        for v, the V-cells as loops through the skeleton's graph (not on a loaded skeleton)."""
+        for v, the V-cells as loops through the skeleton's graph (not on a loaded skeleton). A
+        half-cell of a loop dropped as thin, in no V-cell, has no new 1-cell (an empty array
+        where no skeleton 1-cell holds it)."""
         from .vertex_one_cells import linked_vcells
         return linked_vcells(self, scene, v)
 

@@ -29,7 +29,8 @@ e, eq. 2 and 3; and, where v is free behind, each V-cell traced from both sides)
 become one 1-cell of kind ``VE_V`` (``one_kind`` 2) with v, its label e, its blockers (up,
 down; ``OWN`` = -4 for v) and the ends of its first piece on the down blocker, the piece across
 e stored as its opposite. A grazing piece that skeleton VE cells hold is those cells, not a new
-one. The ends of a new cell are 0-cells: where the piece meets a skeleton 1-cell at one of that
+one. A piece of a loop that V_P drops as thin (narrower than ε: the sides of an occluder left
+out as thin) bounds no V-cell and is no cell (``thin_pieces`` in the report). The ends of a new cell are 0-cells: where the piece meets a skeleton 1-cell at one of that
 cell's ends, its 0-cell; else a skeleton 0-cell through v in that direction; else a new 0-cell
 of kind ``CORNER`` on the line from v through the corner (one per line through v), so that
 every V-cell loop at v runs through 0-cells, as Fig. 5 links them. Where a new piece meets a
@@ -358,12 +359,18 @@ def _vertex_cells(sk, scene, ix, v):
 
     prev_of = np.full(H, -1, np.int64)
     next_of = np.full(H, -1, np.int64)
+    bounds = np.zeros(H, bool)          # the piece bounds a V-cell, or is in an open chain
+    bounds[np.asarray(vp.open_chains, np.int64)] = True
     for vc in vp.oriented_cells:
         for loop in vc.boundaries:
             ids = [h.id for h in loop]
+            bounds[ids] = True
             for a_, b_ in zip(ids, ids[1:] + ids[:1]):
                 next_of[a_], prev_of[b_] = b_, a_
-    new = np.array([i for i in range(H) if not len(chains[i])], np.int64)
+    # a piece of a loop FormLoops drops as thin (narrower than the gap: the sides of an
+    # occluder left out as thin, or a piece shorter than the gap closed on itself) bounds no
+    # V-cell: it is no family of lines of v, and no cell is made of it
+    new = np.array([i for i in range(H) if not len(chains[i]) and bounds[i]], np.int64)
     z0 = np.full(H, _NONE, np.int64)
     z1 = np.full(H, _NONE, np.int64)
     # the corners of the new pieces: (piece, end) rows, directions and distances from v
@@ -508,7 +515,8 @@ def _vertex_cells(sk, scene, ix, v):
                 s=np.array([cls[i][3] for i, _ in reps], float).reshape(-1, 2))
     return dict(v=int(v), q=q, vp=vp, rows=rows, n_corners=n_corners, chains=chains, z0=z0, z1=z1,
                 cuts=cuts, subs=subs, twin=twin, opp=opp_of,
-                unmatched=sum(c[0] == REASONS.index("UNMATCHED") for c in cls))
+                unmatched=int(sum(c[0] == REASONS.index("UNMATCHED") and b for c, b in zip(cls, bounds))),
+                thin=int(H - bounds.sum()))
 
 
 def _representative(sk, ix, scene, v):
@@ -764,8 +772,8 @@ def add_vertex_cells(sk, scene, vertices=None, progress=None, cancel=None) -> di
     G = sk._generators
     cols = {k: [] for k in ("kind", "support", "s", "ends", "blockers", "vertex", "edge", "piece", "sub", "points",
                             "reason", "opp_blockers", "opp_edge")}
-    rep = dict(vertices=0, half_cells=0, in_skeleton=0, unmatched_pieces=0, corners_new=0, corners_on_skeleton=0,
-               open_chain_pieces=0, by_reason={r: 0 for r in REASONS})
+    rep = dict(vertices=0, half_cells=0, in_skeleton=0, unmatched_pieces=0, thin_pieces=0, corners_new=0,
+               corners_on_skeleton=0, open_chain_pieces=0, by_reason={r: 0 for r in REASONS})
     n_new = 0
     all_cuts = []
     for res in results:
@@ -841,6 +849,7 @@ def add_vertex_cells(sk, scene, vertices=None, progress=None, cancel=None) -> di
         rep["half_cells"] += len(vp.halfcells)
         rep["in_skeleton"] += int(sum(len(c) > 0 for c in res["chains"]))
         rep["unmatched_pieces"] += res["unmatched"]
+        rep["thin_pieces"] += res["thin"]
         zs = [z for i, sub in zip(rows["piece"], rows["sub"]) for z in res["subs"][int(i)][int(sub)][2:]]
         rep["corners_on_skeleton"] += sum(z >= 0 for z in zs)
         rep["open_chain_pieces"] += len(vp.open_chains)
@@ -956,9 +965,10 @@ def vertex_cell_lines(sk, c, s):
 
 def linked_vcells(sk, scene, v):
     """V_P of mesh vertex v (no lights) with ``one_cells`` (a list, per half-cell, of the
-    skeleton's 1-cells that make it up, from its start to its end) and ``corner_cells`` (H,2)
-    the 0-cells at its start and end (-1 where the corner lies inside a skeleton cell), from the
-    cells that :func:`add_vertex_cells` stored for v (its VE_V cells found by their piece)."""
+    skeleton's 1-cells that make it up, from its start to its end; empty for a piece of a thin
+    loop that no skeleton cell holds) and ``corner_cells`` (H,2) the 0-cells at its start and
+    end (-1 where the corner lies inside a skeleton cell), from the cells that
+    :func:`add_vertex_cells` stored for v (its VE_V cells found by their piece)."""
     _need_generators(sk)
     scene = _at_epsilon(scene, sk.epsilon)
     ix = _index(sk, scene)

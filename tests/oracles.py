@@ -235,8 +235,11 @@ def vertex_cell_rays(scene, sk, seed=3, vertices=None):
     of its piece (s in 0.2-0.8) moved just inside the V-cell on its left (seen from the vertex:
     20 ε, or a tenth of the piece where it is shorter, or half the distance to the nearest other
     side of the piece's V-cell where that is nearer: a ray farther in than that can leave a thin
-    cell on its other side; only the step is taken from the V-cell, the verdict is embree's).
-    Embree's first face along the ray must
+    cell on its other side; only the step is taken from the V-cell, the verdict is the ray
+    caster's). The rays are cast in float64 (:func:`brute_first_hit`, P's own faces at t = 0
+    left out): they graze the edge of the piece, and there embree's float32 is not exact (at 20
+    random boxes, a box face seen from 97 ε above its plane 1.1 away: 20 ε inside its edge,
+    embree meets the face beyond the edge on 21 of 99 rays). The first face along the ray must
     be the cell's down blocker, and along the reversed ray its up blocker (OWN: the reversed
     direction enters the vertex's own solid, or the line crosses the vertex's surface there,
     :func:`line_crosses_surface`: either way the segment ends at the vertex; a face behind
@@ -267,8 +270,9 @@ def vertex_cell_rays(scene, sk, seed=3, vertices=None):
         width = np.minimum(width, 0.5 * _to_other_sides(vp, sk.one_piece[mine], x))
         d = x + width[:, None] * left - P
         d /= np.linalg.norm(d, axis=1)[:, None]
-        fwd = embree_faces_through(scene, P, d)
-        back = embree_faces_through(scene, P, -d)
+        O, tiny = np.repeat(P[None], len(d), 0), np.full(len(d), 1e-9 * scene.size)
+        fwd = brute_first_hit(scene, O, d, tiny)[0]
+        back = brute_first_hit(scene, O, -d, tiny)[0]
         crosses = line_crosses_surface(scene, P, d)
         back_ok = np.where(up == OWN, ~vp.is_free(-d) | crosses, (back == up) & vp.is_free(-d) & ~crosses)
         total += len(mine)

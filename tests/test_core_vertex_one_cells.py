@@ -470,3 +470,64 @@ def test_vertex_cells_of_folded_sheets_use_the_creases():
     assert agree == rays > 0
     linked, total, _, _ = vcell_loop_corners(scene, sk)
     assert linked >= 0.998 * total
+
+
+def test_pieces_of_thin_loops_are_no_cells():
+    """At 10 random boxes, vertices 20 and 34 have pieces whose loops V_P drops as thin (the
+    sides of an occluder left out as thin: 1.3 to 4.7 ε long). They bound no V-cell, so no
+    VE_V cell is made of them (four such pieces were three cells, and the rays beside them saw
+    another up blocker than theirs); every other new piece is a cell, and the rays confirm them."""
+    from scenes import random_boxes
+
+    scene = random_boxes(10)
+    sk = build_skeleton(scene)
+    rep = sk.add_vertex_cells(scene, vertices=[20, 34])
+    assert rep["thin_pieces"] == 5
+    new_thin = 0
+    for v in (20, 34):
+        vp = sk.linked_vcells(scene, v)
+        bounds = {h.id for c in vp.oriented_cells for lp in c.boundaries for h in lp} | set(vp.open_chains)
+        mine = np.flatnonzero((sk.one_kind == VE_V) & (sk.one_vertex == v))
+        made = set(sk.one_piece[mine].tolist())
+        assert made and made <= bounds
+        thin = [h.id for h in vp.halfcells if h.id not in bounds]
+        assert len(thin) == {20: 3, 34: 2}[v]
+        # (some are pieces of the skeleton's own cells, which are cells in their own right)
+        new_thin += sum(not len(vp.one_cells[i]) for i in thin)
+        # every piece that bounds a V-cell is made of skeleton cells or is a new cell
+        assert all(len(vp.one_cells[i]) for i in bounds)
+    assert new_thin == 4
+    agree, total = vertex_cell_rays(scene, sk, vertices=[34])
+    assert agree == total > 50
+
+
+def test_the_cells_rays_are_cast_in_float64():
+    """The VE_V rays graze the edges of their pieces, where embree's float32 is not exact: at
+    20 random boxes, vertex 133 sees box face 86 from 97 ε above its plane 1.1 away, and 20 ε
+    inside its edge embree meets the box's next face 89 on some rays. Float64 ray casting
+    meets 86, as V_P says, and the oracle agrees on every cell of that vertex."""
+    from scenes import random_boxes
+    from oracles import brute_first_hit, embree_faces_through, _piece_normals_at
+
+    scene = random_boxes(20)
+    sk = build_skeleton(scene)
+    sk.add_vertex_cells(scene, vertices=[133])
+    P = scene.vertices[133]
+    mine = np.flatnonzero((sk.one_kind == VE_V) & (sk.one_vertex == 133) & (sk.one_blockers[:, 1] == 86))
+    assert len(mine)
+    a, b = sk.one_points[mine, 1], sk.one_points[mine, 2]
+    s = np.linspace(0.01, 0.99, 99)
+    x = (a[:, None] + s[None, :, None] * (b - a)[:, None]).reshape(-1, 3)
+    ab = np.repeat(b - a, len(s), 0)
+    n = _piece_normals_at(scene, np.full(len(x), 86), x, P)
+    n *= np.sign(((P - x) * n).sum(1))[:, None]
+    left = np.cross(n, ab)
+    left /= np.linalg.norm(left, axis=1)[:, None]
+    d = x + 20 * scene.epsilon * left - P
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    vp = sk.linked_vcells(scene, 133)
+    assert (vp.face_at(d) == 86).all()
+    assert (brute_first_hit(scene, np.repeat(P[None], len(d), 0), d, np.full(len(d), 1e-9 * scene.size))[0] == 86).all()
+    assert (embree_faces_through(scene, P, d) == 89).any()
+    agree, total = vertex_cell_rays(scene, sk, vertices=[133])
+    assert agree == total > 20
