@@ -213,18 +213,81 @@ def thin_polygons(poly, nv, tol):
     return (width <= tol) | (span <= tol) | (nv < 3)
 
 
+def narrow_polygons(poly, nv, tol):
+    """True for padded convex 2-D polygons narrower than ``tol`` (N,) across: their least
+    width (over the directions across their sides, the largest distance of a corner from a
+    side's line) is within it, or they fit in it. Narrower ones are thin
+    (:func:`thin_polygons`) too; a wedge can be thin by its mean width and still cover more
+    than ``tol`` across."""
+    V = poly.shape[1]
+    idx = np.arange(V)
+    valid = idx[None, :] < nv[:, None]
+    nxt = (idx[None, :] + 1) % np.maximum(nv, 1)[:, None]
+    width = np.empty(len(nv))
+    step = max(1, 2_000_000 // max(V * V, 1))
+    for s in range(0, len(nv), step):
+        p, ok = poly[s:s + step], valid[s:s + step]
+        e = np.take_along_axis(p, nxt[s:s + step, :, None], axis=1) - p
+        L = np.linalg.norm(e, axis=-1)
+        side = ok & (L > 0)
+        m = np.stack([-e[..., 1], e[..., 0]], -1) / np.where(side, L, 1.0)[..., None]
+        # (n, side k, corner j): the distance of corner j from side k's line
+        dist = np.abs(np.einsum("nkd,nkjd->nkj", m, p[:, None, :, :] - p[:, :, None, :]))
+        far = np.where(ok[:, None, :], dist, 0.0).max(2)
+        width[s:s + step] = np.where(side, far, np.inf).min(1)
+    span = (np.where(valid[..., None], poly, -np.inf).max(1) - np.where(valid[..., None], poly, np.inf).min(1)).max(1)
+    return (width <= tol) | (span <= tol) | (nv < 3)
+
+
+def _hugs_a_side(poly, nv, T2, tnv, tol, rel_on=1e-7):
+    """(N,) whether a side of each occluder polygon, longer than 4 ``tol`` and on no side of its
+    target polygon (a shaft clip is on one, within ``rel_on`` of the target's size), lies within
+    2 ``tol`` of a target side's line at both ends: an occluder's edge nearly parallel to a
+    target's edge and within the tolerance of it, which the coincidence rules take as one edge
+    over part of its length only."""
+    def sides(p, n):
+        k = np.arange(p.shape[1])
+        b = np.take_along_axis(p, ((k[None, :] + 1) % np.maximum(n, 1)[:, None])[..., None], axis=1)
+        return p, b, (k[None, :] < n[:, None]), np.linalg.norm(b - p, axis=-1)
+    a, b, ok, length = sides(poly, nv)
+    ta, tb, tok, L = sides(T2, tnv)
+    tok &= L > 0
+    e = tb - ta
+    m = np.stack([-e[..., 1], e[..., 0]], -1) / np.where(tok, L, 1.0)[..., None]     # (N,J,2)
+    off = (ta * m).sum(-1)
+    da = np.abs(np.einsum("nkd,njd->nkj", a, m) - off[:, None, :])                  # (N,K,J)
+    db = np.abs(np.einsum("nkd,njd->nkj", b, m) - off[:, None, :])
+    scale = np.where(tok[..., None], np.abs(T2), 0.0).max((1, 2))[:, None, None]
+    t = tol[:, None, None]
+    on = ((da <= rel_on * scale) & (db <= rel_on * scale) & tok[:, None, :]).any(2)    # (N,K)
+    near = (da <= 2 * t) & (db <= 2 * t) & tok[:, None, :]
+    own = ok & ~on & (length > 4 * tol[:, None])
+    return (near.any(2) & own).any(1)
+
+
 def union_boundary(T2, tnv, occ, tol, pair_budget=2_000_000):
     """visible_boundary over targets (rank -1) and their projected occluders (ranks 0..).
 
     T2 (Q,K,2) target polygons in their 2-D frames; occ: ProjectedOccluders with queries
-    0..Q-1; tol (Q,). Occluders thinner than the tolerance are left out. Queries go through
+    0..Q-1; tol (Q,). Occluders thinner than the tolerance on average (:func:`thin_polygons`: a
+    line seen edge-on) are left out, but for wedges wider than it across
+    (:func:`narrow_polygons`), which hide a measurable part of the target (the tip of a thin
+    cell cut off by an occluder), unless an edge of theirs runs along a side of the target
+    within it (:func:`_hugs_a_side`). Queries go through
     in groups of about ``pair_budget`` (edge, occluder, half-plane) triples, which bounds the
     memory whatever the polygons' sizes. Returns the BoundaryPieces and, per piece, whether it
     lies on the target and the row (target q, or occluder row of ``occ``) it lies on."""
     Q = len(T2)
     rows = None
     if len(occ.query):
-        keep = ~thin_polygons(occ.poly, occ.nv, tol[occ.query])
+        tq = tol[occ.query]
+        thin = thin_polygons(occ.poly, occ.nv, tq)
+        keep = ~thin
+        # (only the few thin ones are measured across and against the target's sides)
+        w = np.flatnonzero(thin)
+        w = w[~narrow_polygons(occ.poly[w], occ.nv[w], tq[w])]
+        if len(w):
+            keep[w] = ~_hugs_a_side(occ.poly[w], occ.nv[w], T2[occ.query[w]], tnv[occ.query[w]], tq[w])
         if not keep.all():
             occ = occ.take(keep)
             rows = np.flatnonzero(keep)          # an occluder's row in the ``occ`` given

@@ -243,8 +243,9 @@ def vertex_cell_rays(scene, sk, seed=3, vertices=None):
     be the cell's down blocker, and along the reversed ray its up blocker (OWN: the reversed
     direction enters the vertex's own solid, or the line crosses the vertex's surface there,
     :func:`line_crosses_surface`: either way the segment ends at the vertex; a face behind
-    only where the line does not cross it). ``vertices``: only those vertices' cells (default
-    all). Returns (agreeing, total)."""
+    only where the line does not cross it). Where two faces coincide, either is the first
+    (:func:`_first_or_tied`). ``vertices``: only those vertices' cells (default all). Returns
+    (agreeing, total)."""
     from core.polyhedron import OWN
     from core.vertex_cells import vertex_polyhedron
     from core.vertex_one_cells import VE_V
@@ -271,13 +272,29 @@ def vertex_cell_rays(scene, sk, seed=3, vertices=None):
         d = x + width[:, None] * left - P
         d /= np.linalg.norm(d, axis=1)[:, None]
         O, tiny = np.repeat(P[None], len(d), 0), np.full(len(d), 1e-9 * scene.size)
-        fwd = brute_first_hit(scene, O, d, tiny)[0]
-        back = brute_first_hit(scene, O, -d, tiny)[0]
+        fwd, t_fwd = brute_first_hit(scene, O, d, tiny)
+        back, t_back = brute_first_hit(scene, O, -d, tiny)
+        fwd_ok = _first_or_tied(scene, fwd, t_fwd, down, O, d)
+        back_up = _first_or_tied(scene, back, t_back, up, O, -d)
         crosses = line_crosses_surface(scene, P, d)
-        back_ok = np.where(up == OWN, ~vp.is_free(-d) | crosses, (back == up) & vp.is_free(-d) & ~crosses)
+        back_ok = np.where(up == OWN, ~vp.is_free(-d) | crosses, back_up & vp.is_free(-d) & ~crosses)
         total += len(mine)
-        agree += int(((fwd == down) & back_ok).sum())
+        agree += int((fwd_ok & back_ok).sum())
     return agree, total
+
+
+def _first_or_tied(scene, hit, t_hit, want, o, u):
+    """(M,) whether face ``want`` is the first face along each ray (o, u), hit first at
+    t_hit: it is ``hit``, or it is crossed at that same t, inside or on its boundary (within
+    1e-9 of the scene's size): two faces that coincide there are both first (Suzanne's two
+    quads at its mirror plane share a triangle)."""
+    ok = hit == want
+    k = np.flatnonzero(~ok & (want >= 0) & np.isfinite(t_hit))
+    if len(k):
+        t, inside = face_crossing(scene, want[k], o[k], u[k])
+        tol = 1e-9 * scene.size
+        ok[k] = (np.abs(t - t_hit[k]) <= tol) & (inside >= -tol)
+    return ok
 
 
 def _to_other_sides(vp, pieces, x):

@@ -1,7 +1,7 @@
 """core.region: the visible boundary of a target minus its occluders."""
 import numpy as np
 
-from core.region import union_boundary
+from core.region import narrow_polygons, thin_polygons, union_boundary
 from core.shaft import ProjectedOccluders
 
 
@@ -23,3 +23,56 @@ def test_a_thin_occluder_left_out_does_not_shift_the_rows_of_the_others():
     # every occluder thin: the target whole (a light whose only occluder is seen edge-on)
     bp, on_target, row = union_boundary(T2, np.array([4]), occ.take([0]), np.array([1e-9]))
     assert on_target.all() and len(bp.query) == 4 and np.all(row == 0)
+
+
+def _one_occluder(poly, nv, labels):
+    k = len(poly)
+    return ProjectedOccluders(np.array([poly]), np.array([nv]), np.array([0]), np.array([-1]),
+                              np.zeros(1, bool), np.array([labels + [-1] * (k - len(labels))]))
+
+
+def test_a_wedge_thin_on_average_but_wider_than_the_tolerance_is_kept():
+    """An occluder is left out where it is narrower than the tolerance across (a line seen
+    edge-on, a sliver of rounding noise), not where it is only thin on average: a wedge 20 long
+    and 1.2 across is 0.6 wide by twice its area over its perimeter, yet hides 1.2 of a target
+    (a thin V-cell's whole width, at 10 random boxes' vertex 20). narrow_polygons measures the
+    least width over the directions across its sides."""
+    wedge = [[0.0, 0], [20, 0], [20, 1.2], [20, 1.2]]
+    sliver = [[0.0, 0], [20, 0], [20, 0.5], [20, 0.5]]
+    square = [[0.0, 0], [3, 0], [3, 3], [0, 3]]
+    tiny = [[0.0, 0], [0.5, 0], [0.5, 0.5], [0, 0.5]]
+    poly, nv = np.array([wedge, sliver, square, tiny]), np.array([3, 3, 4, 4])
+    tol = np.ones(4)
+    assert thin_polygons(poly, nv, tol).tolist() == [True, True, False, True]
+    assert narrow_polygons(poly, nv, tol).tolist() == [False, True, False, True]
+    # in the union the wedge's sides bound what the target shows; the sliver hides nothing
+    T2 = np.array([[[-5.0, -5], [25, -5], [25, 5], [-5, 5]]])
+    for occ_poly, n_occ in ((wedge, 3), (sliver, 0)):
+        bp, on_target, _ = union_boundary(T2, np.array([4]), _one_occluder(occ_poly, 3, [10, 11, 12]), np.array([1.0]))
+        assert (~on_target).sum() == n_occ and on_target.sum() == 4
+
+
+def test_a_wedge_along_a_side_of_the_target_is_left_out():
+    """A wedge as wide as that, but whose own long side runs within the tolerance of a side of
+    the target, nearly parallel to it (a light's edge seen past an occluder's nearly parallel
+    edge, in the Cornell box's bake), hides no measurable part of it; kept, the coincidence
+    rules fold part of it onto that side and the union turns inside out (irradiance -0.60 at a
+    bake point where it is 0.0356). It is left out, and the target is whole. The tip of a thin
+    target, cut off by an occluder's short edge (its other sides are clips on the target's
+    sides), is kept: that is the wedge of 10 random boxes' vertex 20."""
+    T2 = np.array([[[0.0, 0], [30, 0], [30, 10], [0, 10]]])
+    along = [[5.0, 0], [25, 0], [25, 1.2], [25, 1.2]]        # on the bottom side, 1.2 across
+    inside = [[5.0, 5], [25, 5], [25, 6.2], [25, 6.2]]       # the same wedge inside the target
+    one = np.array([1.0])
+    assert thin_polygons(np.array([along]), np.array([3]), one)[0]
+    assert not narrow_polygons(np.array([along]), np.array([3]), one)[0]
+    bp, on_target, _ = union_boundary(T2, np.array([4]), _one_occluder(along, 3, [10, 11, 12]), one)
+    assert on_target.all() and len(bp.query) == 4
+    bp, on_target, _ = union_boundary(T2, np.array([4]), _one_occluder(inside, 3, [10, 11, 12]), one)
+    assert (~on_target).sum() == 3
+    tip = np.array([[[0.0, 0], [40, -1.5], [40, 1.5], [40, 1.5]]])
+    cut = [[0.0, 0], [20, -0.75], [20, 0.75], [20, 0.75]]
+    assert thin_polygons(np.array([cut]), np.array([3]), one)[0]
+    assert not narrow_polygons(np.array([cut]), np.array([3]), one)[0]
+    bp, on_target, _ = union_boundary(tip, np.array([3]), _one_occluder(cut, 3, [-4, 10, -4]), one)
+    assert (~on_target).sum() >= 1

@@ -473,32 +473,44 @@ def test_vertex_cells_of_folded_sheets_use_the_creases():
 
 
 def test_pieces_of_thin_loops_are_no_cells():
-    """At 10 random boxes, vertices 20 and 34 have pieces whose loops V_P drops as thin (the
-    sides of an occluder left out as thin: 1.3 to 4.7 ε long). They bound no V-cell, so no
-    VE_V cell is made of them (four such pieces were three cells, and the rays beside them saw
-    another up blocker than theirs); every other new piece is a cell, and the rays confirm them."""
+    """At 20 random boxes, vertex 112 has three pieces whose loop V_P drops as thin (narrower
+    than ε on average, 3.6 to 230 ε long). They bound no V-cell, so no VE_V cell is made of the
+    one that no skeleton cell holds (at 10 boxes four such pieces were three cells, before the
+    union kept wedges wider than ε across, and the rays beside them saw another up blocker than
+    theirs); every other new piece is a cell."""
+    from scenes import random_boxes
+
+    scene = random_boxes(20)
+    sk = build_skeleton(scene)
+    rep = sk.add_vertex_cells(scene, vertices=[112])
+    assert rep["thin_pieces"] == 3
+    vp = sk.linked_vcells(scene, 112)
+    bounds = {h.id for c in vp.oriented_cells for lp in c.boundaries for h in lp} | set(vp.open_chains)
+    mine = np.flatnonzero((sk.one_kind == VE_V) & (sk.one_vertex == 112))
+    made = set(sk.one_piece[mine].tolist())
+    assert made and made <= bounds
+    thin = [h.id for h in vp.halfcells if h.id not in bounds]
+    assert len(thin) == 3
+    # (two are pieces of the skeleton's own cells, which are cells in their own right)
+    assert sum(not len(vp.one_cells[i]) for i in thin) == 1
+    # every piece that bounds a V-cell is made of skeleton cells or is a new cell
+    assert all(len(vp.one_cells[i]) for i in bounds)
+
+
+def test_a_wedge_of_an_occluder_in_a_thin_cell_is_kept():
+    """At 10 random boxes, vertex 20 sees face 51 behind it only in a sliver of directions
+    (a V-cell about 2.6 ε wide), and box faces 30 and 34 hide its tip: a wedge of 5.8 ε² in the
+    pair region's frame, thinner than ε on average (twice the area over the perimeter) but 1.2 ε
+    across. The union left such occluders out as thin, and the rays 0.3 to 0.94 ε inside the
+    cell saw face 30 behind, not 51. It now keeps a wedge wider than ε across
+    (:func:`core.region.narrow_polygons`): every ray of the vertex's cells agrees."""
     from scenes import random_boxes
 
     scene = random_boxes(10)
     sk = build_skeleton(scene)
-    rep = sk.add_vertex_cells(scene, vertices=[20, 34])
-    assert rep["thin_pieces"] == 5
-    new_thin = 0
-    for v in (20, 34):
-        vp = sk.linked_vcells(scene, v)
-        bounds = {h.id for c in vp.oriented_cells for lp in c.boundaries for h in lp} | set(vp.open_chains)
-        mine = np.flatnonzero((sk.one_kind == VE_V) & (sk.one_vertex == v))
-        made = set(sk.one_piece[mine].tolist())
-        assert made and made <= bounds
-        thin = [h.id for h in vp.halfcells if h.id not in bounds]
-        assert len(thin) == {20: 3, 34: 2}[v]
-        # (some are pieces of the skeleton's own cells, which are cells in their own right)
-        new_thin += sum(not len(vp.one_cells[i]) for i in thin)
-        # every piece that bounds a V-cell is made of skeleton cells or is a new cell
-        assert all(len(vp.one_cells[i]) for i in bounds)
-    assert new_thin == 4
-    agree, total = vertex_cell_rays(scene, sk, vertices=[34])
-    assert agree == total > 50
+    sk.add_vertex_cells(scene, vertices=[20])
+    agree, total = vertex_cell_rays(scene, sk, vertices=[20])
+    assert agree == total > 20
 
 
 def test_the_cells_rays_are_cast_in_float64():
@@ -531,3 +543,46 @@ def test_the_cells_rays_are_cast_in_float64():
     assert (embree_faces_through(scene, P, d) == 89).any()
     agree, total = vertex_cell_rays(scene, sk, vertices=[133])
     assert agree == total > 20
+
+
+def test_two_coincident_faces_are_both_first_along_a_ray():
+    """Where two faces coincide (Suzanne's quads 142 and 143 at its mirror plane each hold the
+    triangle of vertices 70, 137, 138, folded along its diagonal), the ray caster's first face
+    is the one of lower index, and the other is first too: the oracle takes either. A face
+    behind the first, or beside it, is not."""
+    from oracles import _first_or_tied, brute_first_hit
+    from scenes import suzanne
+
+    tri = [[0.0, 0, 0], [1, 0, 0], [0, 1, 0]]
+    scene = _triangles_scene([tri, tri[::-1], [[0.0, 0, -1], [1, 0, -1], [0, 1, -1]], [[3.0, 0, 0], [4, 0, 0], [3, 1, 0]]])
+    o = np.array([[0.2, 0.2, 1.0]] * 4)
+    u = np.array([[0.0, 0, -1]] * 4)
+    hit, t = brute_first_hit(scene, o, u, np.zeros(4))
+    assert hit.tolist() == [0] * 4 and np.allclose(t, 1)
+    assert _first_or_tied(scene, hit, t, np.array([0, 1, 2, 3]), o, u).tolist() == [True, True, False, False]
+    z = suzanne()
+    tris, owner = z.triangles()
+    shared = {frozenset(map(tuple, np.round(x, 6))) for x in tris[owner == 142]} & \
+             {frozenset(map(tuple, np.round(x, 6))) for x in tris[owner == 143]}
+    assert len(shared) == 1
+
+
+def _triangles_scene(triangles):
+    from core.scene import Scene
+
+    V = np.array([p for t in triangles for p in t], float)
+    return Scene.from_polygons(V, [[3 * i, 3 * i + 1, 3 * i + 2] for i in range(len(triangles))], lights=[])
+
+
+def test_the_thin_cells_of_a_suzanne_vertex_agree_with_the_rays():
+    """At Suzanne's vertex 180, seven VE_V cells lie in V-cells 0.4 to 2.6 ε wide whose
+    up blocker the union got wrong: an occluder hiding a wedge of them, thin on average but
+    wider than ε across, was left out, and the rays (0.2 to 1.3 ε inside) saw another face
+    behind. With such wedges kept, every ray of the vertex's cells agrees."""
+    from scenes import suzanne
+
+    scene = suzanne()
+    sk = build_skeleton(scene)
+    sk.add_vertex_cells(scene, vertices=[180])
+    agree, total = vertex_cell_rays(scene, sk, vertices=[180])
+    assert agree == total > 300
