@@ -8,8 +8,9 @@
 
 Per scene: polygons, vertices whose V-cells were built (one per point), their V-cell pieces, how
 many of those are made of the skeleton's own VE 1-cells (found by shafts, not by the families'
-walks), how many grazing pieces no skeleton cell holds (UNMATCHED) and how many lie in loops
-dropped as thin (no cells), the new VE_V cells by reason, CORNER 0-cells (after those of different vertices on one line became one: how many
+walks), how many grazing pieces no skeleton cell holds (UNMATCHED) and how many bound no V-cell
+(in loops or chains V_P drops as thin; no new cells are made of them), the new VE_V cells by
+reason, CORNER 0-cells (after those of different vertices on one line became one: how many
 became another vertex's corner, and a skeleton 0-cell), grazing cells cut where their edge's
 face changes, the V-cell loops' corners that run through one 0-cell of the skeleton's graph
 (from ``linked_vcells``, after the cuts), the rays of ``tests/oracles.vertex_cell_rays`` that agree (float64 ray casting), and the seconds of
@@ -49,7 +50,7 @@ def main():
         scenes = scenes[:3]
     if args.suzanne:
         scenes = [("Suzanne", suzanne)]
-    cols = ("scene", "polygons", "vertices", "pieces", "made of skeleton VE cells", "unmatched", "in thin loops",
+    cols = ("scene", "polygons", "vertices", "pieces", "made of skeleton VE cells", "unmatched", "in no V-cell",
             "VE_V",
             "NON_SILHOUETTE", "OWN", "SELF_OCCLUSION", "HORIZON", "INTERSECTION", "NO_GENERATOR", "CORNER",
             "corners joined", "corners on skeleton 0-cells", "VE cells cut",

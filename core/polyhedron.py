@@ -509,10 +509,11 @@ class VisibilityPolyhedron:
                 loops.append(list(c) + [len(idx) - 1])
             open_ = still
             self.open_chains.extend(int(idx[i]) for c in open_ for i in c)
-            # a loop thin by the measure that leaves occluders out (region.thin_polygons:
-            # twice its area over its perimeter within the gap) bounds no direction
-            # measurably: the sides of a thin occluder left out, or a piece shorter than the
-            # gap closed on itself. It is neither a cell nor a hole.
+            # a loop thin on average (region.thin_polygons: twice its area over its perimeter
+            # within the gap) is taken to bound no direction measurably: the sides of a thin
+            # occluder left out, or a piece shorter than the gap closed on itself. It is
+            # neither a cell nor a hole. (Occluders thin only on average but wider than the
+            # gap across are kept by the union; a loop of that shape is still dropped here.)
             loops = [l for l in loops
                      if not thin_polygons(a2[idx[l]][None], np.array([len(l)]), np.array([gap]))[0]]
             if not loops:

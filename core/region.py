@@ -241,7 +241,7 @@ def narrow_polygons(poly, nv, tol):
 
 def _hugs_a_side(poly, nv, T2, tnv, tol, rel_on=1e-7):
     """(N,) whether a side of each occluder polygon, longer than 4 ``tol`` and on no side of its
-    target polygon (a shaft clip is on one, within ``rel_on`` of the target's size), lies within
+    target polygon (a shaft clip is on one, within ``rel_on`` of the target's extent), lies within
     2 ``tol`` of a target side's line at both ends: an occluder's edge nearly parallel to a
     target's edge and within the tolerance of it, which the coincidence rules take as one edge
     over part of its length only."""
@@ -257,7 +257,8 @@ def _hugs_a_side(poly, nv, T2, tnv, tol, rel_on=1e-7):
     off = (ta * m).sum(-1)
     da = np.abs(np.einsum("nkd,njd->nkj", a, m) - off[:, None, :])                  # (N,K,J)
     db = np.abs(np.einsum("nkd,njd->nkj", b, m) - off[:, None, :])
-    scale = np.where(tok[..., None], np.abs(T2), 0.0).max((1, 2))[:, None, None]
+    valid = (np.arange(T2.shape[1])[None, :] < tnv[:, None])[..., None]
+    scale = (np.where(valid, T2, -np.inf).max(1) - np.where(valid, T2, np.inf).min(1)).max(1)[:, None, None]
     t = tol[:, None, None]
     on = ((da <= rel_on * scale) & (db <= rel_on * scale) & tok[:, None, :]).any(2)    # (N,K)
     near = (da <= 2 * t) & (db <= 2 * t) & tok[:, None, :]
