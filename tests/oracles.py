@@ -289,11 +289,24 @@ def _first_or_tied(scene, hit, t_hit, want, o, u):
     1e-9 of the scene's size): two faces that coincide there are both first (Suzanne's two
     quads at its mirror plane share a triangle)."""
     ok = hit == want
-    k = np.flatnonzero(~ok & (want >= 0) & np.isfinite(t_hit))
-    if len(k):
-        t, inside = face_crossing(scene, want[k], o[k], u[k])
-        tol = 1e-9 * scene.size
-        ok[k] = (np.abs(t - t_hit[k]) <= tol) & (inside >= -tol)
+    A, B, _, owner = _pieces(scene)
+    tol = 1e-9 * scene.size
+    for i in np.flatnonzero(~ok & (want >= 0) & np.isfinite(t_hit)):
+        # any convex piece of the face (a non-planar face's triangle), not only the one the
+        # ray is deepest in
+        for p in np.flatnonzero(owner == want[i]):
+            n = scene.piece_normals[p]
+            den = n @ u[i]
+            if den == 0:
+                continue
+            t = (scene.piece_offsets[p] - n @ o[i]) / den
+            e = B[p] - A[p]
+            L = np.linalg.norm(e, axis=1)
+            m = L > 0
+            inside = ((o[i] + t * u[i] - A[p][m]) * (np.cross(n, e[m]) / L[m, None])).sum(1).min()
+            if abs(t - t_hit[i]) <= tol and inside >= -tol:
+                ok[i] = True
+                break
     return ok
 
 

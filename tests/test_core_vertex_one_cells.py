@@ -583,11 +583,14 @@ def test_the_thin_cells_of_a_suzanne_vertex_agree_with_the_rays():
     """At Suzanne's vertex 180, seven VE_V cells lie in V-cells 0.4 to 2.6 ε wide whose
     up blocker the union got wrong: an occluder hiding a wedge of them, thin on average but
     wider than ε across, was left out, and the rays (0.2 to 1.3 ε inside) saw another face
-    behind. With such wedges kept, every ray of the vertex's cells agrees."""
+    behind. With such wedges kept, every ray of the vertex's cells agrees. At vertex 80 a cell
+    lies on the triangle that quads 142 and 143 share: the rays meet both there, and the
+    caster names 142 (the oracle takes a face tied first on any of its triangles)."""
     from scenes import suzanne
 
     scene = suzanne()
     sk = build_skeleton(scene)
-    sk.add_vertex_cells(scene, vertices=[180])
-    agree, total = vertex_cell_rays(scene, sk, vertices=[180])
-    assert agree == total > 300
+    sk.add_vertex_cells(scene, vertices=[180, 80])
+    for v in (180, 80):
+        agree, total = vertex_cell_rays(scene, sk, vertices=[v])
+        assert agree == total > 300, v
