@@ -289,24 +289,11 @@ def _first_or_tied(scene, hit, t_hit, want, o, u):
     1e-9 of the scene's size): two faces that coincide there are both first (Suzanne's two
     quads at its mirror plane share a triangle)."""
     ok = hit == want
-    A, B, _, owner = _pieces(scene)
     tol = 1e-9 * scene.size
-    for i in np.flatnonzero(~ok & (want >= 0) & np.isfinite(t_hit)):
-        # any convex piece of the face (a non-planar face's triangle), not only the one the
-        # ray is deepest in
-        for p in np.flatnonzero(owner == want[i]):
-            n = scene.piece_normals[p]
-            den = n @ u[i]
-            if den == 0:
-                continue
-            t = (scene.piece_offsets[p] - n @ o[i]) / den
-            e = B[p] - A[p]
-            L = np.linalg.norm(e, axis=1)
-            m = L > 0
-            inside = ((o[i] + t * u[i] - A[p][m]) * (np.cross(n, e[m]) / L[m, None])).sum(1).min()
-            if abs(t - t_hit[i]) <= tol and inside >= -tol:
-                ok[i] = True
-                break
+    # any convex piece of the face (a non-planar face's triangle), not only the one the ray is
+    # deepest in
+    for i, t, inside in _piece_crossings(scene, want, o, u, np.flatnonzero(~ok & (want >= 0) & np.isfinite(t_hit))):
+        ok[i] |= abs(t - t_hit[i]) <= tol and inside >= -tol
     return ok
 
 
@@ -379,10 +366,19 @@ def face_crossing(scene, f, o, u):
     """Where rays (o, u) cross faces f (M,): t (M,), and how far inside the face that point
     lies (M,; negative outside: the distance to the nearest edge line of the piece it is
     deepest in; -inf for f = -1 or a ray parallel to every piece of the face)."""
-    A, B, _, owner = _pieces(scene)
     t = np.full(len(o), np.inf)
     inside = np.full(len(o), -np.inf)
-    for i in np.flatnonzero(np.asarray(f) >= 0):
+    for i, tp, m in _piece_crossings(scene, f, o, u):
+        if m > inside[i]:
+            t[i], inside[i] = tp, m
+    return t, inside
+
+
+def _piece_crossings(scene, f, o, u, rays=None):
+    """For each ray i (of ``rays``, default those with f[i] >= 0) and each convex piece of face
+    f[i] that it is not parallel to: (i, t, how far inside the piece the crossing lies)."""
+    A, B, _, owner = _pieces(scene)
+    for i in (np.flatnonzero(np.asarray(f) >= 0) if rays is None else rays):
         for p in np.flatnonzero(owner == f[i]):
             n = scene.piece_normals[p]
             den = n @ u[i]
@@ -393,10 +389,7 @@ def face_crossing(scene, f, o, u):
             L = np.linalg.norm(e, axis=1)
             k = L > 0
             inward = np.cross(n, e[k]) / L[k, None]
-            m = ((o[i] + tp * u[i] - A[p][k]) * inward).sum(1).min()
-            if m > inside[i]:
-                t[i], inside[i] = tp, m
-    return t, inside
+            yield i, tp, ((o[i] + tp * u[i] - A[p][k]) * inward).sum(1).min()
 
 
 def nearest_edge_distance(scene, o, u, t0, t1, skip_within=0.0):
