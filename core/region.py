@@ -274,7 +274,7 @@ def union_boundary(T2, tnv, occ, tol, pair_budget=2_000_000):
     line seen edge-on) are left out, but for wedges wider than it across
     (:func:`narrow_polygons`), which hide a measurable part of the target (the tip of a thin
     cell cut off by an occluder), unless an edge of theirs runs along a side of the target
-    within it (:func:`_hugs_a_side`). Queries go through
+    within twice it (:func:`_hugs_a_side`). Queries go through
     in groups of about ``pair_budget`` (edge, occluder, half-plane) triples, which bounds the
     memory whatever the polygons' sizes. Returns the BoundaryPieces and, per piece, whether it
     lies on the target and the row (target q, or occluder row of ``occ``) it lies on."""

@@ -31,9 +31,10 @@ down; ``OWN`` = -4 for v) and the ends of its first piece on the down blocker, t
 e stored as its opposite. A grazing piece that skeleton VE cells hold is those cells, not a new
 one. A piece that bounds no V-cell and is in no open chain (a loop V_P drops as thin on
 average, or a chain it drops as closing thin or as a copy of other pieces) is no new cell
-(``thin_pieces`` in the report counts them, those that skeleton cells hold too). The ends of a new cell are 0-cells: where the piece meets a skeleton 1-cell at one of that
-cell's ends, its 0-cell; else a skeleton 0-cell through v in that direction; else a new 0-cell
-of kind ``CORNER`` on the line from v through the corner (one per line through v), so that
+(``thin_pieces`` in the report counts them, those that skeleton cells hold too). The ends of
+a new cell are 0-cells: where the piece meets a skeleton 1-cell at one of that cell's ends,
+its 0-cell; else a skeleton 0-cell through v in that direction; else a new 0-cell of kind
+``CORNER`` on the line from v through the corner (one per line through v), so that
 every V-cell loop at v runs through 0-cells, as Fig. 5 links them. Where a new piece meets a
 grazing piece inside one of its skeleton cells, that cell is cut there (by a CORNER on its line).
 A line through two vertices (of one face; a box's corner seen from the floor) is a corner of

@@ -75,4 +75,7 @@ def test_a_wedge_along_a_side_of_the_target_is_left_out():
     assert thin_polygons(np.array([cut]), np.array([3]), one)[0]
     assert not narrow_polygons(np.array([cut]), np.array([3]), one)[0]
     bp, on_target, _ = union_boundary(tip, np.array([3]), _one_occluder(cut, 3, [-4, 10, -4]), one)
-    assert (~on_target).sum() >= 1
+    # the tip is hidden: the target's sides start at the cut, which closes the region
+    assert (~on_target).sum() == 1 and on_target.sum() == 3
+    assert np.allclose(bp.a[~on_target], [[20, 0.75]]) and np.allclose(bp.b[~on_target], [[20, -0.75]])
+    assert (bp.a[on_target][:, 0] >= 20 - 1e-12).all()
