@@ -23,7 +23,7 @@ import numpy as np
 from .clip import clip_halfspace, polygon_area_2d
 from .lambert import edge_terms
 from .polygons import plane_frame, plane_frames
-from .region import coincidence_tolerance, thin_polygons, union_boundary
+from .region import coincidence_tolerance, extent, thin_polygons, union_boundary
 from .shaft import CLIP_SHAFT, OccluderPool, ProjectedOccluders, project_occluders, reverse_rows
 
 #: special values of VEHalfCell.e (scene half-edges are >= 0; light edges follow them)
@@ -242,7 +242,7 @@ class VisibilityPolyhedron:
         T.frame(frames)
         # a target clipped to a sliver thinner than ε (a face seen edge-on at the horizon) has
         # no directions of its own
-        thin = thin_polygons(T.T2(), T.nv, coincidence_tolerance(_extent(T.T2(), T.nv), eps))
+        thin = thin_polygons(T.T2(), T.nv, coincidence_tolerance(extent(T.T2(), T.nv), eps))
         # a target wholly inside a region left out has no directions here either
         thin |= _inside_cones(P, T.verts, T.nv, regions)
         if thin.any():
@@ -329,7 +329,7 @@ class VisibilityPolyhedron:
         anti.poly = anti.poly / lam[anti.query][:, None, None]
         anti.labels = _resolve_clip_labels(anti, T.T2(), T.nv, T.labels)
         # a pair region thinner than ε is an edge-on touch between two faces' cones, no cell
-        keep = ~thin_polygons(anti.poly, anti.nv, coincidence_tolerance(_extent(T.T2(), T.nv), eps)[anti.query])
+        keep = ~thin_polygons(anti.poly, anti.nv, coincidence_tolerance(extent(T.T2(), T.nv), eps)[anti.query])
         anti = anti.take(keep)
         # and so is one wholly inside a region left out (the union would leave specks of it)
         q = anti.query
@@ -793,7 +793,7 @@ def _pieces(T, C2, Cnv, Clabels, occluder_parts, target_of, epsilon):
     Returns (query, label, a2, b2) with seams of a face's convex split removed (not the
     crease of a face P sees folded)."""
     occ = _merge_occluders(occluder_parts)
-    ext = _extent(C2, Cnv)
+    ext = extent(C2, Cnv)
     bp, pt, ps = union_boundary(C2, Cnv, occ, coincidence_tolerance(ext, epsilon))
     lab = np.full(len(ps), DIAGONAL, np.int64)
     lab[pt] = Clabels[ps[pt], bp.slot[pt]]
@@ -801,16 +801,6 @@ def _pieces(T, C2, Cnv, Clabels, occluder_parts, target_of, epsilon):
     keep = ~(pt & (lab == DIAGONAL) & ~T.crease[target_of[bp.query]])
     lab = np.where(lab == CREASE, DIAGONAL, lab)
     return bp.query[keep], lab[keep], bp.a[keep], bp.b[keep]
-
-
-def _extent(poly, nv):
-    """Largest side of each padded 2-D polygon's bounding box (N,)."""
-    if len(nv) == 0:
-        return np.zeros(0)
-    valid = (np.arange(poly.shape[1])[None, :] < nv[:, None])[..., None]
-    hi = np.where(valid, poly, -np.inf).max(1)
-    lo = np.where(valid, poly, np.inf).min(1)
-    return np.where(nv >= 1, (hi - lo).max(1), 0.0)
 
 
 def _resolve_clip_labels(occ, T2, tnv, tlabels, rel_tol=1e-7):

@@ -196,6 +196,16 @@ def coincidence_tolerance(extent, epsilon):
     return np.maximum(RELATIVE_TOLERANCE * np.asarray(extent, float), max(float(epsilon), 1e-300))
 
 
+def extent(poly, nv):
+    """Largest side of each padded 2-D polygon's bounding box (N,; 0 for an empty one)."""
+    if len(nv) == 0:
+        return np.zeros(0)
+    valid = (np.arange(poly.shape[1])[None, :] < nv[:, None])[..., None]
+    hi = np.where(valid, poly, -np.inf).max(1)
+    lo = np.where(valid, poly, np.inf).min(1)
+    return np.where(nv >= 1, (hi - lo).max(1), 0.0)
+
+
 def thin_polygons(poly, nv, tol):
     """True for padded 2-D polygons narrower than ``tol`` (N,): twice the area over the
     perimeter is their mean width. Such a polygon is a line seen edge-on: it hides nothing
@@ -208,9 +218,7 @@ def thin_polygons(poly, nv, tol):
     width = 2 * np.abs(polygon_area_2d(poly, nv)) / np.maximum(L, 1e-300)
     # a polygon shrunk to a point has area and perimeter of rounding noise: their ratio means
     # nothing, so anything that fits in the tolerance is thin too
-    valid = (idx[None, :] < nv[:, None])[..., None]
-    span = (np.where(valid, poly, -np.inf).max(1) - np.where(valid, poly, np.inf).min(1)).max(1)
-    return (width <= tol) | (span <= tol) | (nv < 3)
+    return (width <= tol) | (extent(poly, nv) <= tol) | (nv < 3)
 
 
 def narrow_polygons(poly, nv, tol):
@@ -220,14 +228,11 @@ def narrow_polygons(poly, nv, tol):
     (:func:`thin_polygons`) too; a wedge can be thin by its mean width and still cover more
     than ``tol`` across."""
     V = poly.shape[1]
-    idx = np.arange(V)
-    valid = idx[None, :] < nv[:, None]
-    nxt = (idx[None, :] + 1) % np.maximum(nv, 1)[:, None]
     width = np.empty(len(nv))
     step = max(1, 2_000_000 // max(V * V, 1))
     for s in range(0, len(nv), step):
-        p, ok = poly[s:s + step], valid[s:s + step]
-        e = np.take_along_axis(p, nxt[s:s + step, :, None], axis=1) - p
+        p, b, ok = _edges(poly[s:s + step], nv[s:s + step])
+        e = b - p
         L = np.linalg.norm(e, axis=-1)
         side = ok & (L > 0)
         m = np.stack([-e[..., 1], e[..., 0]], -1) / np.where(side, L, 1.0)[..., None]
@@ -235,8 +240,7 @@ def narrow_polygons(poly, nv, tol):
         dist = np.abs(np.einsum("nkd,nkjd->nkj", m, p[:, None, :, :] - p[:, :, None, :]))
         far = np.where(ok[:, None, :], dist, 0.0).max(2)
         width[s:s + step] = np.where(side, far, np.inf).min(1)
-    span = (np.where(valid[..., None], poly, -np.inf).max(1) - np.where(valid[..., None], poly, np.inf).min(1)).max(1)
-    return (width <= tol) | (span <= tol) | (nv < 3)
+    return (width <= tol) | (extent(poly, nv) <= tol) | (nv < 3)
 
 
 def _hugs_a_side(poly, nv, T2, tnv, tol, rel_on=1e-7):
@@ -245,20 +249,17 @@ def _hugs_a_side(poly, nv, T2, tnv, tol, rel_on=1e-7):
     2 ``tol`` of a target side's line at both ends: an occluder's edge nearly parallel to a
     target's edge and within the tolerance of it, which the coincidence rules take as one edge
     over part of its length only."""
-    def sides(p, n):
-        k = np.arange(p.shape[1])
-        b = np.take_along_axis(p, ((k[None, :] + 1) % np.maximum(n, 1)[:, None])[..., None], axis=1)
-        return p, b, (k[None, :] < n[:, None]), np.linalg.norm(b - p, axis=-1)
-    a, b, ok, length = sides(poly, nv)
-    ta, tb, tok, L = sides(T2, tnv)
-    tok &= L > 0
+    a, b, ok = _edges(poly, nv)
+    ta, tb, tok = _edges(T2, tnv)
+    length = np.linalg.norm(b - a, axis=-1)
     e = tb - ta
+    L = np.linalg.norm(e, axis=-1)
+    tok &= L > 0
     m = np.stack([-e[..., 1], e[..., 0]], -1) / np.where(tok, L, 1.0)[..., None]     # (N,J,2)
     off = (ta * m).sum(-1)
     da = np.abs(np.einsum("nkd,njd->nkj", a, m) - off[:, None, :])                  # (N,K,J)
     db = np.abs(np.einsum("nkd,njd->nkj", b, m) - off[:, None, :])
-    valid = (np.arange(T2.shape[1])[None, :] < tnv[:, None])[..., None]
-    scale = (np.where(valid, T2, -np.inf).max(1) - np.where(valid, T2, np.inf).min(1)).max(1)[:, None, None]
+    scale = extent(T2, tnv)[:, None, None]
     t = tol[:, None, None]
     on = ((da <= rel_on * scale) & (db <= rel_on * scale) & tok[:, None, :]).any(2)    # (N,K)
     near = (da <= 2 * t) & (db <= 2 * t) & tok[:, None, :]
