@@ -12,7 +12,7 @@ the paper's "v serves as the up member") when −C is solid, and the face behind
 pieces cancel, and FormLoops joins the chains across them; the other cone boundaries are v's
 horizon (``HORIZON``).
 
-Inside an open sheet (v's faces close into one fan round it, and no solid), a line through v
+Inside an open sheet (v's faces close into fans round it, and no solid), a line through v
 either crosses the sheet there, and its segments end at v (``OWN``), or grazes it and runs on
 behind v. In a planar sheet every line off its plane crosses (``inside_sheet``); in a folded or
 bent one (a non-planar mesh, a room's edge or corner) the two kinds are parted by convex cones
@@ -102,7 +102,9 @@ def fan_cycles(sectors):
     if match.sum(1).max() > 1 or match.sum(0).max() > 1:
         return []
     nxt = np.where(match.any(1), np.argmax(match, axis=1), -1)
-    return successor_walks(nxt, np.concatenate([np.flatnonzero(~match.any(0)), np.arange(len(A))]))[0]
+    # (each sector has one predecessor at most, so a walk from inside a chain never reaches a
+    # cycle: any start order finds the cycles whole)
+    return successor_walks(nxt, np.arange(len(A)))[0]
 
 
 def crosses_fans(fans, d):
@@ -321,7 +323,7 @@ class VertexPolyhedron(VisibilityPolyhedron):
     it), ``planes`` (k,3) the
     star's planes, ``cones`` [(signs (k,), free, free_back)] the cells of their arrangement,
     and ``sectors`` per closed component of the star (for :meth:`is_free`); inside an open
-    sheet that is not planar, ``sheet`` its sectors (else None), ``lunes`` its
+    sheet that is not planar, ``sheet`` the sectors of each closed fan (else None), ``lunes`` its
     :func:`sheet_lunes` (None where it is no height field) and ``sheet_cones`` {crossing:
     cones} the directions whose lines cross it at v and those that graze it."""
 

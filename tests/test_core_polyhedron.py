@@ -205,9 +205,8 @@ def test_a_non_planar_mesh_seen_from_outside(offset):
     stay open and 99.87 % or more agree. A face folded round P so widely that no one plane
     shows its loops has them formed piece by piece, and a shaft clip from a corner on the
     shaft's plane labels the new side as the shaft's: now 99.985 % or more agree and at most 4
-    chains stay open. This is still short of the planar scenes' 99.99 % at the first two
-    points (from the head's center, on its symmetry plane where many of its edges lie,
-    99.996 % with 8 chains open: see the README's "Not yet")."""
+    chains stay open (from the head's center, on its symmetry plane where many of its edges
+    lie, 99.996 % agree with 8 chains open: see the README's "Not yet")."""
     from scenes import suzanne
 
     scene = suzanne()

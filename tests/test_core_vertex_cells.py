@@ -458,9 +458,9 @@ def test_lines_through_the_edges_and_corners_of_a_room_end_there_where_they_cros
             continue
         seen += 1
         free = vp.is_free(d)
-        assert np.mean(vp.face_at(d[free]) == embree_faces_through(scene, p, d[free])) >= 0.9999, v
+        assert np.mean(vp.face_at(d[free]) == embree_faces_through(scene, p, d[free])) >= 0.9999, tuple(p)
         got, ref = up_blockers(scene, vp, p, d)
-        assert np.all(got == ref), (v, np.mean(got == ref))
+        assert np.all(got == ref), (tuple(p), np.mean(got == ref))
         bent += vp.sheet is not None
     assert (seen, bent) == (50, 20)
 
@@ -530,7 +530,7 @@ def test_vertices_of_suzanne(v):
     vp = vertex_polyhedron(scene, p, include_lights=False)
     d = directions(100_000, 7)
     agree = np.mean(vp.face_at(d) == embree_faces_through(scene, p, d))
-    assert agree >= 0.9995 and len(vp.open_chains) <= {3: 0, 77: 4}[v], (agree, len(vp.open_chains))
+    assert agree >= {3: 1.0, 77: 0.9998}[v] and len(vp.open_chains) <= {3: 0, 77: 4}[v], (agree, len(vp.open_chains))
     # v is inside an open sheet: the lines crossing it end at v, the others run on behind
     assert vp.sheet is not None
     got, ref = up_blockers(scene, vp, p, d)
