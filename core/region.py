@@ -13,7 +13,11 @@ project side by side, an occluder edge flush with the light's edge). They are re
 limit of dilating occluder j by δ·(1 + j·τ), δ -> 0: an edge lying on a half-plane line of Y is
 inside Y when the two run in opposite directions, or in the same direction and rank(Y) >
 rank(edge's polygon). The limit keeps exactly one copy of a doubled boundary and none of an
-interior seam, so no area is counted twice and no slit is lost.
+interior seam, so no area is counted twice and no slit is lost. Before that, occluder corners
+within the tolerance of a target side's line are moved onto it, and an edge's end is taken as
+on a side's line only where it lies within the tolerance of the side itself: an edge nearly
+parallel to a side crosses its line far from where an end comes close to it, and that crossing
+must be where the occluder's own sides end, or the region's boundary does not close.
 
 Everything is flat numpy over (edge, occluder) pairs; no loop per query.
 """
@@ -67,6 +71,13 @@ def _halfplane_d(Y_A, Y_B, X):
     return ((X[:, None, :] - Y_A) * m).sum(-1), dirv, L
 
 
+def _near_segment(X, YA, dirv, YL, tq):
+    """(n,V) whether points X (n,2) lie within ``tq`` (n,1) of the segments YA + [0,1]·dirv."""
+    rel = X[:, None, :] - YA
+    u = np.clip((rel * dirv).sum(-1) / np.where(YL > 0, YL * YL, 1.0), 0.0, 1.0)
+    return np.linalg.norm(rel - u[..., None] * dirv, axis=-1) <= tq
+
+
 def _pair_intervals(A, B, valid, nv, pe, py, eA, eB, e_q, e_rank, rank, tol):
     """For each (edge, occluder) pair, the parameter interval [lo, hi] of the edge inside the
     occluder. Pairs are grouped by the occluder's vertex count so that a 4-gon is tested on
@@ -92,8 +103,11 @@ def _pair_intervals(A, B, valid, nv, pe, py, eA, eB, e_q, e_rank, rank, tol):
         coinc = (np.abs(d0) <= tq) & (np.abs(d1) <= tq)
         same = ((eB[pg] - eA[pg])[:, None, :] * dirv).sum(-1) > 0
         coinc_inside = ~same | (rank[yg] > e_rank[pg])[:, None]
-        d0 = np.where(np.abs(d0) <= tq, 0.0, d0)
-        d1 = np.where(np.abs(d1) <= tq, 0.0, d1)
+        # an end within the tolerance of the side itself is on its line; one only near the
+        # line's extension keeps its side: an edge nearly parallel to the line crosses it far
+        # from that end (where the side ends), and taken as on it, it would not cross at all
+        d0 = np.where((np.abs(d0) <= tq) & _near_segment(eA[pg], YA, dirv, YL, tq), 0.0, d0)
+        d1 = np.where((np.abs(d1) <= tq) & _near_segment(eB[pg], YA, dirv, YL, tq), 0.0, d1)
         with np.errstate(divide="ignore", invalid="ignore"):
             ts = np.where(d0 != d1, d0 / np.where(d0 != d1, d0 - d1, 1.0), 0.0)
         h_lo = np.where((d0 < 0) & (d1 >= 0), ts, 0.0)
@@ -243,28 +257,45 @@ def narrow_polygons(poly, nv, tol):
     return (width <= tol) | (extent(poly, nv) <= tol) | (nv < 3)
 
 
-def _hugs_a_side(poly, nv, T2, tnv, tol, rel_on=1e-7):
-    """(N,) whether a side of each occluder polygon, longer than 4 ``tol`` and on no side of its
-    target polygon (a shaft clip is on one, within ``rel_on`` of the target's extent), lies within
-    2 ``tol`` of a target side's line at both ends: an occluder's edge nearly parallel to a
-    target's edge and within the tolerance of it, which the coincidence rules take as one edge
-    over part of its length only."""
-    a, b, ok = _edges(poly, nv)
+def snap_to_target(poly, nv, T2, tnv, tol):
+    """Padded 2-D occluder polygons (N,V,2) with every corner within ``tol`` (N,) of a side's
+    line of its target polygon (T2 (N,K,2), tnv (N,)) moved onto that line, and onto the
+    target's corner where it is within ``tol`` of two sides' lines. Where an occluder's side
+    runs nearly parallel to a target side, their lines cross at an angle θ, and a corner
+    a distance d off the target's line puts that crossing d/θ along it from the corner: the
+    target's side would leave the occluder there, far from where the occluder's own sides end
+    (a gap in the region's boundary). On the line, the crossing is the corner."""
     ta, tb, tok = _edges(T2, tnv)
-    length = np.linalg.norm(b - a, axis=-1)
     e = tb - ta
     L = np.linalg.norm(e, axis=-1)
-    tok &= L > 0
-    m = np.stack([-e[..., 1], e[..., 0]], -1) / np.where(tok, L, 1.0)[..., None]     # (N,J,2)
-    off = (ta * m).sum(-1)
-    da = np.abs(np.einsum("nkd,njd->nkj", a, m) - off[:, None, :])                  # (N,K,J)
-    db = np.abs(np.einsum("nkd,njd->nkj", b, m) - off[:, None, :])
-    scale = extent(T2, tnv)[:, None, None]
-    t = tol[:, None, None]
-    on = ((da <= rel_on * scale) & (db <= rel_on * scale) & tok[:, None, :]).any(2)    # (N,K)
-    near = (da <= 2 * t) & (db <= 2 * t) & tok[:, None, :]
-    own = ok & ~on & (length > 4 * tol[:, None])
-    return (near.any(2) & own).any(1)
+    tok &= L > tol[:, None]
+    m = np.stack([-e[..., 1], e[..., 0]], -1) / np.where(tok, L, 1.0)[..., None]    # (N,J,2)
+    d = np.einsum("nvd,njd->nvj", poly, m) - (ta * m).sum(-1)[:, None, :]             # (N,V,J)
+    ok = np.arange(poly.shape[1])[None, :] < nv[:, None]
+    near = (np.abs(d) <= tol[:, None, None]) & tok[:, None, :] & ok[:, :, None]
+    if not near.any():
+        return poly
+    out = poly.copy()
+    n_near = near.sum(2)
+    # on one side's line: its foot there
+    r, v = np.nonzero(n_near == 1)
+    j = near[r, v].argmax(1)
+    out[r, v] = poly[r, v] - d[r, v, j][:, None] * m[r, j]
+    # on two or more: the crossing of the two nearest lines (a target corner, or near one)
+    r, v = np.nonzero(n_near >= 2)
+    if len(r):
+        dd = np.where(near[r, v], np.abs(d[r, v]), np.inf)
+        j1, j2 = np.argsort(dd, axis=1)[:, :2].T
+        m1, m2 = m[r, j1], m[r, j2]
+        c1, c2 = (ta[r, j1] * m1).sum(-1), (ta[r, j2] * m2).sum(-1)
+        det = m1[:, 0] * m2[:, 1] - m1[:, 1] * m2[:, 0]
+        good = np.abs(det) > 1e-12
+        x = np.stack([c1 * m2[:, 1] - c2 * m1[:, 1], m1[:, 0] * c2 - m2[:, 0] * c1], -1) / np.where(good, det, 1.0)[:, None]
+        foot = poly[r, v] - d[r, v, j1][:, None] * m1
+        # (two nearly parallel lines, a thin target's sides, cross far away: the nearest one)
+        good &= np.linalg.norm(x - poly[r, v], axis=1) <= 2 * tol[r]
+        out[r, v] = np.where(good[:, None], x, foot)
+    return out
 
 
 def union_boundary(T2, tnv, occ, tol, pair_budget=2_000_000):
@@ -274,8 +305,8 @@ def union_boundary(T2, tnv, occ, tol, pair_budget=2_000_000):
     0..Q-1; tol (Q,). Occluders thinner than the tolerance on average (:func:`thin_polygons`: a
     line seen edge-on) are left out, but for wedges wider than it across
     (:func:`narrow_polygons`), which hide a measurable part of the target (the tip of a thin
-    cell cut off by an occluder), unless an edge of theirs runs along a side of the target
-    within twice it (:func:`_hugs_a_side`). Queries go through
+    cell cut off by an occluder). Occluder corners within the tolerance of a target side's
+    line are moved onto it (:func:`snap_to_target`). Queries go through
     in groups of about ``pair_budget`` (edge, occluder, half-plane) triples, which bounds the
     memory whatever the polygons' sizes. Returns the BoundaryPieces and, per piece, whether it
     lies on the target and the row (target q, or occluder row of ``occ``) it lies on."""
@@ -283,13 +314,10 @@ def union_boundary(T2, tnv, occ, tol, pair_budget=2_000_000):
     rows = None
     if len(occ.query):
         tq = tol[occ.query]
-        thin = thin_polygons(occ.poly, occ.nv, tq)
-        keep = ~thin
-        # (only the few thin ones are measured across and against the target's sides)
-        w = np.flatnonzero(thin)
-        w = w[~narrow_polygons(occ.poly[w], occ.nv[w], tq[w])]
-        if len(w):
-            keep[w] = ~_hugs_a_side(occ.poly[w], occ.nv[w], T2[occ.query[w]], tnv[occ.query[w]], tq[w])
+        # (only the few thin ones are measured across)
+        keep = ~thin_polygons(occ.poly, occ.nv, tq)
+        w = np.flatnonzero(~keep)
+        keep[w] = ~narrow_polygons(occ.poly[w], occ.nv[w], tq[w])
         if not keep.all():
             occ = occ.take(keep)
             rows = np.flatnonzero(keep)          # an occluder's row in the ``occ`` given
@@ -304,7 +332,9 @@ def union_boundary(T2, tnv, occ, tol, pair_budget=2_000_000):
         qs = np.flatnonzero(group == g)
         q0, q1 = qs[0], qs[-1] + 1
         r0, r1 = o_start[q0], o_start[q1]
-        parts.append(_union_group(T2[q0:q1], tnv[q0:q1], occ.poly[r0:r1], occ.nv[r0:r1],
+        oq = occ.query[r0:r1]
+        opoly = snap_to_target(occ.poly[r0:r1], occ.nv[r0:r1], T2[oq], tnv[oq], tol[oq])
+        parts.append(_union_group(T2[q0:q1], tnv[q0:q1], opoly, occ.nv[r0:r1],
                                   occ.query[r0:r1] - q0, tol[q0:q1], Vm, q0, r0))
     if not parts:
         return _union_group(T2[:0], tnv[:0], occ.poly[:0], occ.nv[:0], occ.query[:0], tol[:0], Vm, 0, 0)

@@ -52,24 +52,62 @@ def test_a_wedge_thin_on_average_but_wider_than_the_tolerance_is_kept():
         assert (~on_target).sum() == n_occ and on_target.sum() == 4
 
 
-def test_a_wedge_along_a_side_of_the_target_is_left_out():
-    """A wedge as wide as that, but whose own long side runs within the tolerance of a side of
-    the target, nearly parallel to it (a light's edge seen past an occluder's nearly parallel
-    edge, in the Cornell box's bake), hides no measurable part of it; kept, the coincidence
-    rules fold part of it onto that side and the union turns inside out (irradiance -0.60 at a
-    bake point where it is 0.0356). It is left out, and the target is whole. The tip of a thin
-    target, cut off by an occluder's short edge (its other sides are clips on the target's
-    sides), is kept: that is the wedge of 10 random boxes' vertex 20."""
-    T2 = np.array([[[0.0, 0], [30, 0], [30, 10], [0, 10]]])
-    along = [[5.0, 0], [25, 0], [25, 1.2], [25, 1.2]]        # on the bottom side, 1.2 across
-    inside = [[5.0, 5], [25, 5], [25, 6.2], [25, 6.2]]       # the same wedge inside the target
+def _closes(bp, tol):
+    """Every piece's end is some piece's start within ``tol``, and the area the pieces bound is
+    the same about two origins (as it is for closed loops only)."""
+    gaps = np.array([np.linalg.norm(bp.a - e, axis=1).min() for e in bp.b])
+    areas = [0.5 * np.cross(bp.a - o, bp.b - o).sum() for o in ((0.0, 0.0), (1e3, -5e2))]
+    return gaps.max() <= tol, areas
+
+
+def test_a_wedge_along_a_side_of_the_target_bounds_what_is_seen():
+    """A wedge as thin as that along a side of the target: a light's edge seen past an
+    occluder's nearly parallel edge, which meets it at a blunt tip 0.03 below it and leaves it
+    1.35 below at the other end (the Cornell box's bake, where the tip's side, shorter than the
+    tolerance, has no half-plane). The occluder's far side then crosses the target's side's
+    line only where the two meet, and the target's far end lies 0.85 off that line, within the
+    tolerance: taken as on it, the whole side was inside the wedge, the region's boundary did
+    not close and the irradiance at a bake point came out -0.60 where it is 0.0356. With the
+    tip moved onto the target's side, the side leaves the wedge at the tip and the region
+    closes."""
+    T2 = np.array([[[0.0, 0], [1000, 0], [1000, 100], [0, 100]]])
+    wedge = [[1000.0, 100], [400, 100], [400, 99.97], [1000, 98.65]]
     one = np.array([1.0])
-    assert thin_polygons(np.array([along]), np.array([3]), one)[0]
-    assert not narrow_polygons(np.array([along]), np.array([3]), one)[0]
-    bp, on_target, _ = union_boundary(T2, np.array([4]), _one_occluder(along, 3, [10, 11, 12]), one)
-    assert on_target.all() and len(bp.query) == 4
-    bp, on_target, _ = union_boundary(T2, np.array([4]), _one_occluder(inside, 3, [10, 11, 12]), one)
-    assert (~on_target).sum() == 3
+    assert thin_polygons(np.array([wedge]), np.array([4]), one)[0]
+    assert not narrow_polygons(np.array([wedge]), np.array([4]), one)[0]
+    bp, on_target, _ = union_boundary(T2, np.array([4]), _one_occluder(wedge, 4, [-4, 10, 11, -4]), one)
+    top = on_target & (np.abs(bp.a[:, 1] - 100) < 1e-9) & (np.abs(bp.b[:, 1] - 100) < 1e-9)
+    assert np.allclose(bp.a[top], [[400, 100]]) and np.allclose(bp.b[top], [[0, 100]])
+    closed, areas = _closes(bp, 1.0)
+    assert closed and np.allclose(areas, 1000 * 100 - 600 * 1.35 / 2)
+    # the same with the wedge's side on the target's (its own side on the line, a shaft clip)
+    along = [[5.0, 0], [25, 0], [25, 1.2], [25, 1.2]]
+    inside = [[5.0, 5], [25, 5], [25, 6.2], [25, 6.2]]       # and the same wedge inside it
+    T2 = np.array([[[0.0, 0], [30, 0], [30, 10], [0, 10]]])
+    for occ_poly, n_occ in ((along, 2), (inside, 3)):
+        bp, on_target, _ = union_boundary(T2, np.array([4]), _one_occluder(occ_poly, 3, [10, 11, 12]), one)
+        closed, areas = _closes(bp, 1.0)
+        assert (~on_target).sum() == n_occ and closed and np.allclose(areas, 300 - 12)
+
+
+def test_an_occluder_side_near_a_target_side_closes_the_region():
+    """An occluder's side within the tolerance of a target side at both its ends (0.9 and 0.1
+    above it), at a small angle: the target side's ends are not within it of the side's line.
+    The side was dropped as on the target's boundary while the target's side crossed the
+    side's line where the side does not end (27.5, beyond its end at 25), so the target side
+    stayed whole and the region's boundary had a hole 4.9 wide. With the occluder's corners
+    moved onto the target's side the two are one line both ways round."""
+    T2 = np.array([[[0.0, 0], [30, 0], [30, 10], [0, 10]]])
+    Y = [[5.0, 0.9], [25, 0.1], [25, 5], [5, 5]]
+    bp, on_target, _ = union_boundary(T2, np.array([4]), _one_occluder(Y, 4, [1, 2, 3, 4]), np.array([1.0]))
+    closed, areas = _closes(bp, 1.0)
+    assert closed and np.allclose(areas, 300 - 20 * 5)
+
+
+def test_the_cut_tip_of_a_thin_target_is_kept():
+    """The tip of a thin target, cut off by an occluder's short edge (its other sides are clips
+    on the target's sides): that is the wedge of 10 random boxes' vertex 20."""
+    one = np.array([1.0])
     tip = np.array([[[0.0, 0], [40, -1.5], [40, 1.5], [40, 1.5]]])
     cut = [[0.0, 0], [20, -0.75], [20, 0.75], [20, 0.75]]
     assert thin_polygons(np.array([cut]), np.array([3]), one)[0]
