@@ -71,11 +71,16 @@ def _halfplane_d(Y_A, Y_B, X):
     return ((X[:, None, :] - Y_A) * m).sum(-1), dirv, L
 
 
-def _near_segment(X, YA, dirv, YL, tq):
-    """(n,V) whether points X (n,2) lie within ``tq`` (n,1) of the segments YA + [0,1]·dirv."""
-    rel = X[:, None, :] - YA
-    u = np.clip((rel * dirv).sum(-1) / np.where(YL > 0, YL * YL, 1.0), 0.0, 1.0)
-    return np.linalg.norm(rel - u[..., None] * dirv, axis=-1) <= tq
+def _on_side(d, X, YA, dirv, YL, tq):
+    """(n,V) whether points X (n,2), at signed distances d (n,V) from the lines of the sides
+    YA + [0,1]·dirv (n,V,2), lie within ``tq`` (n,1) of the sides themselves (only the few
+    within it of the line are measured)."""
+    out = np.abs(d) <= tq
+    i, k = np.nonzero(out)
+    rel = X[i] - YA[i, k]
+    u = np.clip((rel * dirv[i, k]).sum(-1) / np.where(YL[i, k] > 0, YL[i, k] ** 2, 1.0), 0.0, 1.0)
+    out[i, k] = np.linalg.norm(rel - u[:, None] * dirv[i, k], axis=-1) <= tq[i, 0]
+    return out
 
 
 def _pair_intervals(A, B, valid, nv, pe, py, eA, eB, e_q, e_rank, rank, tol):
@@ -106,8 +111,8 @@ def _pair_intervals(A, B, valid, nv, pe, py, eA, eB, e_q, e_rank, rank, tol):
         # an end within the tolerance of the side itself is on its line; one only near the
         # line's extension keeps its side: an edge nearly parallel to the line crosses it far
         # from that end (where the side ends), and taken as on it, it would not cross at all
-        d0 = np.where((np.abs(d0) <= tq) & _near_segment(eA[pg], YA, dirv, YL, tq), 0.0, d0)
-        d1 = np.where((np.abs(d1) <= tq) & _near_segment(eB[pg], YA, dirv, YL, tq), 0.0, d1)
+        d0 = np.where(_on_side(d0, eA[pg], YA, dirv, YL, tq), 0.0, d0)
+        d1 = np.where(_on_side(d1, eB[pg], YA, dirv, YL, tq), 0.0, d1)
         with np.errstate(divide="ignore", invalid="ignore"):
             ts = np.where(d0 != d1, d0 / np.where(d0 != d1, d0 - d1, 1.0), 0.0)
         h_lo = np.where((d0 < 0) & (d1 >= 0), ts, 0.0)
