@@ -12,28 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .polygons import plane_frame
+from .polygons import hull_2d, plane_frame
 from .shaft import OccluderPool
-
-
-def _hull_2d(p):
-    """Convex hull (counter-clockwise, collinear points dropped) of 2-D points (n,2)."""
-    p = np.unique(p, axis=0)
-    if len(p) < 3:
-        return np.arange(0)
-    order = np.lexsort((p[:, 1], p[:, 0]))
-    p = p[order]
-
-    def half(points):
-        out = []
-        for x, y in points.tolist():
-            while len(out) >= 2 and ((out[-1][0] - out[-2][0]) * (y - out[-2][1])
-                                     - (out[-1][1] - out[-2][1]) * (x - out[-2][0])) <= 0:
-                out.pop()
-            out.append((x, y))
-        return out
-    lower, upper = half(p), half(p[::-1])
-    return np.array(lower[:-1] + upper[:-1])
 
 
 def _drop_collinear(h, eps):
@@ -102,7 +82,7 @@ def merged_pool(scene) -> OccluderPool:
         u, v = plane_frame(nn)
         idx = np.unique(boundary_start[np.isin(boundary_face, faces)])   # the hull of a union is that of its border
         X = scene.vertices[idx]
-        hull = _drop_collinear(_hull_2d(np.stack([X @ u, X @ v], 1)), eps)
+        hull = _drop_collinear(hull_2d(np.stack([X @ u, X @ v], 1)), eps)
         if len(hull) < 3:
             continue
         x, y = hull[:, 0], hull[:, 1]

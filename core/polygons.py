@@ -67,3 +67,23 @@ def ear_clip(poly: np.ndarray) -> list[tuple[int, int, int]]:
     for k in range(1, len(idx) - 1):
         tris.append((idx[0], idx[k], idx[k + 1]))
     return tris
+
+
+def hull_2d(p):
+    """Convex hull (counter-clockwise, collinear points dropped) of 2-D points (n,2)."""
+    p = np.unique(p, axis=0)
+    if len(p) < 3:
+        return np.arange(0)
+    order = np.lexsort((p[:, 1], p[:, 0]))
+    p = p[order]
+
+    def half(points):
+        out = []
+        for x, y in points.tolist():
+            while len(out) >= 2 and ((out[-1][0] - out[-2][0]) * (y - out[-2][1])
+                                     - (out[-1][1] - out[-2][1]) * (x - out[-2][0])) <= 0:
+                out.pop()
+            out.append((x, y))
+        return out
+    lower, upper = half(p), half(p[::-1])
+    return np.array(lower[:-1] + upper[:-1])

@@ -23,7 +23,7 @@ import numpy as np
 from .clip import clip_halfspace, polygon_area_2d
 from .lambert import edge_terms
 from .polygons import plane_frame, plane_frames
-from .region import coincidence_tolerance, extent, thin_polygons, union_boundary
+from .region import coincidence_tolerance, extent, narrow_thin, thin_loop, union_boundary
 from .shaft import CLIP_SHAFT, OccluderPool, ProjectedOccluders, project_occluders, reverse_rows
 
 #: special values of VEHalfCell.e (scene half-edges are >= 0; light edges follow them)
@@ -240,9 +240,9 @@ class VisibilityPolyhedron:
             z = np.zeros(0, np.int64)
             return z, z, z, np.zeros((0, 3)), np.zeros((0, 3)), z
         T.frame(frames)
-        # a target clipped to a sliver thinner than ε (a face seen edge-on at the horizon) has
-        # no directions of its own
-        thin = thin_polygons(T.T2(), T.nv, coincidence_tolerance(extent(T.T2(), T.nv), eps))
+        # a target clipped to a sliver narrower than ε across (a face seen edge-on at the
+        # horizon) has no directions of its own; a wedge wider than ε somewhere has
+        thin = narrow_thin(T.T2(), T.nv, coincidence_tolerance(extent(T.T2(), T.nv), eps))
         # a target wholly inside a region left out has no directions here either
         thin |= _inside_cones(P, T.verts, T.nv, regions)
         if thin.any():
@@ -328,8 +328,9 @@ class VisibilityPolyhedron:
                                  rpool, eps=eps)
         anti.poly = anti.poly / lam[anti.query][:, None, None]
         anti.labels = _resolve_clip_labels(anti, T.T2(), T.nv, T.labels)
-        # a pair region thinner than ε is an edge-on touch between two faces' cones, no cell
-        keep = ~thin_polygons(anti.poly, anti.nv, coincidence_tolerance(extent(T.T2(), T.nv), eps)[anti.query])
+        # a pair region narrower than ε across is an edge-on touch between two faces' cones,
+        # no cell (region.narrow_thin: a wedge thin only on average is one)
+        keep = ~narrow_thin(anti.poly, anti.nv, coincidence_tolerance(extent(T.T2(), T.nv), eps)[anti.query])
         anti = anti.take(keep)
         # and so is one wholly inside a region left out (the union would leave specks of it)
         q = anti.query
@@ -438,7 +439,7 @@ class VisibilityPolyhedron:
         g = f if g is None else g
         n = self.frames[g][3]
         loop = np.concatenate([starts2, self._in_frame(g, hc.start[None])])
-        if thin_polygons(loop[None], np.array([len(loop)]), np.array([gap]))[0]:
+        if thin_loop(loop, gap):
             return False
         per = np.linalg.norm(np.roll(loop, -1, 0) - loop, axis=1).sum()
         step = min(2.0 * gap, _area(loop) / per)              # half the mean width 2A/L
@@ -510,12 +511,12 @@ class VisibilityPolyhedron:
             open_ = still
             self.open_chains.extend(int(idx[i]) for c in open_ for i in c)
             # a loop thin on average (region.thin_polygons: twice its area over its perimeter
-            # within the gap) is taken to bound no direction measurably: the sides of a thin
-            # occluder left out, or a piece shorter than the gap closed on itself. It is
-            # neither a cell nor a hole. (Occluders thin only on average but wider than the
-            # gap across are kept by the union; a loop of that shape is still dropped here.)
-            loops = [l for l in loops
-                     if not thin_polygons(a2[idx[l]][None], np.array([len(l)]), np.array([gap]))[0]]
+            # within the gap) and, if convex, narrower than the gap across (region.thin_loop)
+            # is taken to bound no direction measurably: the sides of a thin occluder left
+            # out, or a piece shorter than the gap closed on itself. It is neither a cell nor
+            # a hole. A wedge thin only on average bounds the directions inside it, as the
+            # union keeps an occluder of that shape.
+            loops = [l for l in loops if not thin_loop(a2[idx[l]], gap)]
             if not loops:
                 continue
             L2 = [a2[idx[l]] for l in loops]
@@ -915,15 +916,14 @@ def _copies_other_pieces(a, b, chain, others, gap):
 def _closes_thin(a, b, gap):
     """Whether the open chain of pieces a_i -> b_i (in order) is a thin loop left open: two or
     more pieces whose last end lies within the join distance of FormLoops (100 gaps) of the
-    first start, and which, closed there, are narrower than the gap by region.thin_polygons.
+    first start, and which, closed there, are thin by region.thin_loop.
     Those are the sides of a sliver of which the union kept one for both (its long sides
     within the gap of each other, see :func:`_form_loops`); like a thin loop, such a chain
     bounds no direction measurably. A lone piece, or a chain whose ends lie farther apart, is
     missing pieces: it stays open."""
     if len(a) < 2 or np.linalg.norm(b[-1] - a[0]) > 100 * gap:
         return False
-    closure = np.concatenate([a, b[-1:]])
-    return bool(thin_polygons(closure[None], np.array([len(closure)]), np.array([gap]))[0])
+    return thin_loop(np.concatenate([a, b[-1:]]), gap)
 
 
 def _form_loops(a, b, gap=0.0):

@@ -29,6 +29,7 @@ import numpy as np
 
 from .clip import polygon_area_2d
 from .generators import expand_ranges
+from .polygons import hull_2d
 
 
 @dataclass
@@ -69,6 +70,31 @@ def _halfplane_d(Y_A, Y_B, X):
     Ls = np.where(L > 0, L, 1.0)
     m = np.stack([-dirv[..., 1], dirv[..., 0]], axis=-1) / Ls[..., None]
     return ((X[:, None, :] - Y_A) * m).sum(-1), dirv, L
+
+
+def narrow_thin(poly, nv, tol):
+    """:func:`narrow_polygons`, measured only on the polygons thin on average
+    (:func:`thin_polygons`, which the narrow ones all are): the convex polygons that bound
+    nothing measurable."""
+    out = thin_polygons(poly, nv, tol)
+    w = np.flatnonzero(out)
+    out[w] = narrow_polygons(poly[w], nv[w], tol[w])
+    return out
+
+
+def thin_loop(loop2, tol):
+    """Whether a closed loop of 2-D points (n,2) bounds nothing measurable: thinner than
+    ``tol`` on average (:func:`thin_polygons`) and, where it is convex (its area at least 0.9
+    of its hull's), narrower than ``tol`` across (:func:`narrow_polygons` of its hull). A
+    wedge thin on average but wider than ``tol`` across bounds a measurable part; a thin loop
+    that is not convex (a bent sliver) is taken as thin, as before."""
+    n = np.array([len(loop2)])
+    if not thin_polygons(loop2[None], n, np.array([tol]))[0]:
+        return False
+    h = hull_2d(loop2)
+    if len(h) < 3 or abs(polygon_area_2d(loop2[None], n)[0]) < 0.9 * abs(polygon_area_2d(h[None], np.array([len(h)]))[0]):
+        return True
+    return bool(narrow_polygons(h[None], np.array([len(h)]), np.array([tol]))[0])
 
 
 def _on_side(d, X, YA, dirv, YL, tq):
@@ -319,10 +345,7 @@ def union_boundary(T2, tnv, occ, tol, pair_budget=2_000_000):
     rows = None
     if len(occ.query):
         tq = tol[occ.query]
-        # (only the few thin ones are measured across)
-        keep = ~thin_polygons(occ.poly, occ.nv, tq)
-        w = np.flatnonzero(~keep)
-        keep[w] = ~narrow_polygons(occ.poly[w], occ.nv[w], tq[w])
+        keep = ~narrow_thin(occ.poly, occ.nv, tq)
         if not keep.all():
             occ = occ.take(keep)
             rows = np.flatnonzero(keep)          # an occluder's row in the ``occ`` given

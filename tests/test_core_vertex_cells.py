@@ -228,6 +228,47 @@ def test_an_open_chain_is_dropped_only_where_it_closes_into_a_thin_loop():
     assert not _closes_thin(np.array([A]), np.array([B]), g)
 
 
+def test_a_loop_is_thin_where_it_is_narrow_across_or_a_bent_sliver():
+    """region.thin_loop: a wedge 20 long and 1.2 across is thin on average (0.6 by twice its
+    area over its perimeter) but bounds what lies inside it; one 0.5 across, a bent sliver
+    of that width (not convex) and a speck are thin."""
+    from core.region import thin_loop
+    wedge = np.array([[0.0, 0], [20, 0], [20, 1.2]])
+    sliver = np.array([[0.0, 0], [20, 0], [20, 0.5]])
+    bent = np.array([[0.0, 0], [10, 0], [20, 10], [19.7, 10.3], [9.8, 0.4], [0, 0.4]])
+    speck = np.array([[0.0, 0], [0.5, 0], [0.5, 0.5], [0, 0.5]])
+    assert not thin_loop(wedge, 1.0)
+    assert thin_loop(sliver, 1.0) and thin_loop(bent, 1.0) and thin_loop(speck, 1.0)
+    assert not thin_loop(np.array([[0.0, 0], [3, 0], [3, 3], [0, 3]]), 1.0)
+
+
+def test_a_wedge_thin_on_average_is_a_vcell():
+    """At 20 random boxes, vertex 112 sees face 44 with face 73 behind it only in a wedge of
+    directions 230 ε long and 1.0 to 1.5 ε across, thinner than ε on average. FormLoops
+    dropped that loop as thin, and V_P named no face there. It is now a V-cell: on 2,000
+    directions inside it V_P names face 44, a float64 ray meets 44 first on every one, and
+    behind P meets 73 on all but 3 (at the wedge's tip, within 0.001 of a corner by their
+    barycentric weights, where face 19 is met)."""
+    from scenes import random_boxes
+    from oracles import brute_first_hit
+
+    scene = random_boxes(20)
+    P = scene.vertices[112]
+    vp = vertex_polyhedron(scene, P, include_lights=False)
+    cells = [c for c in vp.oriented_cells if c.downface == 44 and c.upface == 73]
+    assert len(cells) == 1 and len(cells[0].boundaries) == 1
+    corners = np.array([h.start for h in cells[0].boundaries[0]])
+    assert len(corners) == 3
+    w = np.random.default_rng(0).dirichlet([1, 1, 1], 2000)
+    d = w @ corners - P
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    O, tiny = np.repeat(P[None], len(d), 0), np.full(len(d), 1e-9 * scene.size)
+    assert (vp.face_at(d) == 44).all()
+    assert (brute_first_hit(scene, O, d, tiny)[0] == 44).all()
+    behind = brute_first_hit(scene, O, -d, tiny)[0]
+    assert (behind != 73).sum() == 3 and (w[behind != 73].min(1) < 1e-3).all()
+
+
 def test_an_open_chain_that_copies_other_pieces_is_dropped():
     """A piece lying along the end of a loop's piece of the pair, the same way, within the gap
     (as at vertex 290 of 40 boxes: the last 1,158 ε of a piece put once more, along a second

@@ -475,26 +475,29 @@ def test_vertex_cells_of_folded_sheets_use_the_creases():
 
 
 def test_pieces_of_thin_loops_are_no_cells():
-    """At 20 random boxes, vertex 112 has three pieces whose loop V_P drops as thin (narrower
-    than ε on average, 3.6 to 230 ε long). They bound no V-cell, so no VE_V cell is made of the
-    one that no skeleton cell holds (at 10 boxes four such pieces were three cells, before the
-    union kept wedges wider than ε across, and the rays beside them saw another up blocker than
-    theirs); every other new piece is a cell."""
-    from scenes import random_boxes
+    """At Suzanne's vertex 280, five pieces lie on loops that V_P drops as thin (narrower
+    than ε across, 5 to 96 ε long: two of face 15 behind face 227, three of face 245 behind
+    face 15). They bound no V-cell, so no VE_V cell is made of the four that no skeleton cell
+    holds (at 10 random boxes four such pieces were three cells, and the rays beside them saw
+    another up blocker than theirs); every other new piece is a cell. (At 20 random boxes,
+    vertex 112's three such pieces were a wedge wider than ε across, which is now a V-cell:
+    test_a_wedge_thin_on_average_is_a_vcell.)"""
+    from scenes import suzanne
 
-    scene = random_boxes(20)
+    scene = suzanne()
     sk = build_skeleton(scene)
-    rep = sk.add_vertex_cells(scene, vertices=[112])
-    assert rep["thin_pieces"] == 3
-    vp = sk.linked_vcells(scene, 112)
+    rep = sk.add_vertex_cells(scene, vertices=[280])
+    assert rep["thin_pieces"] == 5
+    vp = sk.linked_vcells(scene, 280)
     bounds = {h.id for c in vp.oriented_cells for lp in c.boundaries for h in lp} | set(vp.open_chains)
-    mine = np.flatnonzero((sk.one_kind == VE_V) & (sk.one_vertex == 112))
+    mine = np.flatnonzero((sk.one_kind == VE_V) & (sk.one_vertex == 280))
     made = set(sk.one_piece[mine].tolist())
     assert made and made <= bounds
     thin = [h.id for h in vp.halfcells if h.id not in bounds]
-    assert len(thin) == 3
-    # (two are pieces of the skeleton's own cells, which are cells in their own right)
-    assert sum(not len(vp.one_cells[i]) for i in thin) == 1
+    assert len(thin) == 5
+    assert sorted((vp.halfcells[i].downface, vp.halfcells[i].upface) for i in thin) == [(15, 227)] * 2 + [(245, 15)] * 3
+    # (one is a piece of the skeleton's own cells, which are cells in their own right)
+    assert sum(not len(vp.one_cells[i]) for i in thin) == 4
     # every piece that bounds a V-cell is made of skeleton cells or is a new cell
     assert all(len(vp.one_cells[i]) for i in bounds)
 
