@@ -23,7 +23,7 @@ import numpy as np
 from .clip import clip_halfspace, polygon_area_2d
 from .lambert import edge_terms
 from .polygons import plane_frame, plane_frames
-from .region import coincidence_tolerance, extent, narrow_thin, thin_loop, union_boundary
+from .region import coincidence_tolerance, extent, narrow_thin, thin_loop, thin_polygons, union_boundary
 from .shaft import CLIP_SHAFT, OccluderPool, ProjectedOccluders, project_occluders, reverse_rows
 
 #: special values of VEHalfCell.e (scene half-edges are >= 0; light edges follow them)
@@ -439,7 +439,9 @@ class VisibilityPolyhedron:
         g = f if g is None else g
         n = self.frames[g][3]
         loop = np.concatenate([starts2, self._in_frame(g, hc.start[None])])
-        if thin_loop(loop, gap):
+        # (thin on average, not thin_loop: the rays step half the mean width in, which in a
+        # wedge thin only on average would fall within embree's noise at the piece)
+        if thin_polygons(loop[None], np.array([len(loop)]), np.array([gap]))[0]:
             return False
         per = np.linalg.norm(np.roll(loop, -1, 0) - loop, axis=1).sum()
         step = min(2.0 * gap, _area(loop) / per)              # half the mean width 2A/L
@@ -944,8 +946,8 @@ def _form_loops(a, b, gap=0.0):
     onto a line within ``gap`` of it that crosses a third boundary line at a shallow angle,
     covering the short piece of that third line between them: then only one copy lies on the
     other's line, the start ahead of the end along it. An occluder the union leaves out as
-    thin (twice its area over its perimeter within ``gap``) is up to twice the gap wide at its
-    widest, so the pieces along its neighbours' edges can stop that far apart, on any lines.
+    thin (region.narrow_thin: within ``gap`` across) is up to the gap wide, so the pieces
+    along its neighbours' edges can stop that far apart, on any lines.
     An end left without a start is joined to a start left without an end when they lie within
     two gaps of each other, or each lies within ``gap`` of the other's line, or one does with
     the start ahead of the end along that line, and they are at most 100 gaps apart (θ above

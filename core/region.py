@@ -76,6 +76,7 @@ def narrow_thin(poly, nv, tol):
     """:func:`narrow_polygons`, measured only on the polygons thin on average
     (:func:`thin_polygons`, which the narrow ones all are): the convex polygons that bound
     nothing measurable."""
+    tol = np.broadcast_to(np.asarray(tol, float), nv.shape)
     out = thin_polygons(poly, nv, tol)
     w = np.flatnonzero(out)
     out[w] = narrow_polygons(poly[w], nv[w], tol[w])
@@ -291,7 +292,8 @@ def narrow_polygons(poly, nv, tol):
 def snap_to_target(poly, nv, T2, tnv, tol):
     """Padded 2-D occluder polygons (N,V,2) with every corner within ``tol`` (N,) of a side's
     line of its target polygon (T2 (N,K,2), tnv (N,)) moved onto that line, and onto the
-    target's corner where it is within ``tol`` of two sides' lines. Where an occluder's side
+    target's corner where it is within ``tol`` of two sides' lines and within twice ``tol`` of
+    that corner (else onto the nearest line). Where an occluder's side
     runs nearly parallel to a target side, their lines cross at an angle θ, and a corner
     a distance d off the target's line puts that crossing d/θ along it from the corner: the
     target's side would leave the occluder there, far from where the occluder's own sides end
@@ -312,18 +314,24 @@ def snap_to_target(poly, nv, T2, tnv, tol):
     r, v = np.nonzero(n_near == 1)
     j = near[r, v].argmax(1)
     out[r, v] = poly[r, v] - d[r, v, j][:, None] * m[r, j]
-    # on two or more: the crossing of the two nearest lines (a target corner, or near one)
+    # on two or more: the crossing of the nearest line and the nearest one not parallel to
+    # it (a target corner; a side split by a corner on it gives two lines that are one)
     r, v = np.nonzero(n_near >= 2)
     if len(r):
         dd = np.where(near[r, v], np.abs(d[r, v]), np.inf)
-        j1, j2 = np.argsort(dd, axis=1)[:, :2].T
-        m1, m2 = m[r, j1], m[r, j2]
+        j1 = dd.argmin(1)
+        m1 = m[r, j1]
+        cross = m1[:, None, 0] * m[r, :, 1] - m1[:, None, 1] * m[r, :, 0]                # (n,J)
+        j2 = np.where(np.abs(cross) > 1e-9, dd, np.inf).argmin(1)
+        m2 = m[r, j2]
         c1, c2 = (ta[r, j1] * m1).sum(-1), (ta[r, j2] * m2).sum(-1)
-        det = m1[:, 0] * m2[:, 1] - m1[:, 1] * m2[:, 0]
-        good = np.abs(det) > 1e-12
+        det = cross[np.arange(len(r)), j2]
+        good = np.isfinite(dd[np.arange(len(r)), j2]) & (np.abs(det) > 1e-9)
         x = np.stack([c1 * m2[:, 1] - c2 * m1[:, 1], m1[:, 0] * c2 - m2[:, 0] * c1], -1) / np.where(good, det, 1.0)[:, None]
         foot = poly[r, v] - d[r, v, j1][:, None] * m1
-        # (two nearly parallel lines, a thin target's sides, cross far away: the nearest one)
+        # a corner far off (two nearly parallel sides, a thin target's; a sharp corner, where
+        # a point within the tolerance of both lines lies up to tol / sin(φ/2) from it): the
+        # foot on the nearest line, so that no corner moves by more than twice the tolerance
         good &= np.linalg.norm(x - poly[r, v], axis=1) <= 2 * tol[r]
         out[r, v] = np.where(good[:, None], x, foot)
     return out

@@ -29,8 +29,8 @@ e, eq. 2 and 3; and, where v is free behind, each V-cell traced from both sides)
 become one 1-cell of kind ``VE_V`` (``one_kind`` 2) with v, its label e, its blockers (up,
 down; ``OWN`` = -4 for v) and the ends of its first piece on the down blocker, the piece across
 e stored as its opposite. A grazing piece that skeleton VE cells hold is those cells, not a new
-one. A piece that bounds no V-cell and is in no open chain (a loop V_P drops as thin on
-average, or a chain it drops as closing thin or as a copy of other pieces) is no new cell
+one. A piece that bounds no V-cell and is in no open chain (a loop V_P drops as thin, by
+region.thin_loop, or a chain it drops as closing thin or as a copy of other pieces) is no new cell
 (``thin_pieces`` in the report counts them, those that skeleton cells hold too). The ends of
 a new cell are 0-cells: where the piece meets a skeleton 1-cell at one of that cell's ends,
 its 0-cell; else a skeleton 0-cell through v in that direction; else a new 0-cell of kind
@@ -369,8 +369,9 @@ def _vertex_cells(sk, scene, ix, v):
             bounds[ids] = True
             for a_, b_ in zip(ids, ids[1:] + ids[:1]):
                 next_of[a_], prev_of[b_] = b_, a_
-    # a piece of a loop FormLoops drops as thin (narrower than the gap on average: the sides
-    # of an occluder left out as thin, or a piece shorter than the gap closed on itself), or of
+    # a piece of a loop FormLoops drops as thin (region.thin_loop: narrower than the gap on
+    # average and, if convex, across; the sides of an occluder left out as thin, or a piece
+    # shorter than the gap closed on itself), or of
     # a chain it drops, bounds no V-cell: it is no family of lines of v, and no cell is made of it
     new = np.array([i for i in range(H) if not len(chains[i]) and bounds[i]], np.int64)
     z0 = np.full(H, _NONE, np.int64)

@@ -117,3 +117,30 @@ def test_the_cut_tip_of_a_thin_target_is_kept():
     assert (~on_target).sum() == 1 and on_target.sum() == 3
     assert np.allclose(bp.a[~on_target], [[20, 0.75]]) and np.allclose(bp.b[~on_target], [[20, -0.75]])
     assert (bp.a[on_target][:, 0] >= 20 - 1e-12).all()
+
+
+def test_a_corner_near_two_target_sides_moves_onto_their_corner():
+    """snap_to_target: an occluder corner within the tolerance of two sides' lines moves onto
+    their crossing (the target's corner), also where one side is split by a corner on it; where
+    that crossing is farther than twice the tolerance (a thin target's two long sides, a sharp
+    corner), onto the nearest line only; a corner near no side stays."""
+    from core.region import snap_to_target
+    one = np.array([1.0])
+    tri = np.array([[[5.0, 5], [5, 6], [6, 5]]])
+    cases = [
+        (np.array([[[0.0, 0], [10, 0], [10, 10], [0, 10]]]), [0.9, 0.9], [0.0, 0.0]),
+        (np.array([[[0.0, 0], [5, 0], [10, 0], [10, 10], [0, 10]]]), [9.6, 0.3], [10.0, 0.0]),
+        (np.array([[[0.0, 0], [100, 0], [100, 1.5], [0, 1.4]]]), [50.0, 0.7], [50.0, 0.0]),
+        (np.array([[[0.0, 0], [40, 0], [0, 10]]]), [30.0, 1.0], [30.0, 0.0]),
+    ]
+    for T2, p, want in cases:
+        poly = np.concatenate([np.array([[p]]), tri[:, :2]], axis=1)
+        out = snap_to_target(poly, np.array([3]), T2, np.array([T2.shape[1]]), one)
+        assert np.allclose(out[0, 0], want, atol=1e-12), (T2, p, out[0, 0])
+        assert np.array_equal(out[0, 1:], poly[0, 1:])
+    # the sharp corner (40, 0) of that triangle is 3 from (37, 0.5): the nearest line's foot,
+    # which lies within the tolerance of the other line still
+    T2 = cases[3][0]
+    out = snap_to_target(np.array([[[37.0, 0.5], [30, 2], [30, 3]]]), np.array([3]), T2, np.array([3]), one)
+    x = out[0, 0]
+    assert abs(x[0] + 4 * x[1] - 40) < 1e-12 and 0 < x[1] <= 1.0
