@@ -966,6 +966,23 @@ def vertex_cell_lines(sk, c, s):
     return np.repeat(v[None], len(u), 0), u
 
 
+def _stored_lines(sk, rows, P, pa, pb, eps):
+    """(row, flipped) of the VE_V cell among ``rows`` whose lines are those from P through
+    pa and pb, either way round (each end's line within the corner tolerance of the cell's, on
+    either side of P), the nearest first; None for none."""
+    if not len(rows):
+        return None
+    (d0, d1), (r0, r1) = _corner_dirs(P, np.stack([pa, pb]))
+    A, _ = _corner_dirs(P, sk.one_points[rows, 1])
+    B, _ = _corner_dirs(P, sk.one_points[rows, 2])
+    c0, c1 = _cos_tol(eps, np.array([r0, r1]))
+    # (a line through v is one whichever way from v: its pieces on both sides are one cell)
+    dot = lambda X, d: np.abs(X @ d)
+    fit = np.stack([np.minimum(dot(A, d0) - c0, dot(B, d1) - c1), np.minimum(dot(B, d0) - c0, dot(A, d1) - c1)], 1)
+    k, flip = np.unravel_index(int(np.argmax(fit)), fit.shape)
+    return (int(rows[k]), bool(flip)) if fit[k, flip] >= 0 else None
+
+
 def linked_vcells(sk, scene, v):
     """V_P of mesh vertex v (no lights) with ``one_cells`` (a list, per half-cell, of the
     skeleton's 1-cells that make it up, from its start to its end; empty for a piece of a thin
@@ -980,10 +997,20 @@ def linked_vcells(sk, scene, v):
         raise VisibilityError(f"vertex {v} has no vertex cells in this skeleton: run add_vertex_cells first")
     res = _vertex_cells(sk, scene, ix, v)
     vp = res["vp"]
+    P = np.asarray(vp.point, float)
     mine = np.flatnonzero((sk.one_kind == VE_V) & (sk.one_vertex == v))
     row_of = dict(zip(zip(sk.one_piece[mine].tolist(), sk.one_sub[mine].tolist()), mine.tolist()))
     tw, subs = res["twin"], res["subs"]
-    lost = [i for i in subs for k in range(len(subs[i])) if tw.get((i, k), (i, k)) not in row_of]
+    # a sub-piece whose twin is not the one stored: the corners this vertex adds join the
+    # skeleton, and corners within the tolerance of each other can then group otherwise, so
+    # that a sub-piece is the twin of another copy of its lines. Its cell is the stored one
+    # whose lines run through its ends, seen from v (within the corner tolerance)
+    found = {}
+    for i in subs:
+        for k, (pa, pb, _, _) in enumerate(subs[i]):
+            if tw.get((i, k), (i, k)) not in row_of:
+                found[(i, k)] = _stored_lines(sk, mine, P, pa, pb, scene.epsilon)
+    lost = [key[0] for key, got in found.items() if got is None]
     if lost:
         raise VisibilityError(f"vertex {v}'s V-cells no longer match the cells stored for it (piece {lost[0]}): "
                               "was the skeleton built from this scene?")
@@ -994,6 +1021,12 @@ def linked_vcells(sk, scene, v):
         cells, ends = [], []
         for k, (_, _, za, zb) in enumerate(subs[i]):
             r = tw.get((i, k), (i, k))
+            if (i, k) in found:
+                c, flip = found[(i, k)]
+                a, b = sk.one_ends[c]
+                cells.append(c)
+                ends.append((b, a) if flip else (a, b))
+                continue
             c = row_of[r]
             a, b = sk.one_ends[c]
             cells.append(c)
