@@ -597,3 +597,32 @@ def test_the_thin_cells_of_a_suzanne_vertex_agree_with_the_rays():
     for v in (180, 80):
         agree, total = vertex_cell_rays(scene, sk, vertices=[v])
         assert agree == total > 300, v
+
+
+def test_a_sub_piece_twinned_otherwise_on_a_second_pass_keeps_its_cell():
+    """linked_vcells recomputes a vertex's V-cells against the skeleton its corners have joined,
+    and corners within the tolerance of each other can then group otherwise: at 20 random
+    boxes, vertex 112's piece 224 (face 73 behind face 44, along the wedge that is a V-cell
+    now) ends on a corner that was one with piece 182's start (the same line, on the other
+    side of the vertex) and is one with piece 228's on the second pass, whose twin is not the
+    stored cell. It takes the stored cell whose lines run through its ends (it raised), and the
+    two copies of those lines, 224 and 228, end on the same cells the opposite way round."""
+    from scenes import random_boxes
+
+    scene = random_boxes(20)
+    sk = build_skeleton(scene)
+    sk.add_vertex_cells(scene, vertices=[112])
+    vp = sk.linked_vcells(scene, 112)
+    assert [h.upface for h in (vp.halfcells[224], vp.halfcells[228])] == [44, 44]
+    # (their middle sub-pieces, between two corners of one 0-cell, are each a cell of its own)
+    a, b = list(vp.one_cells[224]), list(vp.one_cells[228])
+    assert len(a) == len(b) == 3 and (a[0], a[-1]) == (b[-1], b[0])
+    assert vp.corner_cells[224].tolist() == vp.corner_cells[228].tolist()[::-1]
+    # each cell's lines run through the piece's sub-pieces in turn: the first through its start
+    P = scene.vertices[112]
+    for i in (224, 228):
+        h = vp.halfcells[i]
+        c = vp.one_cells[i][0]
+        d = (h.start - P) / np.linalg.norm(h.start - P)
+        ends = [(x - P) / np.linalg.norm(x - P) for x in sk.one_points[c, 1:]]
+        assert max(abs(float(d @ e)) for e in ends) > 1 - 1e-9
