@@ -314,25 +314,29 @@ def snap_to_target(poly, nv, T2, tnv, tol):
     r, v = np.nonzero(n_near == 1)
     j = near[r, v].argmax(1)
     out[r, v] = poly[r, v] - d[r, v, j][:, None] * m[r, j]
-    # on two or more: the crossing of the nearest line and the nearest one not parallel to
-    # it (a target corner; a side split by a corner on it gives two lines that are one)
+    # on two or more: the crossing of the nearest line with the other near line whose crossing
+    # with it lies closest (a target corner; a side split by a corner near it gives two lines
+    # that cross there, or nowhere)
     r, v = np.nonzero(n_near >= 2)
     if len(r):
+        n = np.arange(len(r))
         dd = np.where(near[r, v], np.abs(d[r, v]), np.inf)
         j1 = dd.argmin(1)
-        m1 = m[r, j1]
-        cross = m1[:, None, 0] * m[r, :, 1] - m1[:, None, 1] * m[r, :, 0]                # (n,J)
-        j2 = np.where(np.abs(cross) > 1e-9, dd, np.inf).argmin(1)
-        m2 = m[r, j2]
-        c1, c2 = (ta[r, j1] * m1).sum(-1), (ta[r, j2] * m2).sum(-1)
-        det = cross[np.arange(len(r)), j2]
-        good = np.isfinite(dd[np.arange(len(r)), j2]) & (np.abs(det) > 1e-9)
-        x = np.stack([c1 * m2[:, 1] - c2 * m1[:, 1], m1[:, 0] * c2 - m2[:, 0] * c1], -1) / np.where(good, det, 1.0)[:, None]
+        m1, c1 = m[r, j1], (ta[r, j1] * m[r, j1]).sum(-1)                             # (n,2), (n,)
+        mj, cj = m[r], (ta[r] * m[r]).sum(-1)                                          # (n,J,2), (n,J)
+        det = m1[:, None, 0] * mj[..., 1] - m1[:, None, 1] * mj[..., 0]
+        ok = near[r, v] & (np.arange(m.shape[1])[None, :] != j1[:, None]) & (np.abs(det) > 1e-12)
+        sdet = np.where(ok, det, 1.0)
+        X = np.stack([(c1[:, None] * mj[..., 1] - cj * m1[:, None, 1]) / sdet,
+                      (m1[:, None, 0] * cj - mj[..., 0] * c1[:, None]) / sdet], -1)    # (n,J,2)
+        far = np.where(ok, np.linalg.norm(X - poly[r, v][:, None, :], axis=-1), np.inf)
+        j2 = far.argmin(1)
+        x = X[n, j2]
         foot = poly[r, v] - d[r, v, j1][:, None] * m1
         # a corner far off (two nearly parallel sides, a thin target's; a sharp corner, where
         # a point within the tolerance of both lines lies up to tol / sin(φ/2) from it): the
         # foot on the nearest line, so that no corner moves by more than twice the tolerance
-        good &= np.linalg.norm(x - poly[r, v], axis=1) <= 2 * tol[r]
+        good = far[n, j2] <= 2 * tol[r]
         out[r, v] = np.where(good[:, None], x, foot)
     return out
 

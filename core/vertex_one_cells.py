@@ -300,6 +300,12 @@ def _grazing_chain(sk, ix, q, fe, G, P, h, faces_of_e, eps):
     return chain if sa <= sb else chain[::-1]
 
 
+def _undirected(mesh, e):
+    """The lower of half-edge e and its opposite (e itself for a boundary edge or a label
+    that is no half-edge)."""
+    return min(e, int(mesh.opp[e])) if 0 <= e < len(mesh) and mesh.opp[e] >= 0 else e
+
+
 def _cos_tol(eps, r):
     """Cosine of the angle at distance r from v within which two directions are one corner."""
     return np.cos(np.minimum(_CORNER_GAPS * eps / np.maximum(r, 1e-300), 0.5))
@@ -451,7 +457,7 @@ def _vertex_cells(sk, scene, ix, v):
     # are those lines: one 1-cell, the first of them. Its opposite is the first of the others
     # across e: one blocker the same, the other not.
     mesh = scene.mesh
-    und = lambda e: min(e, int(mesh.opp[e])) if 0 <= e < len(mesh) and mesh.opp[e] >= 0 else e
+    und = lambda e: _undirected(mesh, e)
     subs = {i: [(start[i], end[i], int(z0[i]), int(z1[i]))] for i in new}
     by_edge = {}
     for i in new:
@@ -968,17 +974,18 @@ def vertex_cell_lines(sk, c, s):
 
 def _stored_lines(sk, rows, P, pa, pb, eps):
     """(row, flipped) of the VE_V cell among ``rows`` whose lines are those from P through
-    pa and pb, either way round (each end's line within the corner tolerance of the cell's, on
-    either side of P), the nearest first; None for none."""
+    pa and pb, either way round (each end's line within the corner tolerance of the cell's,
+    both ends on one side of P or both on the other), the best fitting; None for none."""
     if not len(rows):
         return None
     (d0, d1), (r0, r1) = _corner_dirs(P, np.stack([pa, pb]))
     A, _ = _corner_dirs(P, sk.one_points[rows, 1])
     B, _ = _corner_dirs(P, sk.one_points[rows, 2])
     c0, c1 = _cos_tol(eps, np.array([r0, r1]))
-    # (a line through v is one whichever way from v: its pieces on both sides are one cell)
-    dot = lambda X, d: np.abs(X @ d)
-    fit = np.stack([np.minimum(dot(A, d0) - c0, dot(B, d1) - c1), np.minimum(dot(B, d0) - c0, dot(A, d1) - c1)], 1)
+    # a line through v is one whichever way from v (its pieces on both sides are one cell),
+    # but both ends turn together: a -> -b is another family in the same plane
+    ends = lambda X, Y, sgn: np.minimum(sgn * (X @ d0) - c0, sgn * (Y @ d1) - c1)
+    fit = np.stack([np.maximum(ends(A, B, 1), ends(A, B, -1)), np.maximum(ends(B, A, 1), ends(B, A, -1))], 1)
     k, flip = np.unravel_index(int(np.argmax(fit)), fit.shape)
     return (int(rows[k]), bool(flip)) if fit[k, flip] >= 0 else None
 
@@ -1005,11 +1012,15 @@ def linked_vcells(sk, scene, v):
     # skeleton, and corners within the tolerance of each other can then group otherwise, so
     # that a sub-piece is the twin of another copy of its lines. Its cell is the stored one
     # whose lines run through its ends, seen from v (within the corner tolerance)
+    mesh = scene.mesh
+    und = lambda e: _undirected(mesh, e)
+    edge_of = np.array([und(int(e)) for e in sk.one_edge[mine]], np.int64)
     found = {}
     for i in subs:
+        same_edge = mine[edge_of == und(int(vp.halfcells[i].e))]
         for k, (pa, pb, _, _) in enumerate(subs[i]):
             if tw.get((i, k), (i, k)) not in row_of:
-                found[(i, k)] = _stored_lines(sk, mine, P, pa, pb, scene.epsilon)
+                found[(i, k)] = _stored_lines(sk, same_edge, P, pa, pb, scene.epsilon)
     lost = [key[0] for key, got in found.items() if got is None]
     if lost:
         raise VisibilityError(f"vertex {v}'s V-cells no longer match the cells stored for it (piece {lost[0]}): "
@@ -1023,14 +1034,11 @@ def linked_vcells(sk, scene, v):
             r = tw.get((i, k), (i, k))
             if (i, k) in found:
                 c, flip = found[(i, k)]
-                a, b = sk.one_ends[c]
-                cells.append(c)
-                ends.append((b, a) if flip else (a, b))
-                continue
-            c = row_of[r]
+            else:
+                c, flip = row_of[r], za != subs[r[0]][r[1]][2]
             a, b = sk.one_ends[c]
             cells.append(c)
-            ends.append((a, b) if za == subs[r[0]][r[1]][2] else (b, a))
+            ends.append((b, a) if flip else (a, b))
         vp.one_cells[i] = np.array(cells, np.int64)
         corners[i] = (ends[0][0], ends[-1][1])
     corners[corners == _NONE] = -1

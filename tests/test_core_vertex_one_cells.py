@@ -475,9 +475,9 @@ def test_vertex_cells_of_folded_sheets_use_the_creases():
 
 
 def test_pieces_of_thin_loops_are_no_cells():
-    """At Suzanne's vertex 280, five pieces lie on loops that V_P drops as thin (narrower
-    than ε across, 5 to 96 ε long: two of face 15 behind face 227, three of face 245 behind
-    face 15). They bound no V-cell, so no VE_V cell is made of the four that no skeleton cell
+    """At Suzanne's vertex 280, five pieces lie on loops that V_P drops as thin (5 to 96 ε
+    long: two of face 15 behind face 227 that close on each other, a loop of two corners, and
+    three of face 245 behind face 15, a triangle narrower than ε across in V_P's frame). They bound no V-cell, so no VE_V cell is made of the four that no skeleton cell
     holds (at 10 random boxes four such pieces were three cells, and the rays beside them saw
     another up blocker than theirs); every other new piece is a cell. (At 20 random boxes,
     vertex 112's three such pieces were a wedge wider than ε across, which is now a V-cell:
@@ -616,7 +616,7 @@ def test_a_sub_piece_twinned_otherwise_on_a_second_pass_keeps_its_cell():
     assert [h.upface for h in (vp.halfcells[224], vp.halfcells[228])] == [44, 44]
     # (their middle sub-pieces, between two corners of one 0-cell, are each a cell of its own)
     a, b = list(vp.one_cells[224]), list(vp.one_cells[228])
-    assert len(a) == len(b) == 3 and (a[0], a[-1]) == (b[-1], b[0])
+    assert len(a) == len(b) == 3 and (a[0], a[-1]) == (b[-1], b[0]) and a[1] != b[1]
     assert vp.corner_cells[224].tolist() == vp.corner_cells[228].tolist()[::-1]
     # each cell's lines run through the piece's sub-pieces in turn: the first through its start
     P = scene.vertices[112]
@@ -626,3 +626,22 @@ def test_a_sub_piece_twinned_otherwise_on_a_second_pass_keeps_its_cell():
         d = (h.start - P) / np.linalg.norm(h.start - P)
         ends = [(x - P) / np.linalg.norm(x - P) for x in sk.one_points[c, 1:]]
         assert max(abs(float(d @ e)) for e in ends) > 1 - 1e-9
+
+
+def test_stored_lines_match_a_family_on_either_side_of_the_vertex_only():
+    """linked_vcells' fallback: a stored cell whose lines run from v through a and b is the
+    sub-piece from a to b, from b to a (flipped), and from -a to -b (the same lines on the
+    other side of v), but not from a to -b or from -b to a: those are other lines in the plane."""
+    from types import SimpleNamespace
+    from core.vertex_one_cells import _stored_lines
+
+    P = np.zeros(3)
+    sk = SimpleNamespace(one_points=np.array([[P, [1.0, 0, 0], [0, 1.0, 0]]]))
+    rows, eps = np.array([0]), 1e-6
+    x, y = np.array([1.0, 0, 0]), np.array([0, 1.0, 0])
+    assert _stored_lines(sk, rows, P, x, y, eps) == (0, False)
+    assert _stored_lines(sk, rows, P, y, x, eps) == (0, True)
+    assert _stored_lines(sk, rows, P, -2 * x, -3 * y, eps) == (0, False)
+    assert _stored_lines(sk, rows, P, x, -y, eps) is None
+    assert _stored_lines(sk, rows, P, -y, x, eps) is None
+    assert _stored_lines(sk, rows[:0], P, x, y, eps) is None
