@@ -303,7 +303,8 @@ def snap_to_target(poly, nv, T2, tnv, tol):
     L = np.linalg.norm(e, axis=-1)
     tok &= L > tol[:, None]
     m = np.stack([-e[..., 1], e[..., 0]], -1) / np.where(tok, L, 1.0)[..., None]    # (N,J,2)
-    d = np.einsum("nvd,njd->nvj", poly, m) - (ta * m).sum(-1)[:, None, :]             # (N,V,J)
+    off = (ta * m).sum(-1)                                                            # (N,J)
+    d = np.einsum("nvd,njd->nvj", poly, m) - off[:, None, :]                          # (N,V,J)
     ok = np.arange(poly.shape[1])[None, :] < nv[:, None]
     near = (np.abs(d) <= tol[:, None, None]) & tok[:, None, :] & ok[:, :, None]
     if not near.any():
@@ -322,8 +323,8 @@ def snap_to_target(poly, nv, T2, tnv, tol):
         n = np.arange(len(r))
         dd = np.where(near[r, v], np.abs(d[r, v]), np.inf)
         j1 = dd.argmin(1)
-        m1, c1 = m[r, j1], (ta[r, j1] * m[r, j1]).sum(-1)                             # (n,2), (n,)
-        mj, cj = m[r], (ta[r] * m[r]).sum(-1)                                          # (n,J,2), (n,J)
+        m1, c1 = m[r, j1], off[r, j1]                                                  # (n,2), (n,)
+        mj, cj = m[r], off[r]                                                          # (n,J,2), (n,J)
         det = m1[:, None, 0] * mj[..., 1] - m1[:, None, 1] * mj[..., 0]
         ok = near[r, v] & (np.arange(m.shape[1])[None, :] != j1[:, None]) & (np.abs(det) > 1e-12)
         sdet = np.where(ok, det, 1.0)

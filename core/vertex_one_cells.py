@@ -1012,14 +1012,12 @@ def linked_vcells(sk, scene, v):
     # skeleton, and corners within the tolerance of each other can then group otherwise, so
     # that a sub-piece is the twin of another copy of its lines. Its cell is the stored one
     # whose lines run through its ends, seen from v (within the corner tolerance)
-    mesh = scene.mesh
-    und = lambda e: _undirected(mesh, e)
-    edge_of = np.array([und(int(e)) for e in sk.one_edge[mine]], np.int64)
+    edge_of = np.array([_undirected(scene.mesh, int(e)) for e in sk.one_edge[mine]], np.int64)
     found = {}
     for i in subs:
-        same_edge = mine[edge_of == und(int(vp.halfcells[i].e))]
         for k, (pa, pb, _, _) in enumerate(subs[i]):
             if tw.get((i, k), (i, k)) not in row_of:
+                same_edge = mine[edge_of == _undirected(scene.mesh, int(vp.halfcells[i].e))]
                 found[(i, k)] = _stored_lines(sk, same_edge, P, pa, pb, scene.epsilon)
     lost = [key[0] for key, got in found.items() if got is None]
     if lost:

@@ -127,21 +127,21 @@ def test_a_corner_near_two_target_sides_moves_onto_their_corner():
     from core.region import snap_to_target
     one = np.array([1.0])
     tri = np.array([[[5.0, 5], [5, 6], [6, 5]]])
+    # (target, occluder corner, where it goes, within what: the split corner 1e-7 or 1e-6 off
+    # the side, as float32 rounding leaves it, puts the nearer half's line twice that off the
+    # corner at x = 10; else exact)
     cases = [
-        (np.array([[[0.0, 0], [10, 0], [10, 10], [0, 10]]]), [0.9, 0.9], [0.0, 0.0]),
-        (np.array([[[0.0, 0], [5, 0], [10, 0], [10, 10], [0, 10]]]), [9.6, 0.3], [10.0, 0.0]),
-        # the split corner a float32 rounding off the side: its halves cross there, not at (10, 0)
-        # (the nearer half's line meets x = 10 that rounding off the corner)
-        (np.array([[[0.0, 0], [5, 1e-7], [10, 0], [10, 10], [0, 10]]]), [9.6, 0.3], [10.0, 0.0]),
-        (np.array([[[0.0, 0], [5, -1e-6], [10, 0], [10, 10], [0, 10]]]), [9.6, 0.3], [10.0, 0.0]),
-        (np.array([[[0.0, 0], [100, 0], [100, 1.5], [0, 1.4]]]), [50.0, 0.7], [50.0, 0.0]),
-        (np.array([[[0.0, 0], [40, 0], [0, 10]]]), [30.0, 1.0], [30.0, 0.0]),
+        (np.array([[[0.0, 0], [10, 0], [10, 10], [0, 10]]]), [0.9, 0.9], [0.0, 0.0], 1e-12),
+        (np.array([[[0.0, 0], [5, 0], [10, 0], [10, 10], [0, 10]]]), [9.6, 0.3], [10.0, 0.0], 1e-12),
+        (np.array([[[0.0, 0], [5, 1e-7], [10, 0], [10, 10], [0, 10]]]), [9.6, 0.3], [10.0, 0.0], 2.5e-7),
+        (np.array([[[0.0, 0], [5, -1e-6], [10, 0], [10, 10], [0, 10]]]), [9.6, 0.3], [10.0, 0.0], 2.5e-6),
+        (np.array([[[0.0, 0], [100, 0], [100, 1.5], [0, 1.4]]]), [50.0, 0.7], [50.0, 0.0], 1e-12),
+        (np.array([[[0.0, 0], [40, 0], [0, 10]]]), [30.0, 1.0], [30.0, 0.0], 1e-12),
     ]
-    for T2, p, want in cases:
+    for T2, p, want, atol in cases:
         poly = np.concatenate([np.array([[p]]), tri[:, :2]], axis=1)
         out = snap_to_target(poly, np.array([3]), T2, np.array([T2.shape[1]]), one)
-        off = np.abs(T2[0, :, 1][np.abs(T2[0, :, 0] - 5) < 1e-9]).max(initial=0.0)
-        assert np.allclose(out[0, 0], want, atol=max(2.5 * off, 1e-12)), (T2, p, out[0, 0])
+        assert np.allclose(out[0, 0], want, rtol=0, atol=atol), (T2, p, out[0, 0])
         assert np.array_equal(out[0, 1:], poly[0, 1:])
     # the sharp corner (40, 0) of that triangle is 3 from (37, 0.5): the nearest line's foot,
     # which lies within the tolerance of the other line still
