@@ -14,8 +14,10 @@ limit of dilating occluder j by δ·(1 + j·τ), δ -> 0: an edge lying on a hal
 inside Y when the two run in opposite directions, or in the same direction and rank(Y) >
 rank(edge's polygon). The limit keeps exactly one copy of a doubled boundary and none of an
 interior seam, so no area is counted twice and no slit is lost. Before that, occluder corners
-within the tolerance of a target side's line are moved onto it, and an edge's end is taken as
-on a side's line only where it lies within the tolerance of the side itself: an edge nearly
+within the tolerance of a target side's line are moved onto it, and so are the ends of an
+occluder's side that lies along another occluder's edge one way round only (its ends within
+the tolerance of the edge's line, not the edge's of its own); and an edge's end is taken as on
+a side's line only where it lies within the tolerance of the side itself. An edge nearly
 parallel to a side crosses its line far from where an end comes close to it, and that crossing
 must be where the occluder's own sides end, or the region's boundary does not close.
 
@@ -289,15 +291,54 @@ def narrow_polygons(poly, nv, tol):
     return (width <= tol) | (extent(poly, nv) <= tol) | (nv < 3)
 
 
-def snap_to_target(poly, nv, T2, tnv, tol):
-    """Padded 2-D occluder polygons (N,V,2) with every corner within ``tol`` (N,) of a side's
-    line of its target polygon (T2 (N,K,2), tnv (N,)) moved onto that line, and onto the
-    target's corner where it is within ``tol`` of two sides' lines and within twice ``tol`` of
-    that corner (else onto the nearest line). Where an occluder's side
-    runs nearly parallel to a target side, their lines cross at an angle θ, and a corner
-    a distance d off the target's line puts that crossing d/θ along it from the corner: the
-    target's side would leave the occluder there, far from where the occluder's own sides end
-    (a gap in the region's boundary). On the line, the crossing is the corner."""
+def _snap(poly, r, v, m, c, d, tol):
+    """Corners (r, v) of padded 2-D polygons moved onto lines m·x = c, at signed distances d
+    from them (one row per (corner, line) the corner is near; a corner may have several). A
+    corner near one line goes to its foot there. Near two or more, it goes to the crossing of
+    the nearest line with the near line whose crossing with it lies closest (a corner where
+    the lines meet; a line split by a corner near it gives two that cross there, or nowhere),
+    where that crossing is within twice ``tol`` (per polygon), else to the nearest line's
+    foot: a corner far off (two nearly parallel lines, a sharp corner, where a point within
+    the tolerance of both lines lies up to tol / sin(φ/2) from it) would move too far."""
+    if len(r) == 0:
+        return poly
+    out = poly.copy()
+    key = r * poly.shape[1] + v
+    order = np.lexsort((np.abs(d), key))
+    r, v, m, c, d, key = r[order], v[order], m[order], c[order], d[order], key[order]
+    first = np.concatenate([[True], key[1:] != key[:-1]])
+    g = np.cumsum(first) - 1                       # group of each row
+    head = np.flatnonzero(first)                   # its nearest line
+    n_near = np.diff(np.append(head, len(key)))
+    r0, v0 = r[head], v[head]
+    p = poly[r0, v0]
+    foot = p - d[head][:, None] * m[head]
+    out[r0, v0] = foot
+    # the others of the groups near two or more lines: their crossings with the nearest
+    o = np.flatnonzero(~first & (n_near[g] >= 2))
+    if len(o):
+        h = head[g[o]]
+        m1, c1, mj, cj = m[h], c[h], m[o], c[o]
+        det = m1[:, 0] * mj[:, 1] - m1[:, 1] * mj[:, 0]
+        ok = np.abs(det) > 1e-12
+        sdet = np.where(ok, det, 1.0)
+        X = np.stack([(c1 * mj[:, 1] - cj * m1[:, 1]) / sdet, (m1[:, 0] * cj - mj[:, 0] * c1) / sdet], -1)
+        far = np.where(ok, np.linalg.norm(X - poly[r[o], v[o]], axis=-1), np.inf)
+        best = np.full(len(head), np.inf)
+        np.minimum.at(best, g[o], far)
+        pick = o[far == best[g[o]]]
+        gp = g[pick]
+        gp, at = np.unique(gp, return_index=True)
+        pick = pick[at]
+        good = best[gp] <= 2 * tol[r0[gp]]
+        Xp = X[np.searchsorted(o, pick)]
+        out[r0[gp], v0[gp]] = np.where(good[:, None], Xp, foot[gp])
+    return out
+
+
+def _target_lines(poly, nv, T2, tnv, tol):
+    """The (corner, line) rows of :func:`_snap` for every occluder corner within ``tol`` (N,)
+    of a side's line of its target polygon (T2 (N,K,2), tnv (N,))."""
     ta, tb, tok = _edges(T2, tnv)
     e = tb - ta
     L = np.linalg.norm(e, axis=-1)
@@ -306,40 +347,109 @@ def snap_to_target(poly, nv, T2, tnv, tol):
     off = (ta * m).sum(-1)                                                            # (N,J)
     d = np.einsum("nvd,njd->nvj", poly, m) - off[:, None, :]                          # (N,V,J)
     ok = np.arange(poly.shape[1])[None, :] < nv[:, None]
-    near = (np.abs(d) <= tol[:, None, None]) & tok[:, None, :] & ok[:, :, None]
-    if not near.any():
-        return poly
-    out = poly.copy()
-    n_near = near.sum(2)
-    # on one side's line: its foot there
-    r, v = np.nonzero(n_near == 1)
-    j = near[r, v].argmax(1)
-    out[r, v] = poly[r, v] - d[r, v, j][:, None] * m[r, j]
-    # on two or more: the crossing of the nearest line with the other near line whose crossing
-    # with it lies closest (a target corner; a side split by a corner near it gives two lines
-    # that cross there, or nowhere)
-    r, v = np.nonzero(n_near >= 2)
-    if len(r):
-        n = np.arange(len(r))
-        dd = np.where(near[r, v], np.abs(d[r, v]), np.inf)
-        j1 = dd.argmin(1)
-        m1, c1 = m[r, j1], off[r, j1]                                                  # (n,2), (n,)
-        mj, cj = m[r], off[r]                                                          # (n,J,2), (n,J)
-        det = m1[:, None, 0] * mj[..., 1] - m1[:, None, 1] * mj[..., 0]
-        ok = near[r, v] & (np.arange(m.shape[1])[None, :] != j1[:, None]) & (np.abs(det) > 1e-12)
-        sdet = np.where(ok, det, 1.0)
-        X = np.stack([(c1[:, None] * mj[..., 1] - cj * m1[:, None, 1]) / sdet,
-                      (m1[:, None, 0] * cj - mj[..., 0] * c1[:, None]) / sdet], -1)    # (n,J,2)
-        far = np.where(ok, np.linalg.norm(X - poly[r, v][:, None, :], axis=-1), np.inf)
-        j2 = far.argmin(1)
-        x = X[n, j2]
-        foot = poly[r, v] - d[r, v, j1][:, None] * m1
-        # a corner far off (two nearly parallel sides, a thin target's; a sharp corner, where
-        # a point within the tolerance of both lines lies up to tol / sin(φ/2) from it): the
-        # foot on the nearest line, so that no corner moves by more than twice the tolerance
-        good = far[n, j2] <= 2 * tol[r]
-        out[r, v] = np.where(good[:, None], x, foot)
-    return out
+    r, v, j = np.nonzero((np.abs(d) <= tol[:, None, None]) & tok[:, None, :] & ok[:, :, None])
+    return r, v, m[r, j], off[r, j], d[r, v, j]
+
+
+def snap_to_target(poly, nv, T2, tnv, tol):
+    """Padded 2-D occluder polygons (N,V,2) with every corner within ``tol`` (N,) of a side's
+    line of its target polygon (T2 (N,K,2), tnv (N,)) moved onto that line, and onto the
+    target's corner where it is within ``tol`` of two sides' lines and within twice ``tol`` of
+    that corner (else onto the nearest line; :func:`_snap`). Where an occluder's side runs
+    nearly parallel to a target side, their lines cross at an angle θ, and a corner a distance
+    d off the target's line puts that crossing d/θ along it from the corner: the target's side
+    would leave the occluder there, far from where the occluder's own sides end (a gap in the
+    region's boundary). On the line, the crossing is the corner."""
+    return _snap(poly, *_target_lines(poly, nv, T2, tnv, tol), tol)
+
+
+def _occluder_lines(poly, nv, oq, tol):
+    """The (corner, line) rows of :func:`_snap` for the sides of occluders (N,V,2) that lie on
+    another occluder's side one way round only: both its ends within ``tol`` (N,) of the
+    other's line, alongside it, while an end of the other lies farther than ``tol`` from its
+    own line (a short side along a longer edge at a small angle). The coincidence rules then
+    take the short side as on the edge, and the edge as crossing the side's line where the
+    side does not end, which leaves a hole in the region's boundary; with the short side's
+    ends moved onto the edge's line the two are one line both ways round. Occluders of one
+    query (``oq``, sorted) only."""
+    A, B, valid = _edges(poly, nv)
+    L = np.linalg.norm(B - A, axis=-1)
+    er, ek = np.nonzero(valid & (L > tol[:, None]))
+    empty = (np.zeros(0, np.int64),) * 2 + (np.zeros((0, 2)),) + (np.zeros(0),) * 2
+    if len(er) < 2:
+        return empty
+    ea, eb, eL, eq = A[er, ek], B[er, ek], L[er, ek], oq[er]
+    u = (eb - ea) / eL[:, None]
+    mn = np.stack([-u[:, 1], u[:, 0]], -1)
+    c = (ea * mn).sum(-1)
+    # each query's edges padded to a power of two, all (side, edge) pairs of a bucket at once
+    first = np.concatenate([[True], eq[1:] != eq[:-1]])
+    q_start = np.flatnonzero(first)
+    q_n = np.diff(np.append(q_start, len(eq)))
+    width = 2 ** np.ceil(np.log2(np.maximum(q_n, 2))).astype(np.int64)
+    rows = []
+    for w in np.unique(width):
+        qs = np.flatnonzero(width == w)
+        step = max(1, 1_000_000 // int(w * w))
+        for s0 in range(0, len(qs), step):
+            qb = qs[s0:s0 + step]
+            slot = np.arange(w)[None, :]
+            ok = slot < q_n[qb][:, None]
+            idx = np.where(ok, q_start[qb][:, None] + slot, 0)                    # (Qb,w)
+            t = tol[er[idx[:, 0]]][:, None, None]
+            # side i's ends against edge j's line (Qb, i, j)
+            da = np.matmul(ea[idx], mn[idx].transpose(0, 2, 1)) - c[idx][:, None, :]
+            db = np.matmul(eb[idx], mn[idx].transpose(0, 2, 1)) - c[idx][:, None, :]
+            near = (np.abs(da) <= t) & (np.abs(db) <= t) & ok[:, :, None] & ok[:, None, :]
+            near &= er[idx][:, :, None] != er[idx][:, None, :]
+            b, ii, jj = np.nonzero(near)
+            rows.append((idx[b, ii], idx[b, jj], da[b, ii, jj], db[b, ii, jj]))
+    i, j, da, db = (np.concatenate(x) for x in zip(*rows))
+    t = tol[er[i]]
+    # then (for the few near) edge j's ends against side i's line
+    fa = ((ea[j] - ea[i]) * mn[i]).sum(-1)
+    fb = ((eb[j] - ea[i]) * mn[i]).sum(-1)
+    ua = ((ea[i] - ea[j]) * u[j]).sum(-1)
+    ub = ((eb[i] - ea[j]) * u[j]).sum(-1)
+    along = np.minimum(np.maximum(ua, ub), eL[j]) - np.maximum(np.minimum(ua, ub), 0.0) > t
+    # where the lines cross: along side i, at s from its start (none if parallel); a
+    # crossing at or near one of its ends (two sides from one corner) leaves no hole
+    Ls = eL[i]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s_x = np.where(da != db, da / np.where(da != db, da - db, 1.0), np.inf) * Ls
+    off_end = (s_x < -t) | (s_x > Ls + t)
+    one_way = ((np.abs(fa) > t) | (np.abs(fb) > t)) & along & off_end
+    i, j, da, db = i[one_way], j[one_way], da[one_way], db[one_way]
+    r = er[i]
+    nxt = (ek[i] + 1) % nv[r]
+    r, v, m, c, d = (np.concatenate([r, r]), np.concatenate([ek[i], nxt]), np.concatenate([mn[j], mn[j]]),
+                     np.concatenate([c[j], c[j]]), np.concatenate([da, db]))
+    if len(r) == 0:
+        return empty
+    # the same point as a corner of other occluders (a vertex that neighbouring faces share)
+    # moves with it, or the seam between them would open
+    cr, cv = np.nonzero(np.arange(poly.shape[1])[None, :] < nv[:, None])
+    cx = poly[cr, cv]
+    order = np.lexsort((cx[:, 1], cx[:, 0], oq[cr]))
+    cr, cv, cx = cr[order], cv[order], cx[order]
+    new = np.concatenate([[True], (oq[cr[1:]] != oq[cr[:-1]]) | (cx[1:] != cx[:-1]).any(1)])
+    grp = np.cumsum(new) - 1
+    g_start = np.flatnonzero(new)
+    g_size = np.diff(np.append(g_start, len(cr)))
+    at = np.empty(poly.shape[:2], np.int64)
+    at[cr, cv] = grp
+    g = at[r, v]
+    k, pos = expand_ranges(g_start[g], g_start[g] + g_size[g])
+    return cr[pos], cv[pos], m[k], c[k], d[k]
+
+
+def snap_occluders(poly, nv, oq, T2, tnv, tol):
+    """Occluder corners moved onto their target's sides (:func:`snap_to_target`) and onto the
+    edges of other occluders that their sides lie along one way round only
+    (:func:`_occluder_lines`), all at once: a corner near lines of both kinds goes onto their
+    crossing, within twice ``tol`` (:func:`_snap`)."""
+    lines = [np.concatenate(x) for x in zip(_target_lines(poly, nv, T2, tnv, tol), _occluder_lines(poly, nv, oq, tol))]
+    return _snap(poly, *lines, tol)
 
 
 def union_boundary(T2, tnv, occ, tol, pair_budget=2_000_000):
@@ -350,7 +460,8 @@ def union_boundary(T2, tnv, occ, tol, pair_budget=2_000_000):
     line seen edge-on) are left out, but for wedges wider than it across
     (:func:`narrow_polygons`), which hide a measurable part of the target (the tip of a thin
     cell cut off by an occluder). Occluder corners within the tolerance of a target side's
-    line are moved onto it (:func:`snap_to_target`). Queries go through
+    line are moved onto it, and the ends of a side lying along another occluder's edge one way
+    round only onto the edge's line (:func:`snap_occluders`). Queries go through
     in groups of about ``pair_budget`` (edge, occluder, half-plane) triples, which bounds the
     memory whatever the polygons' sizes. Returns the BoundaryPieces and, per piece, whether it
     lies on the target and the row (target q, or occluder row of ``occ``) it lies on."""
@@ -374,7 +485,7 @@ def union_boundary(T2, tnv, occ, tol, pair_budget=2_000_000):
         q0, q1 = qs[0], qs[-1] + 1
         r0, r1 = o_start[q0], o_start[q1]
         oq = occ.query[r0:r1]
-        opoly = snap_to_target(occ.poly[r0:r1], occ.nv[r0:r1], T2[oq], tnv[oq], tol[oq])
+        opoly = snap_occluders(occ.poly[r0:r1], occ.nv[r0:r1], oq, T2[oq], tnv[oq], tol[oq])
         parts.append(_union_group(T2[q0:q1], tnv[q0:q1], opoly, occ.nv[r0:r1],
                                   occ.query[r0:r1] - q0, tol[q0:q1], Vm, q0, r0))
     if not parts:

@@ -149,3 +149,51 @@ def test_a_corner_near_two_target_sides_moves_onto_their_corner():
     out = snap_to_target(np.array([[[37.0, 0.5], [30, 2], [30, 3]]]), np.array([3]), T2, np.array([3]), one)
     x = out[0, 0]
     assert abs(x[0] + 4 * x[1] - 40) < 1e-12 and 0 < x[1] <= 1.0
+
+
+def test_a_short_side_along_another_occluders_edge_closes_the_region():
+    """An occluder's side within the tolerance of another occluder's longer edge at both its
+    ends (0.9 and 0.1 above it), at a small angle, where the edge's ends are not within the
+    tolerance of the side's line (1.1 and 0.1 off its extension). The side was taken as on the
+    edge, and the edge as crossing the side's line at 27.5, where the side does not end (25):
+    the region's boundary had a hole 4.9 wide, whichever occluder came first. With the side's
+    ends moved onto the edge's line the two are one line both ways round."""
+    from core.region import snap_occluders
+    T2 = np.array([[[-10.0, -10], [40, -10], [40, 20], [-10, 20]]])
+    X = [[0.0, -5], [30, -5], [30, 0], [0, 0]]
+    Y = [[5.0, 0.9], [25, 0.1], [25, 5], [5, 5]]
+    one = np.array([1.0])
+    for order in ((X, Y), (Y, X)):
+        occ = ProjectedOccluders(np.array(order), np.array([4, 4]), np.array([0, 0]), np.array([-1, -1]),
+                                 np.zeros(2, bool), np.arange(8).reshape(2, 4))
+        bp, on_target, _ = union_boundary(T2, np.array([4]), occ, one)
+        closed, areas = _closes(bp, 1e-9)
+        assert closed and np.allclose(areas, 50 * 30 - 30 * 5 - 20 * 5)
+        # only the short side's two corners move, onto the edge's line
+        out = snap_occluders(occ.poly, occ.nv, occ.query, T2[[0, 0]], np.array([4, 4]), np.ones(2))
+        y = 1 if order[0] is X else 0
+        assert np.array_equal(out[1 - y], occ.poly[1 - y])
+        assert np.allclose(out[y, :2], [[5, 0], [25, 0]], rtol=0, atol=1e-12) and np.array_equal(out[y, 2:], occ.poly[y, 2:])
+    # a neighbour that shares the short side's corner (a mesh vertex) moves with it, so the
+    # seam between them stays shut
+    Z = [[25.0, 0.1], [28, 3], [25, 5], [25, 5]]
+    occ = ProjectedOccluders(np.array([X, Y, Z]), np.array([4, 4, 3]), np.zeros(3, int), np.full(3, -1),
+                             np.zeros(3, bool), np.arange(12).reshape(3, 4))
+    out = snap_occluders(occ.poly, occ.nv, occ.query, T2[[0, 0, 0]], np.array([4, 4, 4]), np.ones(3))
+    assert np.allclose(out[2, 0], [25, 0], rtol=0, atol=1e-12) and np.array_equal(out[2, 1:], occ.poly[2, 1:])
+    bp, on_target, _ = union_boundary(T2, np.array([4]), occ, one)
+    closed, areas = _closes(bp, 1e-9)
+    assert closed and np.allclose(areas, 50 * 30 - 30 * 5 - 20 * 5 - 7.5)
+
+
+def test_sides_along_each_other_both_ways_round_stay():
+    """Two sides that lie along each other both ways round (parallel 0.5 apart, overlapping),
+    and a side near an edge's line only beyond the edge's end, are left as they are: the
+    coincidence rules already take the first as one line, and the second meets no edge."""
+    from core.region import snap_occluders
+    T2 = np.array([[[-10.0, -10], [80, -10], [80, 20], [-10, 20]]] * 2)
+    X = [[0.0, -5], [30, -5], [30, 0], [0, 0]]
+    for Y in ([[20.0, 0.5], [50, 0.5], [50, 5], [20, 5]], [[35.0, 0.5], [50, 0.1], [50, 5], [35, 5]]):
+        poly = np.array([X, Y])
+        out = snap_occluders(poly, np.array([4, 4]), np.array([0, 0]), T2, np.array([4, 4]), np.ones(2))
+        assert np.array_equal(out, poly)

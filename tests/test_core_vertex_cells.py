@@ -307,6 +307,16 @@ def test_a_piece_put_twice_leaves_no_chain_open():
     closes_and_agrees_with_embree(random_boxes(40), 290, min_free=0.1)
 
 
+def test_a_chain_along_where_an_occluder_pierces_a_face_closes():
+    """Vertex 28 of 40 interpenetrating random boxes: a chain on a face runs out along an edge
+    and back along the line where an occluder pierces the face, 1.16 ε apart, and that line
+    stopped 1,112 ε short of the chain's start, which lies on it, so the chain stayed open
+    (three pieces). The union's snapping onto the target's sides (an edge's end on a side's
+    line only within ε of the side itself) closes it; it agrees with embree."""
+    from scenes import random_boxes
+    closes_and_agrees_with_embree(random_boxes(40), 28, min_free=0.1)
+
+
 @pytest.fixture(scope="module")
 def vertex_301():
     """Vertex 301 of 40 interpenetrating random boxes and its V-cells (read only)."""
@@ -394,8 +404,8 @@ def test_a_closing_piece_needs_both_ends_on_the_edge(vertex_301):
 
 def test_every_vertex_of_20_interpenetrating_boxes_closes():
     """All 160 vertices of 20 interpenetrating random boxes leave no chain open (the README's
-    count; at 40 boxes 319 of 320 do, vertex 28 the one left, which a scan measures, not this
-    test: it takes four minutes). A guard: the rules of FormLoops closed these before this
+    count; at 40 boxes all 320 do, which a scan measures, not this test: it takes three
+    minutes). A guard: the rules of FormLoops closed these before this
     test was written."""
     from scenes import random_boxes
     scene = random_boxes(20)
