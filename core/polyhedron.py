@@ -286,14 +286,18 @@ class VisibilityPolyhedron:
             a2[m], b2[m] = self._in_frame(int(g), a3[m]), self._in_frame(int(g), b3[m])
         self._form_vcells(np.asarray(down), np.asarray(up), a2, b2, group)
 
+    def _is_folded(self, f):
+        """Whether face f's pieces lie in several planes, so that its frame is not their own."""
+        folded = getattr(self, "_folded", None)
+        return folded is not None and f < len(folded) and bool(folded[f])
+
     def _in_frame(self, f, X):
         """2-D coordinates of points X (M,3) of face f in its frame. A face whose pieces lie in
         several planes is seen through its frame's plane (:func:`loop_frame`): X is carried
         there from P (so that the loops in the frame are the directions from P, as ``cell_at``
         tests them)."""
         O, U, W, n = self.frames[f]
-        folded = getattr(self, "_folded", None)
-        if folded is not None and f < len(folded) and folded[f]:
+        if self._is_folded(f):
             den = (X - self.point) @ n
             t = ((O - self.point) @ n) / np.where(np.abs(den) > 0, den, 1.0)
             X = self.point + (X - self.point) * t[:, None]
@@ -489,7 +493,16 @@ class VisibilityPolyhedron:
             f = int(down[idx[0]])
             ext = float(np.ptp(np.concatenate([a2[idx], b2[idx]]), axis=0).max())
             gap = float(coincidence_tolerance(ext, self.scene.epsilon))
-            loops, open_ = _form_loops(a2[idx], b2[idx], gap=gap)
+            three = {}
+            if self._is_folded(f):
+                # a face seen folded is carried to its frame's plane from P, which stretches
+                # it: the union's tolerance holds in the face's own planes, so ends are close
+                # there too where they are within two of it in space
+                s3 = np.array([self.halfcells[int(i)].start for i in idx])
+                e3 = np.array([self.halfcells[int(i)].end for i in idx])
+                ext3 = float(np.ptp(np.concatenate([s3, e3]), axis=0).max())
+                three = dict(a3=s3, b3=e3, gap3=float(coincidence_tolerance(ext3, self.scene.epsilon)))
+            loops, open_ = _form_loops(a2[idx], b2[idx], gap=gap, **three)
             in_loops = np.array([i for l in loops for i in l], np.int64)
             open_ = [c for c in open_ if not _closes_thin(a2[idx[c]], b2[idx[c]], gap)
                      and not _copies_other_pieces(a2[idx], b2[idx], c, in_loops, gap)]
@@ -928,7 +941,7 @@ def _closes_thin(a, b, gap):
     return thin_loop(np.concatenate([a, b[-1:]]), gap)
 
 
-def _form_loops(a, b, gap=0.0):
+def _form_loops(a, b, gap=0.0, a3=None, b3=None, gap3=0.0):
     """FormLoops: chain pieces (a_i -> b_i) by matching each end to a start.
 
     Returns (loops, open_chains) as lists of index lists, each open chain whole, in order from
@@ -951,7 +964,10 @@ def _form_loops(a, b, gap=0.0):
     An end left without a start is joined to a start left without an end when they lie within
     two gaps of each other, or each lies within ``gap`` of the other's line, or one does with
     the start ahead of the end along that line, and they are at most 100 gaps apart (θ above
-    about 0.6°), closest pairs first."""
+    about 0.6°), closest pairs first. Where the frame is not the pieces' own plane (a face
+    seen folded, carried to its frame's plane from P, which stretches it), their ends in space
+    ``a3``, ``b3`` are given too, and an end and a start within two ``gap3`` of each other
+    there are close as well."""
     n = len(a)
     if n == 0:
         return [], []
@@ -992,6 +1008,8 @@ def _form_loops(a, b, gap=0.0):
             # both; or one, with the start ahead of the end along that line (a pulled vertex)
             near = (on_end & on_start) | (on_end & ahead(de)) | (on_start & ahead(ds))
             near |= Dg <= 2 * gap                     # or close (a thin occluder left out)
+            if a3 is not None:
+                near |= np.linalg.norm(a3[starts][None, :, :] - b3[ends][:, None, :], axis=2) <= 2 * gap3
             Dg = np.where(near & (Dg <= 100 * gap), Dg, np.inf)
             for k in np.argsort(Dg, axis=None, kind="stable"):
                 i, j = divmod(int(k), len(starts))

@@ -197,6 +197,24 @@ def test_form_loops_joins_a_corner_split_within_the_coincidence_tolerance():
     assert _form_loops(a, b)[1] and not _form_loops(a, b, gap=g)[1]
 
 
+def test_form_loops_joins_ends_close_in_space_on_a_face_seen_folded():
+    """A face seen folded is carried to its frame's plane from the point, which stretches it:
+    at Suzanne's vertex 280 a wedge of face 9 (seen behind the vertex's own face 245) ended
+    2.64 gaps apart across its tip in the frame, 0.93 ε apart on the face itself, and its
+    chain stayed open. With the ends in space given, ends within two gaps there are joined;
+    2.5 gaps apart there, or without them, they stay open."""
+    from core.polyhedron import _form_loops
+    g = 1e-3
+    tip = np.array([0.0, 2.64 * g])              # where the last piece ends, across from the start
+    a = np.array([[0.0, 0.0], [-1.0, 0.5], [-1.0, 0.52]])
+    b = np.array([[-1.0, 0.5], [-1.0, 0.52], tip])
+    assert _form_loops(a, b, gap=g)[1]
+    lift = lambda p, k: np.concatenate([p / k, np.zeros((len(p), 1))], 1)    # the face, k times smaller
+    for k, closed in ((2.84, True), (2.64 / 2.5, False)):
+        loops, open_ = _form_loops(a, b, gap=g, a3=lift(a, k), b3=lift(b, k), gap3=g)
+        assert (not open_) == closed and (loops == [[0, 1, 2]]) == closed, k
+
+
 def test_form_loops_gives_each_open_chain_whole_and_the_loops_as_before():
     """An open chain whose pieces come in any order is one chain, from its first piece to its
     last (it came out in two parts before), next to a loop found as before (from the piece of
@@ -586,6 +604,22 @@ def test_vertices_of_suzanne(v):
     assert vp.sheet is not None
     got, ref = up_blockers(scene, vp, p, d)
     assert np.all(got == ref), np.mean(got == ref)
+
+
+def test_a_wedge_on_a_face_seen_folded_closes():
+    """Suzanne's vertex 280 sees face 9 (folded by 1,827 ε) behind its own face 245 in a wedge
+    6,300 ε long whose sides end 0.93 ε apart on the face, 2.64 gaps apart in the frame the
+    face is carried to: its chain of three pieces stayed open. Joined where the ends are
+    close in space, no chain is open and 99.999 % of 100,000 directions agree with embree
+    (99.998 % before)."""
+    from scenes import suzanne
+    scene = suzanne()
+    p = scene.vertices[280]
+    vp = vertex_polyhedron(scene, p, include_lights=False)
+    assert not vp.open_chains
+    assert any(c.downface == 9 and c.upface == 245 for c in vp.oriented_cells)
+    d = directions(100_000, 3)
+    assert np.mean(vp.face_at(d) == embree_faces_through(scene, p, d)) >= 0.9999
 
 
 def into_solid_by_rays(scene, p, d, solid_faces):
