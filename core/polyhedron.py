@@ -284,7 +284,7 @@ class VisibilityPolyhedron:
         for g in np.unique(group):
             m = group == g
             a2[m], b2[m] = self._in_frame(int(g), a3[m]), self._in_frame(int(g), b3[m])
-        self._form_vcells(np.asarray(down), np.asarray(up), a2, b2, group)
+        self._form_vcells(np.asarray(down), np.asarray(up), a2, b2, group, a3, b3)
 
     def _is_folded(self, f):
         """Whether face f's pieces lie in several planes, so that its frame is not their own."""
@@ -483,8 +483,9 @@ class VisibilityPolyhedron:
         then the check that asks fails, which keeps the chain open)."""
         return self.scene.first_face(self.point + 1e-7 * self.scene.size * d, d, self.include_lights)
 
-    def _form_vcells(self, down, up, a2, b2, group=None):
-        """FormLoops per (up blocker, frame key ``group``: the down face's by default)."""
+    def _form_vcells(self, down, up, a2, b2, group=None, a3=None, b3=None):
+        """FormLoops per (up blocker, frame key ``group``: the down face's by default), on the
+        pieces' ends in their frames (a2, b2) and in space (a3, b3)."""
         group = down if group is None else group
         self.oriented_cells, self.open_chains = [], []
         pairs = np.unique(np.stack([up, group], 1), axis=0) if len(down) else np.zeros((0, 2), np.int64)
@@ -494,14 +495,12 @@ class VisibilityPolyhedron:
             ext = float(np.ptp(np.concatenate([a2[idx], b2[idx]]), axis=0).max())
             gap = float(coincidence_tolerance(ext, self.scene.epsilon))
             three = {}
-            if self._is_folded(f):
+            if a3 is not None and self._is_folded(int(g)):
                 # a face seen folded is carried to its frame's plane from P, which stretches
                 # it: the union's tolerance holds in the face's own planes, so ends are close
                 # there too where they are within two of it in space
-                s3 = np.array([self.halfcells[int(i)].start for i in idx])
-                e3 = np.array([self.halfcells[int(i)].end for i in idx])
-                ext3 = float(np.ptp(np.concatenate([s3, e3]), axis=0).max())
-                three = dict(a3=s3, b3=e3, gap3=float(coincidence_tolerance(ext3, self.scene.epsilon)))
+                ext3 = float(np.ptp(np.concatenate([a3[idx], b3[idx]]), axis=0).max())
+                three = dict(a3=a3[idx], b3=b3[idx], gap3=float(coincidence_tolerance(ext3, self.scene.epsilon)))
             loops, open_ = _form_loops(a2[idx], b2[idx], gap=gap, **three)
             in_loops = np.array([i for l in loops for i in l], np.int64)
             open_ = [c for c in open_ if not _closes_thin(a2[idx[c]], b2[idx[c]], gap)

@@ -14,10 +14,11 @@ limit of dilating occluder j by δ·(1 + j·τ), δ -> 0: an edge lying on a hal
 inside Y when the two run in opposite directions, or in the same direction and rank(Y) >
 rank(edge's polygon). The limit keeps exactly one copy of a doubled boundary and none of an
 interior seam, so no area is counted twice and no slit is lost. Before that, occluder corners
-within the tolerance of a target side's line are moved onto it, and so are the ends of an
+within the tolerance of a target side's line are moved onto it, and then the ends of an
 occluder's side that lies along another occluder's edge one way round only (its ends within
-the tolerance of the edge's line, not the edge's of its own); and an edge's end is taken as on
-a side's line only where it lies within the tolerance of the side itself. An edge nearly
+the tolerance of the edge's line, not the edge's of its own) onto the edge's line; and an
+edge's end is taken as on a side's line only where it lies within the tolerance of the side
+itself. An edge nearly
 parallel to a side crosses its line far from where an end comes close to it, and that crossing
 must be where the occluder's own sides end, or the region's boundary does not close.
 
@@ -291,13 +292,13 @@ def narrow_polygons(poly, nv, tol):
     return (width <= tol) | (extent(poly, nv) <= tol) | (nv < 3)
 
 
-def _snap(poly, r, v, m, c, d, tol):
+def _snap(poly, r, v, m, c, d, reach):
     """Corners (r, v) of padded 2-D polygons moved onto lines m·x = c, at signed distances d
     from them (one row per (corner, line) the corner is near; a corner may have several). A
     corner near one line goes to its foot there. Near two or more, it goes to the crossing of
     the nearest line with the near line whose crossing with it lies closest (a corner where
     the lines meet; a line split by a corner near it gives two that cross there, or nowhere),
-    where that crossing is within twice ``tol`` (per polygon), else to the nearest line's
+    where that crossing is within ``reach`` (per polygon) of it, else to the nearest line's
     foot: a corner far off (two nearly parallel lines, a sharp corner, where a point within
     the tolerance of both lines lies up to tol / sin(φ/2) from it) would move too far."""
     if len(r) == 0:
@@ -306,10 +307,10 @@ def _snap(poly, r, v, m, c, d, tol):
     key = r * poly.shape[1] + v
     order = np.lexsort((np.abs(d), key))
     r, v, m, c, d, key = r[order], v[order], m[order], c[order], d[order], key[order]
-    first = np.concatenate([[True], key[1:] != key[:-1]])
-    g = np.cumsum(first) - 1                       # group of each row
-    head = np.flatnonzero(first)                   # its nearest line
-    n_near = np.diff(np.append(head, len(key)))
+    head, n_near = _runs(key)                      # each corner's rows, its nearest first
+    g = np.repeat(np.arange(len(head)), n_near)    # the corner of each row
+    first = np.zeros(len(key), bool)
+    first[head] = True
     r0, v0 = r[head], v[head]
     p = poly[r0, v0]
     foot = p - d[head][:, None] * m[head]
@@ -330,7 +331,7 @@ def _snap(poly, r, v, m, c, d, tol):
         gp = g[pick]
         gp, at = np.unique(gp, return_index=True)
         pick = pick[at]
-        good = best[gp] <= 2 * tol[r0[gp]]
+        good = best[gp] <= reach[r0[gp]]
         Xp = X[np.searchsorted(o, pick)]
         out[r0[gp], v0[gp]] = np.where(good[:, None], Xp, foot[gp])
     return out
@@ -360,18 +361,22 @@ def snap_to_target(poly, nv, T2, tnv, tol):
     d off the target's line puts that crossing d/θ along it from the corner: the target's side
     would leave the occluder there, far from where the occluder's own sides end (a gap in the
     region's boundary). On the line, the crossing is the corner."""
-    return _snap(poly, *_target_lines(poly, nv, T2, tnv, tol), tol)
+    return _snap(poly, *_target_lines(poly, nv, T2, tnv, tol), 2 * tol)
 
 
-def _occluder_lines(poly, nv, oq, tol):
-    """The (corner, line) rows of :func:`_snap` for the sides of occluders (N,V,2) that lie on
-    another occluder's side one way round only: both its ends within ``tol`` (N,) of the
-    other's line, alongside it, while an end of the other lies farther than ``tol`` from its
-    own line (a short side along a longer edge at a small angle). The coincidence rules then
-    take the short side as on the edge, and the edge as crossing the side's line where the
-    side does not end, which leaves a hole in the region's boundary; with the short side's
-    ends moved onto the edge's line the two are one line both ways round. Occluders of one
-    query (``oq``, sorted) only."""
+def _occluder_lines(poly, nv, oq, tol, budget=1_000_000):
+    """The (corner, line) rows of :func:`_snap` for the sides of occluders (N,V,2) that lie
+    along another occluder's edge one way round only: both the side's ends within ``tol``
+    (N,) of the edge's line, the two overlapping by more than ``tol`` along the edge, and an
+    end of the edge farther than ``tol`` from the side's line (a short side along a longer
+    edge at a small angle). The coincidence rules then take the side as on the edge, but the
+    edge as leaving the side's polygon where it crosses the side's line, not where the side
+    ends, which leaves a hole in the region's boundary; with the side's ends moved onto the
+    edge's line the two are one line both ways round. Only where that crossing lies farther
+    than ``tol`` from the side's ends (see the README: from one corner, a hole is left). Every corner of the query's
+    occluders within 1e-6 ``tol`` of a moved one (the same mesh vertex, as the neighbouring
+    faces give it) gets the same line, or the seam between them would open. Occluders of one
+    query (``oq``, sorted) only; pairs go through in blocks of about ``budget``."""
     A, B, valid = _edges(poly, nv)
     L = np.linalg.norm(B - A, axis=-1)
     er, ek = np.nonzero(valid & (L > tol[:, None]))
@@ -382,74 +387,93 @@ def _occluder_lines(poly, nv, oq, tol):
     u = (eb - ea) / eL[:, None]
     mn = np.stack([-u[:, 1], u[:, 0]], -1)
     c = (ea * mn).sum(-1)
-    # each query's edges padded to a power of two, all (side, edge) pairs of a bucket at once
-    first = np.concatenate([[True], eq[1:] != eq[:-1]])
-    q_start = np.flatnonzero(first)
-    q_n = np.diff(np.append(q_start, len(eq)))
+    # each query's edges padded to a power of two; the (side, edge) pairs of a bucket's
+    # queries at once, or of a block of one query's sides where it alone is larger
+    q_start, q_n = _runs(eq)
     width = 2 ** np.ceil(np.log2(np.maximum(q_n, 2))).astype(np.int64)
-    rows = []
+    found = []
     for w in np.unique(width):
         qs = np.flatnonzero(width == w)
-        step = max(1, 1_000_000 // int(w * w))
-        for s0 in range(0, len(qs), step):
-            qb = qs[s0:s0 + step]
-            slot = np.arange(w)[None, :]
-            ok = slot < q_n[qb][:, None]
-            idx = np.where(ok, q_start[qb][:, None] + slot, 0)                    # (Qb,w)
-            t = tol[er[idx[:, 0]]][:, None, None]
-            # side i's ends against edge j's line (Qb, i, j)
-            da = np.matmul(ea[idx], mn[idx].transpose(0, 2, 1)) - c[idx][:, None, :]
-            db = np.matmul(eb[idx], mn[idx].transpose(0, 2, 1)) - c[idx][:, None, :]
-            near = (np.abs(da) <= t) & (np.abs(db) <= t) & ok[:, :, None] & ok[:, None, :]
-            near &= er[idx][:, :, None] != er[idx][:, None, :]
-            b, ii, jj = np.nonzero(near)
-            rows.append((idx[b, ii], idx[b, jj], da[b, ii, jj], db[b, ii, jj]))
-    i, j, da, db = (np.concatenate(x) for x in zip(*rows))
+        nq = max(1, budget // int(w * w))
+        ni = int(min(w, max(1, budget // int(w))))
+        for s0 in range(0, len(qs), nq):
+            qb = qs[s0:s0 + nq]
+            ok = np.arange(w)[None, :] < q_n[qb][:, None]
+            idx = np.where(ok, q_start[qb][:, None] + np.arange(w)[None, :], 0)       # (Qb,w)
+            mT, cj = mn[idx].transpose(0, 2, 1), c[idx][:, None, :]
+            for i0 in range(0, int(w), ni):
+                ii_ok, ii = ok[:, i0:i0 + ni], idx[:, i0:i0 + ni]
+                t = tol[er[ii]][:, :, None]
+                # side i's ends against edge j's line (Qb, i, j)
+                da = np.matmul(ea[ii], mT) - cj
+                db = np.matmul(eb[ii], mT) - cj
+                near = (np.abs(da) <= t) & (np.abs(db) <= t) & ii_ok[:, :, None] & ok[:, None, :]
+                near &= er[ii][:, :, None] != er[idx][:, None, :]
+                q, i, j = np.nonzero(near)
+                found.append((ii[q, i], idx[q, j], da[q, i, j], db[q, i, j]))
+    i, j, da, db = (np.concatenate(x) for x in zip(*found))
     t = tol[er[i]]
-    # then (for the few near) edge j's ends against side i's line
+    # then (for the few near) the edge's ends against the side's line, and their overlap
     fa = ((ea[j] - ea[i]) * mn[i]).sum(-1)
     fb = ((eb[j] - ea[i]) * mn[i]).sum(-1)
     ua = ((ea[i] - ea[j]) * u[j]).sum(-1)
     ub = ((eb[i] - ea[j]) * u[j]).sum(-1)
     along = np.minimum(np.maximum(ua, ub), eL[j]) - np.maximum(np.minimum(ua, ub), 0.0) > t
-    # where the lines cross: along side i, at s from its start (none if parallel); a
-    # crossing at or near one of its ends (two sides from one corner) leaves no hole
-    Ls = eL[i]
+    # where the lines cross, along the side from its start (nowhere if parallel): within the
+    # tolerance of one of its ends (two sides from one corner, or from corners that close) the
+    # side is left as it is; moved there, it opened chains at 40 random boxes' vertex 290
     with np.errstate(divide="ignore", invalid="ignore"):
-        s_x = np.where(da != db, da / np.where(da != db, da - db, 1.0), np.inf) * Ls
-    off_end = (s_x < -t) | (s_x > Ls + t)
+        s_x = np.where(da != db, da / np.where(da != db, da - db, 1.0), np.inf) * eL[i]
+    off_end = (s_x < -t) | (s_x > eL[i] + t)
     one_way = ((np.abs(fa) > t) | (np.abs(fb) > t)) & along & off_end
-    i, j, da, db = i[one_way], j[one_way], da[one_way], db[one_way]
-    r = er[i]
-    nxt = (ek[i] + 1) % nv[r]
-    r, v, m, c, d = (np.concatenate([r, r]), np.concatenate([ek[i], nxt]), np.concatenate([mn[j], mn[j]]),
-                     np.concatenate([c[j], c[j]]), np.concatenate([da, db]))
-    if len(r) == 0:
+    i, j = i[one_way], j[one_way]
+    if len(i) == 0:
         return empty
-    # the same point as a corner of other occluders (a vertex that neighbouring faces share)
-    # moves with it, or the seam between them would open
+    r = er[i]
+    moved = np.unique(np.stack([np.concatenate([r, r]), np.concatenate([ek[i], (ek[i] + 1) % nv[r]])], 1), axis=0)
+    line_of = [np.concatenate([j, j])]
+    # every corner of the query at a moved corner's point, and the lines that corner goes to
     cr, cv = np.nonzero(np.arange(poly.shape[1])[None, :] < nv[:, None])
-    cx = poly[cr, cv]
-    order = np.lexsort((cx[:, 1], cx[:, 0], oq[cr]))
-    cr, cv, cx = cr[order], cv[order], cx[order]
-    new = np.concatenate([[True], (oq[cr[1:]] != oq[cr[:-1]]) | (cx[1:] != cx[:-1]).any(1)])
-    grp = np.cumsum(new) - 1
-    g_start = np.flatnonzero(new)
-    g_size = np.diff(np.append(g_start, len(cr)))
-    at = np.empty(poly.shape[:2], np.int64)
-    at[cr, cv] = grp
-    g = at[r, v]
-    k, pos = expand_ranges(g_start[g], g_start[g] + g_size[g])
-    return cr[pos], cv[pos], m[k], c[k], d[k]
+    c_start, c_n = _runs(oq[cr])
+    cq = np.searchsorted(oq[cr][c_start], oq[moved[:, 0]])
+    k, pos = expand_ranges(c_start[cq], c_start[cq] + c_n[cq])
+    same = np.linalg.norm(poly[cr[pos], cv[pos]] - poly[moved[k, 0], moved[k, 1]], axis=-1) <= 1e-6 * tol[moved[k, 0]]
+    k, pos = k[same], pos[same]
+    # (moved corner, line) pairs, then each copy of the corner with each of its lines
+    key = np.concatenate([r, r]) * poly.shape[1] + np.concatenate([ek[i], (ek[i] + 1) % nv[r]])
+    mkey = moved[:, 0] * poly.shape[1] + moved[:, 1]
+    at = np.searchsorted(mkey, key)
+    order = np.argsort(at, kind="stable")
+    l_start, l_n = _runs(at[order])
+    lines = line_of[0][order]
+    g = np.searchsorted(at[order][l_start], k)
+    kk, lp = expand_ranges(l_start[g], l_start[g] + l_n[g])
+    rr, vv, jj = cr[pos[kk]], cv[pos[kk]], lines[lp]
+    return rr, vv, mn[jj], c[jj], (poly[rr, vv] * mn[jj]).sum(-1) - c[jj]
+
+
+def _runs(keys):
+    """(start, length) of each run of equal values in a sorted array."""
+    if len(keys) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    first = np.flatnonzero(np.concatenate([[True], keys[1:] != keys[:-1]]))
+    return first, np.diff(np.append(first, len(keys)))
 
 
 def snap_occluders(poly, nv, oq, T2, tnv, tol):
-    """Occluder corners moved onto their target's sides (:func:`snap_to_target`) and onto the
-    edges of other occluders that their sides lie along one way round only
-    (:func:`_occluder_lines`), all at once: a corner near lines of both kinds goes onto their
-    crossing, within twice ``tol`` (:func:`_snap`)."""
-    lines = [np.concatenate(x) for x in zip(_target_lines(poly, nv, T2, tnv, tol), _occluder_lines(poly, nv, oq, tol))]
-    return _snap(poly, *lines, tol)
+    """Occluder corners moved onto their target's sides (:func:`snap_to_target`), then the
+    ends of sides that lie along another occluder's edge one way round only onto that edge's
+    line (:func:`_occluder_lines`, on the corners as the first step left them): a corner on a
+    target side's line as well goes onto the crossing of the two where it is within twice
+    ``tol``, else it stays on the target's line (:func:`_snap`)."""
+    poly = snap_to_target(poly, nv, T2, tnv, tol)
+    occ = _occluder_lines(poly, nv, oq, tol)
+    if len(occ[0]) == 0:
+        return poly
+    tgt = _target_lines(poly, nv, T2, tnv, tol)
+    # a corner on a target side's line (a rounding off it) has that line as its nearest
+    mine = np.isin(tgt[0] * poly.shape[1] + tgt[1], occ[0] * poly.shape[1] + occ[1])
+    return _snap(poly, *(np.concatenate([x[mine], y]) for x, y in zip(tgt, occ)), 2 * tol)
 
 
 def union_boundary(T2, tnv, occ, tol, pair_budget=2_000_000):

@@ -197,3 +197,38 @@ def test_sides_along_each_other_both_ways_round_stay():
         poly = np.array([X, Y])
         out = snap_occluders(poly, np.array([4, 4]), np.array([0, 0]), T2, np.array([4, 4]), np.ones(2))
         assert np.array_equal(out, poly)
+
+
+def test_a_copy_of_a_moved_corner_a_rounding_off_moves_with_it():
+    """The neighbour's copy of the short side's corner (a mesh vertex two faces share) lies a
+    rounding off the side's own: it moves with it, so the seam between them stays shut."""
+    from core.region import snap_occluders
+    T2 = np.array([[[-10.0, -10], [40, -10], [40, 20], [-10, 20]]])
+    X = [[0.0, -5], [30, -5], [30, 0], [0, 0]]
+    Y = [[5.0, 0.9], [25, 0.1], [25, 5], [5, 5]]
+    Z = [[np.nextafter(25.0, 30), 0.1], [28, 3], [25, 5], [25, 5]]
+    occ = ProjectedOccluders(np.array([X, Y, Z]), np.array([4, 4, 3]), np.zeros(3, int), np.full(3, -1),
+                             np.zeros(3, bool), np.arange(12).reshape(3, 4))
+    out = snap_occluders(occ.poly, occ.nv, occ.query, T2[[0, 0, 0]], np.array([4, 4, 4]), np.ones(3))
+    assert np.allclose(out[2, 0], [25, 0], rtol=0, atol=1e-12)
+    bp, _, _ = union_boundary(T2, np.array([4]), occ, np.array([1.0]))
+    closed, areas = _closes(bp, 1e-9)
+    assert closed and np.allclose(areas, 50 * 30 - 30 * 5 - 20 * 5 - 7.5)
+
+
+def test_a_corner_on_a_target_side_stays_on_it():
+    """The target's sides come first: an occluder whose edge lies within the tolerance of the
+    target's side moves onto it, and the other occluders' sides are measured against that
+    edge as it lies then. A corner 0.6 above the target's side went 0.48 above it, onto the
+    line the edge had before it moved. A polygon's own sides (a sliver's two long ones) never
+    move each other."""
+    from core.region import snap_occluders
+    T = np.array([[[-10.0, 0], [40, 0], [40, 20], [-10, 20]]] * 2)
+    X = [[-10.0, 0.5333], [40, 0.3667], [40, 5], [-10, 5]]
+    Y = [[5.0, 0.6], [25, 1.3], [25, 6], [5, 6]]
+    out = snap_occluders(np.array([X, Y]), np.array([4, 4]), np.zeros(2, int), T, np.array([4, 4]), np.ones(2))
+    assert np.allclose(out[0, :2], [[-10, 0], [40, 0]], rtol=0, atol=1e-12)
+    assert np.allclose(out[1, :2], [[5, 0], [25, 1.3]], rtol=0, atol=1e-12)
+    sliver = np.array([[[0.0, 5], [30, 5], [20, 5.5], [10, 5.9]]])
+    out = snap_occluders(sliver, np.array([4]), np.zeros(1, int), T[:1], np.array([4]), np.ones(1))
+    assert np.array_equal(out, sliver)

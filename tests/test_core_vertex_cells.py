@@ -619,7 +619,17 @@ def test_a_wedge_on_a_face_seen_folded_closes():
     assert not vp.open_chains
     assert any(c.downface == 9 and c.upface == 245 for c in vp.oriented_cells)
     d = directions(100_000, 3)
-    assert np.mean(vp.face_at(d) == embree_faces_through(scene, p, d)) >= 0.9999
+    assert (vp.face_at(d) != embree_faces_through(scene, p, d)).sum() <= 1
+
+
+def test_a_side_along_an_edge_and_a_target_side_at_one_corner_leave_no_chain_open():
+    """Suzanne's vertex 40: an occluder's side, another's longer edge at 0.2° to it and the
+    target's side meet at one corner, and no two of them are one line both ways round. Taking
+    every such pair as one line both ways round opened a chain there; moving the side's ends
+    onto the edge's line (region.snap_occluders) leaves every chain closed."""
+    from scenes import suzanne
+    scene = suzanne()
+    assert not vertex_polyhedron(scene, scene.vertices[40], include_lights=False).open_chains
 
 
 def into_solid_by_rays(scene, p, d, solid_faces):
