@@ -498,7 +498,7 @@ class VisibilityPolyhedron:
             if a3 is not None and self._is_folded(int(g)):
                 # a face seen folded is carried to its frame's plane from P, which stretches
                 # it: the union's tolerance holds in the face's own planes, so ends are close
-                # there too where they are within two of it in space
+                # there too where they are within twice it in space
                 ext3 = float(np.ptp(np.concatenate([a3[idx], b3[idx]]), axis=0).max())
                 three = dict(a3=a3[idx], b3=b3[idx], gap3=float(coincidence_tolerance(ext3, self.scene.epsilon)))
             loops, open_ = _form_loops(a2[idx], b2[idx], gap=gap, **three)

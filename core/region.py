@@ -373,9 +373,10 @@ def _occluder_lines(poly, nv, oq, tol, budget=1_000_000):
     edge as leaving the side's polygon where it crosses the side's line, not where the side
     ends, which leaves a hole in the region's boundary; with the side's ends moved onto the
     edge's line the two are one line both ways round. Only where that crossing lies farther
-    than ``tol`` from the side's ends (see the README: from one corner, a hole is left). Every corner of the query's
-    occluders within 1e-6 ``tol`` of a moved one (the same mesh vertex, as the neighbouring
-    faces give it) gets the same line, or the seam between them would open. Occluders of one
+    than ``tol`` from the side's ends (from one corner a hole is left: see the README's "Not
+    yet"). Every corner of the query's occluders within 1e-6 ``tol`` of a moved one (the
+    same mesh vertex, as the neighbouring faces give it) gets the same line, or the seam
+    between them would open. Occluders of one
     query (``oq``, sorted) only; pairs go through in blocks of about ``budget``."""
     A, B, valid = _edges(poly, nv)
     L = np.linalg.norm(B - A, axis=-1)
@@ -420,7 +421,7 @@ def _occluder_lines(poly, nv, oq, tol, budget=1_000_000):
     ub = ((eb[i] - ea[j]) * u[j]).sum(-1)
     along = np.minimum(np.maximum(ua, ub), eL[j]) - np.maximum(np.minimum(ua, ub), 0.0) > t
     # where the lines cross, along the side from its start (nowhere if parallel): within the
-    # tolerance of one of its ends (two sides from one corner, or from corners that close) the
+    # tolerance of one of its ends (two sides from one corner, or ending where the other does) the
     # side is left as it is; moved there, it opened chains at 40 random boxes' vertex 290
     with np.errstate(divide="ignore", invalid="ignore"):
         s_x = np.where(da != db, da / np.where(da != db, da - db, 1.0), np.inf) * eL[i]
@@ -429,26 +430,24 @@ def _occluder_lines(poly, nv, oq, tol, budget=1_000_000):
     i, j = i[one_way], j[one_way]
     if len(i) == 0:
         return empty
+    V = poly.shape[1]
     r = er[i]
-    moved = np.unique(np.stack([np.concatenate([r, r]), np.concatenate([ek[i], (ek[i] + 1) % nv[r]])], 1), axis=0)
-    line_of = [np.concatenate([j, j])]
-    # every corner of the query at a moved corner's point, and the lines that corner goes to
-    cr, cv = np.nonzero(np.arange(poly.shape[1])[None, :] < nv[:, None])
-    c_start, c_n = _runs(oq[cr])
-    cq = np.searchsorted(oq[cr][c_start], oq[moved[:, 0]])
-    k, pos = expand_ranges(c_start[cq], c_start[cq] + c_n[cq])
-    same = np.linalg.norm(poly[cr[pos], cv[pos]] - poly[moved[k, 0], moved[k, 1]], axis=-1) <= 1e-6 * tol[moved[k, 0]]
-    k, pos = k[same], pos[same]
-    # (moved corner, line) pairs, then each copy of the corner with each of its lines
-    key = np.concatenate([r, r]) * poly.shape[1] + np.concatenate([ek[i], (ek[i] + 1) % nv[r]])
-    mkey = moved[:, 0] * poly.shape[1] + moved[:, 1]
-    at = np.searchsorted(mkey, key)
+    rows_key = np.concatenate([r * V + ek[i], r * V + (ek[i] + 1) % nv[r]])
+    rows_j = np.concatenate([j, j])
+    # the moved corners, and the lines of each
+    mkey, at = np.unique(rows_key, return_inverse=True)
     order = np.argsort(at, kind="stable")
     l_start, l_n = _runs(at[order])
-    lines = line_of[0][order]
-    g = np.searchsorted(at[order][l_start], k)
-    kk, lp = expand_ranges(l_start[g], l_start[g] + l_n[g])
-    rr, vv, jj = cr[pos[kk]], cv[pos[kk]], lines[lp]
+    mr, mv = mkey // V, mkey % V
+    # every corner of the query at a moved corner's point, with that corner's lines
+    cr, cv = np.nonzero(np.arange(V)[None, :] < nv[:, None])
+    c_start, c_n = _runs(oq[cr])
+    cq = np.searchsorted(oq[cr][c_start], oq[mr])
+    k, pos = expand_ranges(c_start[cq], c_start[cq] + c_n[cq])
+    same = np.linalg.norm(poly[cr[pos], cv[pos]] - poly[mr[k], mv[k]], axis=-1) <= 1e-6 * tol[mr[k]]
+    k, pos = k[same], pos[same]
+    kk, lp = expand_ranges(l_start[k], l_start[k] + l_n[k])
+    rr, vv, jj = cr[pos[kk]], cv[pos[kk]], rows_j[order][lp]
     return rr, vv, mn[jj], c[jj], (poly[rr, vv] * mn[jj]).sum(-1) - c[jj]
 
 
