@@ -18,9 +18,9 @@ within the tolerance of a target side's line are moved onto it, and then the end
 occluder's side that lies along another occluder's edge one way round only (its ends within
 the tolerance of the edge's line, not the edge's of its own) onto the edge's line; and an
 edge's end is taken as on a side's line only where it lies within the tolerance of the side
-itself. An edge nearly
-parallel to a side crosses its line far from where an end comes close to it, and that crossing
-must be where the occluder's own sides end, or the region's boundary does not close.
+itself. An edge nearly parallel to a side crosses its line far from where an end comes close
+to it, and that crossing must be where the occluder's own sides end, or the region's boundary
+does not close.
 
 Everything is flat numpy over (edge, occluder) pairs; no loop per query.
 """
@@ -309,14 +309,12 @@ def _snap(poly, r, v, m, c, d, reach):
     r, v, m, c, d, key = r[order], v[order], m[order], c[order], d[order], key[order]
     head, n_near = _runs(key)                      # each corner's rows, its nearest first
     g = np.repeat(np.arange(len(head)), n_near)    # the corner of each row
-    first = np.zeros(len(key), bool)
-    first[head] = True
     r0, v0 = r[head], v[head]
-    p = poly[r0, v0]
-    foot = p - d[head][:, None] * m[head]
+    foot = poly[r0, v0] - d[head][:, None] * m[head]
     out[r0, v0] = foot
-    # the others of the groups near two or more lines: their crossings with the nearest
-    o = np.flatnonzero(~first & (n_near[g] >= 2))
+    # the other lines of a corner near two or more: their crossings with its nearest, the
+    # closest of them taken
+    o = np.setdiff1d(np.arange(len(key)), head)
     if len(o):
         h = head[g[o]]
         m1, c1, mj, cj = m[h], c[h], m[o], c[o]
@@ -325,15 +323,11 @@ def _snap(poly, r, v, m, c, d, reach):
         sdet = np.where(ok, det, 1.0)
         X = np.stack([(c1 * mj[:, 1] - cj * m1[:, 1]) / sdet, (m1[:, 0] * cj - mj[:, 0] * c1) / sdet], -1)
         far = np.where(ok, np.linalg.norm(X - poly[r[o], v[o]], axis=-1), np.inf)
-        best = np.full(len(head), np.inf)
-        np.minimum.at(best, g[o], far)
-        pick = o[far == best[g[o]]]
-        gp = g[pick]
-        gp, at = np.unique(gp, return_index=True)
-        pick = pick[at]
-        good = best[gp] <= reach[r0[gp]]
-        Xp = X[np.searchsorted(o, pick)]
-        out[r0[gp], v0[gp]] = np.where(good[:, None], Xp, foot[gp])
+        by = np.lexsort((far, g[o]))
+        sel = by[_runs(g[o][by])[0]]               # per corner, its closest crossing
+        gp = g[o][sel]
+        good = far[sel] <= reach[r0[gp]]
+        out[r0[gp], v0[gp]] = np.where(good[:, None], X[sel], foot[gp])
     return out
 
 

@@ -302,8 +302,12 @@ def _grazing_chain(sk, ix, q, fe, G, P, h, faces_of_e, eps):
 
 def _undirected(mesh, e):
     """The lower of half-edge e and its opposite (e itself for a boundary edge or a label
-    that is no half-edge)."""
-    return min(e, int(mesh.opp[e])) if 0 <= e < len(mesh) and mesh.opp[e] >= 0 else e
+    that is no half-edge); e an int or an integer array."""
+    e = np.asarray(e, np.int64)
+    ok = (e >= 0) & (e < len(mesh))
+    o = np.where(ok, mesh.opp[np.where(ok, e, 0)], -1)
+    out = np.where(ok & (o >= 0), np.minimum(e, o), e)
+    return int(out) if out.ndim == 0 else out
 
 
 def _cos_tol(eps, r):
@@ -457,11 +461,10 @@ def _vertex_cells(sk, scene, ix, v):
     # are those lines: one 1-cell, the first of them. Its opposite is the first of the others
     # across e: one blocker the same, the other not.
     mesh = scene.mesh
-    und = lambda e: _undirected(mesh, e)
     subs = {i: [(start[i], end[i], int(z0[i]), int(z1[i]))] for i in new}
     by_edge = {}
     for i in new:
-        e = und(int(vp.halfcells[i].e))
+        e = _undirected(mesh, vp.halfcells[i].e)
         if e < 0:
             continue
         # only pieces whose lines do run through e (a piece the shafts labelled with an edge its
@@ -509,7 +512,7 @@ def _vertex_cells(sk, scene, ix, v):
         for k, (_, _, za, zb) in enumerate(subs[i]):
             if za == zb:
                 continue
-            key = (und(int(h.e)), min(za, zb), max(za, zb))
+            key = (_undirected(mesh, h.e), min(za, zb), max(za, zb))
             j = first.setdefault(key, (i, k))
             if j != (i, k):
                 twin[(i, k)] = j
@@ -1012,12 +1015,11 @@ def linked_vcells(sk, scene, v):
     # skeleton, and corners within the tolerance of each other can then group otherwise, so
     # that a sub-piece is the twin of another copy of its lines. Its cell is the stored one
     # whose lines run through its ends, seen from v (within the corner tolerance)
-    edge_of = np.array([_undirected(scene.mesh, int(e)) for e in sk.one_edge[mine]], np.int64)
     found = {}
     for i in subs:
         for k, (pa, pb, _, _) in enumerate(subs[i]):
             if tw.get((i, k), (i, k)) not in row_of:
-                same_edge = mine[edge_of == _undirected(scene.mesh, int(vp.halfcells[i].e))]
+                same_edge = mine[_undirected(scene.mesh, sk.one_edge[mine]) == _undirected(scene.mesh, vp.halfcells[i].e)]
                 found[(i, k)] = _stored_lines(sk, same_edge, P, pa, pb, scene.epsilon)
     lost = [key[0] for key, got in found.items() if got is None]
     if lost:
