@@ -35,6 +35,10 @@ INTERSECTION = -3      # an occluder passing through the blocker face
 #: made (a diagonal that is a boundary, not a seam, behind P as in front); DIAGONAL after
 CREASE = -6
 
+#: the label a seam piece (a side of a target along its face's convex split) gets from
+#: :func:`_pieces`, until :func:`_open_seams` keeps what of it no piece across the seam covers
+SEAM_SIDE = -7
+
 #: a VEHalfCell.upface value (not an e label): the up blocker of a vertex's segments that
 #: start at it, its own solid behind it (core.vertex_cells)
 OWN = -4
@@ -269,7 +273,14 @@ class VisibilityPolyhedron:
         a3 = T.O[q] + a2[:, :1] * T.U[q] + a2[:, 1:] * T.W[q]
         b3 = T.O[q] + b2[:, :1] * T.U[q] + b2[:, 1:] * T.W[q]
         group = np.where(self._split_faces[T.face[q]], base + T.src[q], T.face[q])
-        return T.face[q], np.asarray(up, np.int64), lab, a3, b3, group
+        up = np.asarray(up, np.int64)
+        tol = coincidence_tolerance(extent(T.T2(), T.nv), eps)[q]
+        keep, s, sa, sb = _open_seams(T.face[q], up, lab, a3, b3, tol)
+        r = np.concatenate([np.flatnonzero(keep), s])
+        lab = np.concatenate([lab[keep], np.full(len(s), DIAGONAL, np.int64)])
+        a3 = np.concatenate([a3[keep], sa])
+        b3 = np.concatenate([b3[keep], sb])
+        return T.face[q][r], up[r], lab, a3, b3, group[r]
 
     def _finish(self, down, up, lab, a3, b3, group):
         """Half-cells from the pieces, then the V-cells (FormLoops per blocker pair, in the
@@ -805,17 +816,58 @@ def _merge_occluders(parts):
 def _pieces(T, C2, Cnv, Clabels, occluder_parts, target_of, epsilon):
     """Visible boundary pieces of targets C (2-D, in the frame of target row target_of[q]).
 
-    Returns (query, label, a2, b2) with seams of a face's convex split removed (not the
-    crease of a face P sees folded)."""
+    Returns (query, label, a2, b2). The sides of targets along the seams of a face's convex
+    split (not the crease of a face P sees folded) are labelled ``SEAM_SIDE``, for
+    :func:`_open_seams`."""
     occ = _merge_occluders(occluder_parts)
     ext = extent(C2, Cnv)
     bp, pt, ps = union_boundary(C2, Cnv, occ, coincidence_tolerance(ext, epsilon))
     lab = np.full(len(ps), DIAGONAL, np.int64)
     lab[pt] = Clabels[ps[pt], bp.slot[pt]]
     lab[~pt] = occ.labels[ps[~pt], bp.slot[~pt]]
-    keep = ~(pt & (lab == DIAGONAL) & ~T.crease[target_of[bp.query]])
+    lab[pt & (lab == DIAGONAL) & ~T.crease[target_of[bp.query]]] = SEAM_SIDE
     lab = np.where(lab == CREASE, DIAGONAL, lab)
-    return bp.query[keep], lab[keep], bp.a[keep], bp.b[keep]
+    return bp.query, lab, bp.a, bp.b
+
+
+def _open_seams(face, up, lab, a3, b3, tol):
+    """The pieces (face, up face, label, start, end in 3-D; ``tol`` (N,) each one's
+    coincidence tolerance) with their ``SEAM_SIDE`` pieces resolved: a seam piece is no
+    boundary where a seam piece of the same face and up face runs back along it (the piece
+    across the seam is seen there too), and the rest of it, where longer than its tolerance,
+    is one (the piece across is hidden, as where another face's triangle coincides with it:
+    Suzanne's faces 142 and 143 share one). Returns (keep (N,) bool: the pieces that are no
+    seam pieces; src (K,): for each part of a seam piece kept, the piece it is part of; its
+    start (K,3) and end (K,3)); the caller labels those parts ``DIAGONAL``."""
+    seam = np.flatnonzero(lab == SEAM_SIDE)
+    keep = lab != SEAM_SIDE
+    src, na, nb = [], [], []
+    if len(seam):
+        _, grp = np.unique(np.stack([face[seam], up[seam]], 1), axis=0, return_inverse=True)
+        grp = grp.reshape(-1)
+        for g in np.unique(grp):
+            s = seam[grp == g]
+            A, B = a3[s], b3[s]
+            t = B - A
+            L = np.linalg.norm(t, axis=1)
+            u = t / np.where(L > 0, L, 1.0)[:, None]
+            for k, i in enumerate(s):
+                # the other seam pieces within tol of i's line, running back along it
+                back = (np.linalg.norm(np.cross(A - A[k], u[k]), axis=1) <= tol[i]) & \
+                       (np.linalg.norm(np.cross(B - A[k], u[k]), axis=1) <= tol[i]) & (t @ u[k] < 0)
+                back[k] = False
+                ta, tb = (A[back] - A[k]) @ u[k], (B[back] - A[k]) @ u[k]
+                # what of [0, L] the union of their spans [tb, ta] leaves, longer than tol
+                x = 0.0
+                for lo, hi in sorted(zip(tb, ta)) + [(L[k], L[k])]:
+                    if min(lo, L[k]) - x > tol[i]:
+                        src.append(i)
+                        na.append(A[k] + x * u[k])
+                        nb.append(A[k] + min(lo, L[k]) * u[k])
+                    x = max(x, hi)
+                    if x >= L[k]:
+                        break
+    return keep, np.array(src, np.int64), np.reshape(na, (-1, 3)), np.reshape(nb, (-1, 3))
 
 
 def _resolve_clip_labels(occ, T2, tnv, tlabels, rel_tol=1e-7):

@@ -255,3 +255,59 @@ def test_a_clip_from_a_corner_on_the_plane_runs_along_the_plane():
     out, nv, lab = clip_halfspace(V, np.array([4]), np.array([[0.0, -1.0]]), np.array([1.0]),
                                   np.array([[10, 11, 12, 13]]), -7)
     assert nv[0] == 3 and lab[0, :3].tolist() == [10, 11, -7]
+
+
+def test_seam_pieces_are_a_boundary_only_where_nothing_runs_back_along_them():
+    """_open_seams: a seam piece (a side of a face's piece along its convex split) is dropped
+    where a seam piece of the same face and up face runs back along it, and the rest of it,
+    longer than its tolerance, is kept as a DIAGONAL piece."""
+    from core.polyhedron import DIAGONAL, SEAM_SIDE, _open_seams
+    x = lambda *p: np.array(p, float)
+    # rows: 0 and 1 cover each other whole; 2 is covered by 3 on [0.2, 0.5] and by 4 on
+    # [0.6, 0.9999] (a stub 1e-4 long is left, under the tolerance); 5 runs back along 2 too,
+    # but for another up face; 6 is an edge, not a seam
+    a3 = np.array([x(0, 0, 0), x(1, 0, 0), x(0, 1, 0), x(0.5, 1, 0), x(0.9999, 1, 0), x(1, 1, 0), x(0, 2, 0)])
+    b3 = np.array([x(1, 0, 0), x(0, 0, 0), x(1, 1, 0), x(0.2, 1, 0), x(0.6, 1, 0), x(0, 1, 0), x(1, 2, 0)])
+    face = np.array([7, 7, 7, 7, 7, 7, 7])
+    up = np.array([3, 3, 3, 3, 3, 4, 3])
+    lab = np.array([SEAM_SIDE] * 6 + [12])
+    keep, src, sa, sb = _open_seams(face, up, lab, a3, b3, np.full(7, 1e-3))
+    assert keep.tolist() == [False] * 6 + [True]
+    got = sorted((int(s), round(p[0], 9), round(q[0], 9), p[1], q[1]) for s, p, q in zip(src, sa, sb))
+    # row 2's rest: [0, 0.2] and [0.5, 0.6]; row 5 (alone for its up face) whole; 3 and 4
+    # lie on row 2, which covers them
+    assert got == [(2, 0.0, 0.2, 1.0, 1.0), (2, 0.5, 0.6, 1.0, 1.0), (5, 1.0, 0.0, 1.0, 1.0)]
+    # the same seam of another face is no cover
+    face2 = face.copy()
+    face2[1] = 8
+    keep, src, sa, sb = _open_seams(face2, up, lab, a3, b3, np.full(7, 1e-3))
+    assert {0, 1} <= set(src.tolist())
+    assert DIAGONAL == -1
+
+
+def test_a_triangle_two_faces_share_bounds_the_other_triangles():
+    """Two non-planar quads that share one of their triangles, in opposite orientations (as
+    Suzanne's faces 142 and 143 share a triangle on its mirror plane), seen from free points
+    around them. Where the shared triangle of one hides the other's, the one's other triangle
+    is bounded by the seam between its two triangles, which was taken as a seam inside a
+    face's region and dropped: 2 chains stayed open at 5 of these 6 points (and from beside
+    them 755 of 100,000 directions found no cell). Now none is open and every direction
+    agrees with embree, except those into the shared triangle, where the two faces lie at the
+    same depth and V_P names one of them, not always embree's."""
+    import core
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0.3], [0, 1, 0], [1, 1, -0.3]], float)
+    scene = core.Scene.from_polygons(V, [[0, 1, 2, 3], [0, 3, 4, 1]])
+    d = np.random.default_rng(7).normal(size=(100_000, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    for P in ([0.3, 0.3, 2], [0.3, 0.3, -2], [0.8, 0.6, 1], [0.2, 0.7, -1.5], [2, 0.3, 0.05]):
+        P = np.array(P, float)
+        vp = visibility_polyhedron(scene, P)
+        assert not vp.open_chains, P
+        got = vp.face_at(d)
+        ref = scene.first_face(np.broadcast_to(P, d.shape), d, include_lights=True)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = -P[2] / d[:, 2]
+        X = P + t[:, None] * d
+        shared = (t > 0) & (X[:, 0] >= 0) & (X[:, 1] >= 0) & (X[:, 0] + X[:, 1] <= 1)
+        assert np.all(got[~shared] == ref[~shared]), P
+        assert np.isin(got[shared], [0, 1]).all(), P

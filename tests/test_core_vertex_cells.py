@@ -622,6 +622,42 @@ def test_a_wedge_on_a_face_seen_folded_closes():
     assert (vp.face_at(d) != embree_faces_through(scene, p, d)).sum() <= 1
 
 
+def _through_triangle(p, d, T):
+    """(M,) bool: the rays from p along d cross triangle T (3,3) (Möller–Trumbore)."""
+    e1, e2 = T[1] - T[0], T[2] - T[0]
+    h = np.cross(d, e2)
+    det = h @ e1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = p - T[0]
+        u = (h @ s) / det
+        q = np.cross(s, e1)
+        v = (d @ q) / det
+        t = (q @ e2) / det
+    return (np.abs(det) > 0) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
+
+
+@pytest.mark.parametrize("v", [160, 460])
+def test_a_triangle_two_faces_share_bounds_their_other_triangles(v):
+    """Suzanne's faces 142 and 143 hold one triangle (70, 137, 138) in opposite orientations,
+    a fin on the head's mirror plane. Where one face's copy of it hides the other's, the
+    other's second triangle is bounded by the seam between its two triangles, which was
+    dropped as a seam inside the face's region: at vertex 160 a chain of 2 pieces stayed open
+    and 21 of 100,000 directions disagreed with embree, at vertex 460 7 pieces and 1,383.
+    Now no chain is open at 160 (2 pieces at 460, on face 497's crease elsewhere), and the
+    directions that disagree are only those into the shared triangle, where the two faces lie
+    at the same depth and V_P names one of them, embree perhaps the other."""
+    from scenes import suzanne
+    scene = suzanne()
+    p = scene.vertices[v]
+    vp = vertex_polyhedron(scene, p, include_lights=False)
+    assert len(vp.open_chains) <= {160: 0, 460: 2}[v]
+    d = directions(100_000, 7)
+    got, ref = vp.face_at(d), embree_faces_through(scene, p, d)
+    shared = _through_triangle(p, d, scene.vertices[[70, 137, 138]]) & np.isin(ref, [142, 143])
+    assert np.all(got[~shared] == ref[~shared]), (got[~shared] != ref[~shared]).sum()
+    assert np.isin(got[shared], [142, 143]).all()
+
+
 def test_a_side_along_an_edge_and_a_target_side_at_one_corner_leave_no_chain_open():
     """Suzanne's vertex 40: an occluder's side, another's longer edge at 0.2° to it and the
     target's side meet at one corner, and no two of them are one line both ways round. Taking
