@@ -193,20 +193,23 @@ def test_clip_at_a_near_duplicate_vertex_stays_in_its_slots():
 
 
 
-@pytest.mark.parametrize("offset", [[0, -2.0, 0], [0.3, -1.2, 0.5], [1.5, 0.2, -0.4], [-0.2, 0.9, 0.3]])
+@pytest.mark.parametrize("offset", [[0, -2.0, 0], [0.3, -1.2, 0.5], [1.5, 0.2, -0.4], [-0.2, 0.9, 0.3],
+                                    [0, 0, 0], [0.01, 0, 0]])
 def test_a_non_planar_mesh_seen_from_outside(offset):
-    """Suzanne (454 of its 500 quads not flat) from points in front of, beside and above it: a
-    face's triangles lie in planes of their own (each is seen in its own plane, a V-cell loop of
-    the face is formed through the frame's plane as seen from P), can hide each other, and where
-    P sees a face from both sides, folded over its crease, the crease bounds what is seen of
-    it. With the triangles seen in their first one's plane and never hiding each other, 238 to
-    289 chains stayed open at the first three points and 0.5 % to 1.6 % of the directions found
-    no cell (99.46 %, 98.36 %, 99.06 % agreement; every point fails this test); now at most 11
-    stay open and 99.87 % or more agree. A face folded round P so widely that no one plane
-    shows its loops has them formed piece by piece, and a shaft clip from a corner on the
-    shaft's plane labels the new side as the shaft's: now 99.985 % or more agree and at most 4
-    chains stay open (from the head's center, on its symmetry plane where many of its edges
-    lie, 99.996 % agree with 8 chains open: see the README's "Not yet")."""
+    """Suzanne (454 of its 500 quads not flat) from points in front of, beside and above it,
+    at the head's center (on its mirror plane, where 35 of its vertices and the edges between
+    them lie) and 0.01 off that plane: a face's triangles lie in planes of their own (each is
+    seen in its own plane, a V-cell loop of the face is formed through the frame's plane as
+    seen from P), can hide each other, and where P sees a face from both sides, folded over
+    its crease, the crease bounds what is seen of it. With the triangles seen in their first
+    one's plane and never hiding each other, 238 to 289 chains stayed open at the first three
+    points and 0.5 % to 1.6 % of the directions found no cell (99.46 %, 98.36 %, 99.06 %
+    agreement). A face folded round P so widely that no one plane shows its loops has them
+    formed piece by piece, and a shaft clip from a corner on the shaft's plane labels the new
+    side as the shaft's: then 99.985 % or more agreed and up to 4 chains stayed open at the
+    first four points, 8 and 10 at the last two. The seam between a face's triangles, where
+    the triangle across it is hidden (Suzanne's faces 142 and 143 share one), closes the rest:
+    no chain is open, and 1 of the 600,000 directions disagrees (at the last point)."""
     from scenes import suzanne
 
     scene = suzanne()
@@ -216,7 +219,7 @@ def test_a_non_planar_mesh_seen_from_outside(offset):
     d = rng.normal(size=(100_000, 3))
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     agree = vp.face_at(d) == scene.first_face(np.broadcast_to(P, d.shape), d, include_lights=True)
-    assert agree.mean() >= 0.9998 and len(vp.open_chains) <= 4, (agree.mean(), len(vp.open_chains))
+    assert (~agree).sum() <= 1 and not vp.open_chains, ((~agree).sum(), len(vp.open_chains))
 
 
 @pytest.mark.parametrize("seed,amp", [(0, 0.15), (3, 0.3)])

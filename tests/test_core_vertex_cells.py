@@ -587,8 +587,9 @@ def test_vertices_of_suzanne(v):
     """Suzanne's vertices (454 of its 500 quads not flat, open at the eyes). At vertex 3 a quad
     of the eye is 0.03 from the vertex and folded round it (no single plane shows its loops,
     so they are formed piece by piece), and a shaft plane of its neighbour runs through a
-    corner of the back face. Measured on 100,000 directions: 100 % and 99.981 % agree with
-    embree, no chain and 4 open (21 vertices at 20,000 directions: 99.93 % to 100 %). Before,
+    corner of the back face. Measured on 100,000 directions: all agree with embree and no
+    chain is open at either (at vertex 77, 99.981 % and 4 open before a seam between a face's
+    triangles was taken as a boundary where the triangle across it is hidden). Before,
     53.8 % to 99.6 % (vertex 3: 82 %, 131 chains open; 99.994 % and 2 open before the lines
     crossing its sheet ended there). Both lie inside an open sheet of the head: the lines that cross it
     end at the vertex, and every cell's up blocker is the rays' (before, none ended there)."""
@@ -599,7 +600,7 @@ def test_vertices_of_suzanne(v):
     vp = vertex_polyhedron(scene, p, include_lights=False)
     d = directions(100_000, 7)
     agree = np.mean(vp.face_at(d) == embree_faces_through(scene, p, d))
-    assert agree >= {3: 1.0, 77: 0.9998}[v] and len(vp.open_chains) <= {3: 0, 77: 4}[v], (agree, len(vp.open_chains))
+    assert agree == 1.0 and not vp.open_chains, (agree, len(vp.open_chains))
     # v is inside an open sheet: the lines crossing it end at v, the others run on behind
     assert vp.sheet is not None
     got, ref = up_blockers(scene, vp, p, d)
