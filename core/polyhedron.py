@@ -149,11 +149,12 @@ class VisibilityPolyhedron:
     Attributes: point (3,), normal (3,) or None, upface (own face, or -1 in free space),
     vcells (list of VCell, each once), oriented_cells (a free point's cells from both ends),
     halfcells (all VE half-cells), open_chains (ids of the half-cells in chains that did not
-    close, left out of the cells: 1 of the 320 vertices of 40 interpenetrating random boxes
-    has one; a chain that closed on itself would be a loop narrower than ε is dropped as such
-    loops are, and so is one that copies pieces already there; one of two pieces or more
-    whose end and start lie on one scene edge seen from P is closed along it where rays just
-    inside, every 8 gaps along it, see its faces), frames {face: (origin, u, v, n)}.
+    close, left out of the cells: none at the 320 vertices of 40 interpenetrating random
+    boxes, 2 pieces at one of Suzanne's every 20th vertex; a chain that would close into a
+    loop narrower than ε is dropped as such loops are, and so is one that copies pieces
+    already there; one of two pieces or more whose end and start lie on one scene edge seen
+    from P is closed along it where rays just inside, every 8 gaps along it, see its faces),
+    frames {face: (origin, u, v, n)}.
     """
 
     def __init__(self, scene, point, normal=None, include_lights=True):
