@@ -27,7 +27,7 @@ from .region import coincidence_tolerance, extent, narrow_thin, thin_loop, thin_
 from .shaft import CLIP_SHAFT, OccluderPool, ProjectedOccluders, project_occluders, reverse_rows
 
 #: special values of VEHalfCell.e (scene half-edges are >= 0; light edges follow them)
-DIAGONAL = -1          # seam between convex pieces of one face (never a boundary)
+DIAGONAL = -1          # seam between convex pieces of one face (a boundary only where the piece across is hidden)
 HORIZON = -2           # the plane of P's own face: the up blocker's own boundary
 INTERSECTION = -3      # an occluder passing through the blocker face
 
@@ -276,7 +276,7 @@ class VisibilityPolyhedron:
         group = np.where(self._split_faces[T.face[q]], base + T.src[q], T.face[q])
         up = np.asarray(up, np.int64)
         tol = coincidence_tolerance(extent(T.T2(), T.nv), eps)[q]
-        keep, s, sa, sb = _open_seams(T.face[q], up, lab, a3, b3, tol)
+        keep, s, sa, sb = _open_seams(group, up, lab, a3, b3, tol)
         r = np.concatenate([np.flatnonzero(keep), s])
         lab = np.concatenate([lab[keep], np.full(len(s), DIAGONAL, np.int64)])
         a3 = np.concatenate([a3[keep], sa])
@@ -329,7 +329,10 @@ class VisibilityPolyhedron:
         # point reflection through P turns the back cone into the front cone
         # (the crease of a face P sees folded, or through its own piece, bounds the directions
         # behind P that see it too: CREASE keeps it apart from the seams of convex splits)
-        redge = np.where(self._crease_face[pool.face][:, None] & (pool.edge == DIAGONAL), CREASE, pool.edge)
+        # and the seams of the faces behind are seams there too (SEAM_SIDE, for _open_seams)
+        diag = pool.edge == DIAGONAL
+        crease = self._crease_face[pool.face][:, None]
+        redge = np.where(diag & crease, CREASE, np.where(diag, SEAM_SIDE, pool.edge))
         rpool = OccluderPool(2 * P - pool.verts, pool.nv, pool.normals, 2 * (pool.normals @ P) - pool.offsets,
                              pool.face, redge)
         # anti(T_A) ∩ T_B: project the reflected pieces onto a far copy of T_B (behind all of
@@ -818,8 +821,11 @@ def _pieces(T, C2, Cnv, Clabels, occluder_parts, target_of, epsilon):
     """Visible boundary pieces of targets C (2-D, in the frame of target row target_of[q]).
 
     Returns (query, label, a2, b2). The sides of targets along the seams of a face's convex
-    split (not the crease of a face P sees folded) are labelled ``SEAM_SIDE``, for
-    :func:`_open_seams`."""
+    split (not the crease of a face P sees folded, nor the diagonals of a face whose loops are
+    formed piece by piece: ``T.crease``) are labelled ``SEAM_SIDE``, for :func:`_open_seams`,
+    and so are those of a pair region along the seams of the face behind (labelled so in the
+    reflected pool); an occluder's side along a seam (the face behind, as an occluder of the
+    directions that see nothing behind) is ``DIAGONAL``."""
     occ = _merge_occluders(occluder_parts)
     ext = extent(C2, Cnv)
     bp, pt, ps = union_boundary(C2, Cnv, occ, coincidence_tolerance(ext, epsilon))
@@ -827,24 +833,25 @@ def _pieces(T, C2, Cnv, Clabels, occluder_parts, target_of, epsilon):
     lab[pt] = Clabels[ps[pt], bp.slot[pt]]
     lab[~pt] = occ.labels[ps[~pt], bp.slot[~pt]]
     lab[pt & (lab == DIAGONAL) & ~T.crease[target_of[bp.query]]] = SEAM_SIDE
+    lab[~pt & (lab == SEAM_SIDE)] = DIAGONAL
     lab = np.where(lab == CREASE, DIAGONAL, lab)
     return bp.query, lab, bp.a, bp.b
 
 
-def _open_seams(face, up, lab, a3, b3, tol):
-    """The pieces (face, up face, label, start, end in 3-D; ``tol`` (N,) each one's
-    coincidence tolerance) with their ``SEAM_SIDE`` pieces resolved: a seam piece is no
-    boundary where a seam piece of the same face and up face runs back along it (the piece
-    across the seam is seen there too), and the rest of it, where longer than its tolerance,
-    is one (the piece across is hidden, as where another face's triangle coincides with it:
-    Suzanne's faces 142 and 143 share one). Returns (keep (N,) bool: the pieces that are no
+def _open_seams(group, up, lab, a3, b3, tol):
+    """The pieces (frame key of their loops, up face, label, start, end in 3-D; ``tol`` (N,)
+    each one's coincidence tolerance) with their ``SEAM_SIDE`` pieces resolved: a seam piece
+    is no boundary where a seam piece of the same frame key and up face runs back along it
+    (the piece across the seam is seen there too), and the rest of it, where longer than its
+    tolerance, is one (the piece across is hidden, as where another face's triangle coincides
+    with it: Suzanne's faces 142 and 143 share one). Returns (keep (N,) bool: the pieces that are no
     seam pieces; src (K,): for each part of a seam piece kept, the piece it is part of; its
     start (K,3) and end (K,3)); the caller labels those parts ``DIAGONAL``."""
     seam = np.flatnonzero(lab == SEAM_SIDE)
     keep = lab != SEAM_SIDE
     src, na, nb = [], [], []
     if len(seam):
-        _, grp = np.unique(np.stack([face[seam], up[seam]], 1), axis=0, return_inverse=True)
+        _, grp = np.unique(np.stack([group[seam], up[seam]], 1), axis=0, return_inverse=True)
         grp = grp.reshape(-1)
         for g in np.unique(grp):
             s = seam[grp == g]
@@ -863,8 +870,8 @@ def _open_seams(face, up, lab, a3, b3, tol):
                 for lo, hi in sorted(zip(tb, ta)) + [(L[k], L[k])]:
                     if min(lo, L[k]) - x > tol[i]:
                         src.append(i)
-                        na.append(A[k] + x * u[k])
-                        nb.append(A[k] + min(lo, L[k]) * u[k])
+                        na.append(A[k] + x * u[k] if x > 0 else A[k])
+                        nb.append(A[k] + lo * u[k] if lo < L[k] else B[k])
                     x = max(x, hi)
                     if x >= L[k]:
                         break

@@ -362,6 +362,34 @@ def brute_first_hit(scene, o, u, t_min, chunk=2048):
     return face, t_hit
 
 
+def ray_triangle_t(p, d, T):
+    """Where the rays from p along d (M,3) cross triangle T (3,3), by Möller–Trumbore: t (M,),
+    inf where a ray misses it (or runs along its plane)."""
+    e1, e2 = T[1] - T[0], T[2] - T[0]
+    h = np.cross(d, e2)
+    det = h @ e1
+    s = p - T[0]
+    q = np.cross(s, e1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u, v, t = (h @ s) / det, (d @ q) / det, (q @ e2) / det
+    hit = (np.abs(det) > 0) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
+    return np.where(hit, t, np.inf)
+
+
+def first_into_triangle(scene, p, d, T, faces):
+    """(M,) bool: the first face from p along d is one of ``faces``, met where the ray crosses
+    triangle T (3,3) (float64, :func:`brute_first_hit`, within 1e-9 of the scene's size): the
+    directions into a triangle that several faces share, where each of them is first."""
+    t = ray_triangle_t(p, d, T)
+    out = np.zeros(len(d), bool)
+    cand = np.flatnonzero(np.isfinite(t))
+    if len(cand):
+        face, t_hit = brute_first_hit(scene, np.broadcast_to(p, (len(cand), 3)), d[cand],
+                                      np.full(len(cand), 1e-9 * scene.size))
+        out[cand] = np.isin(face, faces) & (np.abs(t[cand] - t_hit) <= 1e-9 * scene.size)
+    return out
+
+
 def face_crossing(scene, f, o, u):
     """Where rays (o, u) cross faces f (M,): t (M,), and how far inside the face that point
     lies (M,; negative outside: the distance to the nearest edge line of the piece it is

@@ -262,30 +262,42 @@ def test_a_clip_from_a_corner_on_the_plane_runs_along_the_plane():
 
 def test_seam_pieces_are_a_boundary_only_where_nothing_runs_back_along_them():
     """_open_seams: a seam piece (a side of a face's piece along its convex split) is dropped
-    where a seam piece of the same face and up face runs back along it, and the rest of it,
-    longer than its tolerance, is kept as a DIAGONAL piece."""
-    from core.polyhedron import DIAGONAL, SEAM_SIDE, _open_seams
-    x = lambda *p: np.array(p, float)
-    # rows: 0 and 1 cover each other whole; 2 is covered by 3 on [0.2, 0.5] and by 4 on
-    # [0.6, 0.9999] (a stub 1e-4 long is left, under the tolerance); 5 runs back along 2 too,
-    # but for another up face; 6 is an edge, not a seam
-    a3 = np.array([x(0, 0, 0), x(1, 0, 0), x(0, 1, 0), x(0.5, 1, 0), x(0.9999, 1, 0), x(1, 1, 0), x(0, 2, 0)])
-    b3 = np.array([x(1, 0, 0), x(0, 0, 0), x(1, 1, 0), x(0.2, 1, 0), x(0.6, 1, 0), x(0, 1, 0), x(1, 2, 0)])
-    face = np.array([7, 7, 7, 7, 7, 7, 7])
-    up = np.array([3, 3, 3, 3, 3, 4, 3])
-    lab = np.array([SEAM_SIDE] * 6 + [12])
-    keep, src, sa, sb = _open_seams(face, up, lab, a3, b3, np.full(7, 1e-3))
-    assert keep.tolist() == [False] * 6 + [True]
-    got = sorted((int(s), round(p[0], 9), round(q[0], 9), p[1], q[1]) for s, p, q in zip(src, sa, sb))
-    # row 2's rest: [0, 0.2] and [0.5, 0.6]; row 5 (alone for its up face) whole; 3 and 4
-    # lie on row 2, which covers them
-    assert got == [(2, 0.0, 0.2, 1.0, 1.0), (2, 0.5, 0.6, 1.0, 1.0), (5, 1.0, 0.0, 1.0, 1.0)]
-    # the same seam of another face is no cover
-    face2 = face.copy()
-    face2[1] = 8
-    keep, src, sa, sb = _open_seams(face2, up, lab, a3, b3, np.full(7, 1e-3))
-    assert {0, 1} <= set(src.tolist())
-    assert DIAGONAL == -1
+    where a seam piece of the same frame key and up face runs back along it, within the
+    tolerance of its line, and the rest of it, longer than the tolerance, is kept (the
+    caller labels it DIAGONAL)."""
+    from core.polyhedron import SEAM_SIDE, _open_seams
+    tol = 1e-3
+
+    def run(rows, group=None, up=None):
+        a3 = np.array([[a, y, 0.0] for a, b, y in rows])
+        b3 = np.array([[b, y, 0.0] for a, b, y in rows])
+        n = len(rows)
+        group = np.full(n, 7) if group is None else np.asarray(group)
+        up = np.full(n, 3) if up is None else np.asarray(up)
+        keep, src, sa, sb = _open_seams(group, up, np.full(n, SEAM_SIDE), a3, b3, np.full(n, tol))
+        assert not keep.any()
+        return sorted((int(i), round(p[0], 9), round(q[0], 9)) for i, p, q in zip(src, sa, sb))
+
+    # two copies of one seam, run both ways: nothing is kept
+    assert run([(0, 1, 0), (1, 0, 0)]) == []
+    # covered on [0.2, 0.5] and [0.6, 0.9999]: the rest of [0, 1] but the stub 1e-4 long
+    assert run([(0, 1, 1), (0.5, 0.2, 1), (0.9999, 0.6, 1)]) == [(0, 0.0, 0.2), (0, 0.5, 0.6)]
+    # two covers with a gap narrower than the tolerance between them leave nothing
+    assert run([(0, 1, 1), (0.5, 0, 1), (1, 0.5005, 1)]) == []
+    # a piece running the same way is no cover (each is kept whole)
+    assert run([(0, 1, 0), (0.2, 0.8, 0)]) == [(0, 0.0, 1.0), (1, 0.2, 0.8)]
+    # a reversed piece half the tolerance off the line covers; one twice the tolerance off does not
+    assert run([(0, 1, 0), (1, 0, 0.5 * tol)]) == []
+    assert run([(0, 1, 0), (1, 0, 2 * tol)]) == [(0, 0.0, 1.0), (1, 1.0, 0.0)]
+    # another frame key or another up face is no cover either
+    assert run([(0, 1, 0), (1, 0, 0)], group=[7, 8]) == [(0, 0.0, 1.0), (1, 1.0, 0.0)]
+    assert run([(0, 1, 0), (1, 0, 0)], up=[3, 4]) == [(0, 0.0, 1.0), (1, 1.0, 0.0)]
+    # a piece kept whole keeps its ends bit for bit; other labels are kept as they are
+    a3, b3 = np.array([[0.1, 0.3, 0.7], [0, 0, 0]]), np.array([[0.9, 0.35, 0.2], [1, 0, 0]])
+    keep, src, sa, sb = _open_seams(np.array([7, 7]), np.array([3, 3]), np.array([SEAM_SIDE, 12]), a3, b3,
+                                    np.full(2, tol))
+    assert keep.tolist() == [False, True] and src.tolist() == [0]
+    assert np.array_equal(sa, a3[:1]) and np.array_equal(sb, b3[:1])
 
 
 def test_a_triangle_two_faces_share_bounds_the_other_triangles():
@@ -293,11 +305,14 @@ def test_a_triangle_two_faces_share_bounds_the_other_triangles():
     Suzanne's faces 142 and 143 share a triangle on its mirror plane), seen from free points
     around them. Where the shared triangle of one hides the other's, the one's other triangle
     is bounded by the seam between its two triangles, which was taken as a seam inside a
-    face's region and dropped: 2 chains stayed open at 5 of these 6 points (and from beside
-    them 755 of 100,000 directions found no cell). Now none is open and every direction
-    agrees with embree, except those into the shared triangle, where the two faces lie at the
-    same depth and V_P names one of them, not always embree's."""
+    face's region and dropped: 2 chains stayed open at each of these 5 points (and from beside
+    them 755 of 100,000 directions disagreed with embree). Now none is open and every
+    direction agrees with embree, except those into the shared triangle, where the two faces
+    lie at the same depth and V_P names one of them, not always embree's. From above, where
+    both of a quad's triangles are seen, its cell is one loop of its four edges: the seam
+    between them bounds nothing."""
     import core
+    from oracles import first_into_triangle
     V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0.3], [0, 1, 0], [1, 1, -0.3]], float)
     scene = core.Scene.from_polygons(V, [[0, 1, 2, 3], [0, 3, 4, 1]])
     d = np.random.default_rng(7).normal(size=(100_000, 3))
@@ -308,9 +323,39 @@ def test_a_triangle_two_faces_share_bounds_the_other_triangles():
         assert not vp.open_chains, P
         got = vp.face_at(d)
         ref = scene.first_face(np.broadcast_to(P, d.shape), d, include_lights=True)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = -P[2] / d[:, 2]
-        X = P + t[:, None] * d
-        shared = (t > 0) & (X[:, 0] >= 0) & (X[:, 1] >= 0) & (X[:, 0] + X[:, 1] <= 1)
+        shared = first_into_triangle(scene, P, d, V[[0, 1, 3]], [0, 1])
         assert np.all(got[~shared] == ref[~shared]), P
         assert np.isin(got[shared], [0, 1]).all(), P
+        if P[2] == 2:
+            cells = [c for c in vp.oriented_cells if c.downface == 0]
+            assert len(cells) == 1 and len(cells[0].boundaries) == 1
+            assert sorted(h.e for h in cells[0].boundaries[0]) == [0, 1, 2, 3]
+
+
+def test_a_seam_of_the_face_behind_parts_no_two_cells():
+    """Seen from a free point (Suzanne's center) and from its vertex 140, no two cells of one
+    pair of faces (and frame) are parted by DIAGONAL boundaries that run back along each
+    other: the seam of the face behind P, seen along the pair's directions, is dropped where
+    both of that face's pieces are behind. It was dropped only where the face in front is not
+    seen folded, and 14 such boundaries parted cells at the center, 90 at vertex 140."""
+    from core.polyhedron import DIAGONAL
+    from core.vertex_cells import vertex_polyhedron
+    from scenes import suzanne
+    scene = suzanne()
+    c = 0.5 * (scene.vertices.min(0) + scene.vertices.max(0))
+    tol = scene.epsilon
+    for vp in (visibility_polyhedron(scene, c), vertex_polyhedron(scene, scene.vertices[140], include_lights=False)):
+        rows = [((cl.upface, cl.downface, cl.frame), k, h.start, h.end)
+                for k, cl in enumerate(vp.oriented_cells) for b in cl.boundaries for h in b if h.e == DIAGONAL]
+        assert rows
+        parted = 0
+        for i, (key, k, a, b) in enumerate(rows):
+            L = np.linalg.norm(b - a)
+            t = (b - a) / L
+            for key2, k2, a2, b2 in rows[i + 1:]:
+                if key2 != key or k2 == k or (b2 - a2) @ t >= 0:
+                    continue
+                if max(np.linalg.norm(np.cross(a2 - a, t)), np.linalg.norm(np.cross(b2 - a, t))) <= tol:
+                    lo, hi = sorted([(a2 - a) @ t, (b2 - a) @ t])
+                    parted += min(hi, L) - max(lo, 0.0) > tol
+        assert parted == 0

@@ -11,7 +11,7 @@ import core
 from core.skeleton import build_skeleton
 from core.vertex_cells import OWN, vertex_polyhedron
 from oracles import (box, cornell_box, line_crosses_surface, embree_faces, embree_faces_through, first_hits_past,
-                     grid, merge)
+                     first_into_triangle, grid, merge)
 from scenes import box_on_floor, wavy_sheets
 from test_core_skeleton import boxes_in_room, l_block, triangles
 
@@ -623,20 +623,6 @@ def test_a_wedge_on_a_face_seen_folded_closes():
     assert (vp.face_at(d) != embree_faces_through(scene, p, d)).sum() <= 1
 
 
-def _through_triangle(p, d, T):
-    """(M,) bool: the rays from p along d cross triangle T (3,3) (Möller–Trumbore)."""
-    e1, e2 = T[1] - T[0], T[2] - T[0]
-    h = np.cross(d, e2)
-    det = h @ e1
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = p - T[0]
-        u = (h @ s) / det
-        q = np.cross(s, e1)
-        v = (d @ q) / det
-        t = (q @ e2) / det
-    return (np.abs(det) > 0) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
-
-
 @pytest.mark.parametrize("v", [160, 460])
 def test_a_triangle_two_faces_share_bounds_their_other_triangles(v):
     """Suzanne's faces 142 and 143 hold one triangle (70, 137, 138) in opposite orientations,
@@ -654,7 +640,7 @@ def test_a_triangle_two_faces_share_bounds_their_other_triangles(v):
     assert len(vp.open_chains) <= {160: 0, 460: 2}[v]
     d = directions(100_000, 7)
     got, ref = vp.face_at(d), embree_faces_through(scene, p, d)
-    shared = _through_triangle(p, d, scene.vertices[[70, 137, 138]]) & np.isin(ref, [142, 143])
+    shared = first_into_triangle(scene, p, d, scene.vertices[[70, 137, 138]], [142, 143])
     assert np.all(got[~shared] == ref[~shared]), (got[~shared] != ref[~shared]).sum()
     assert np.isin(got[shared], [142, 143]).all()
 
