@@ -150,7 +150,7 @@ class VisibilityPolyhedron:
     vcells (list of VCell, each once), oriented_cells (a free point's cells from both ends),
     halfcells (all VE half-cells), open_chains (ids of the half-cells in chains that did not
     close, left out of the cells: none at the 320 vertices of 40 interpenetrating random
-    boxes, 2 pieces at one of Suzanne's every 20th vertex; a chain that would close into a
+    boxes, 3 pieces at one of Suzanne's every 20th vertex; a chain that would close into a
     loop narrower than ε is dropped as such loops are, and so is one that copies pieces
     already there; one of two pieces or more whose end and start lie on one scene edge seen
     from P is closed along it where rays just inside, every 8 gaps along it, see its faces),
