@@ -27,7 +27,7 @@ from .region import coincidence_tolerance, extent, narrow_thin, thin_loop, thin_
 from .shaft import CLIP_SHAFT, OccluderPool, ProjectedOccluders, project_occluders, reverse_rows
 
 #: special values of VEHalfCell.e (scene half-edges are >= 0; light edges follow them)
-DIAGONAL = -1          # seam between convex pieces of one face (a boundary only where the piece across is hidden)
+DIAGONAL = -1          # seam between convex pieces of one face (a boundary where the one across is hidden)
 HORIZON = -2           # the plane of P's own face: the up blocker's own boundary
 INTERSECTION = -3      # an occluder passing through the blocker face
 
@@ -844,9 +844,10 @@ def _open_seams(group, up, lab, a3, b3, tol):
     is no boundary where a seam piece of the same frame key and up face runs back along it
     (the piece across the seam is seen there too), and the rest of it, where longer than its
     tolerance, is one (the piece across is hidden, as where another face's triangle coincides
-    with it: Suzanne's faces 142 and 143 share one). Returns (keep (N,) bool: the pieces that are no
-    seam pieces; src (K,): for each part of a seam piece kept, the piece it is part of; its
-    start (K,3) and end (K,3)); the caller labels those parts ``DIAGONAL``."""
+    with it: Suzanne's faces 142 and 143 share one). Returns (keep (N,) bool: the pieces that
+    are no seam pieces; src (K,): for each part of a seam piece kept, the piece it is part
+    of; its start (K,3) and end (K,3)): the caller labels those parts ``DIAGONAL``. A part
+    that runs to an end of its piece keeps that end bit for bit."""
     seam = np.flatnonzero(lab == SEAM_SIDE)
     keep = lab != SEAM_SIDE
     src, na, nb = [], [], []
