@@ -247,12 +247,14 @@ class VisibilityPolyhedron:
         T.frame(frames)
         # a target clipped to a sliver narrower than ε across (a face seen edge-on at the
         # horizon) has no directions of its own; a wedge wider than ε somewhere has
-        thin = narrow_thin(T.T2(), T.nv, coincidence_tolerance(extent(T.T2(), T.nv), eps))
+        # (ttol: each target's coincidence tolerance, as the union takes it)
+        ttol = coincidence_tolerance(extent(T.T2(), T.nv), eps)
+        thin = narrow_thin(T.T2(), T.nv, ttol)
         # a target wholly inside a region left out has no directions here either
         thin |= _inside_cones(P, T.verts, T.nv, regions)
         if thin.any():
             k = ~thin
-            T = T.take(k)
+            T, ttol = T.take(k), ttol[k]
             T.frame(frames)
         if not len(T.nv):
             z = np.zeros(0, np.int64)
@@ -269,14 +271,13 @@ class VisibilityPolyhedron:
             pieces = _pieces(T, T.T2(), T.nv, T.labels, [front, left_out], np.arange(len(T.nv)), eps)
             up = np.full(len(pieces[0]), up_value, np.int64)
         else:
-            pieces, up = self._free_point_pieces(T, front, pool, left_out, regions)
+            pieces, up = self._free_point_pieces(T, front, pool, left_out, regions, ttol)
         q, lab, a2, b2 = pieces
         a3 = T.O[q] + a2[:, :1] * T.U[q] + a2[:, 1:] * T.W[q]
         b3 = T.O[q] + b2[:, :1] * T.U[q] + b2[:, 1:] * T.W[q]
         group = np.where(self._split_faces[T.face[q]], base + T.src[q], T.face[q])
         up = np.asarray(up, np.int64)
-        tol = coincidence_tolerance(extent(T.T2(), T.nv), eps)[q]
-        keep, s, sa, sb = _open_seams(group, up, lab, a3, b3, tol)
+        keep, s, sa, sb = _open_seams(group, up, lab, a3, b3, ttol[q])
         r = np.concatenate([np.flatnonzero(keep), s])
         lab = np.concatenate([lab[keep], np.full(len(s), DIAGONAL, np.int64)])
         a3 = np.concatenate([a3[keep], sa])
@@ -315,7 +316,7 @@ class VisibilityPolyhedron:
             X = self.point + (X - self.point) * t[:, None]
         return np.stack([(X - O) @ U, (X - O) @ W], 1)
 
-    def _free_point_pieces(self, T, front, pool, left_out, regions):
+    def _free_point_pieces(self, T, front, pool, left_out, regions, ttol):
         """V-cells of a point in free space: the segments through P have a blocker at each end.
 
         For every pair of faces (A behind, B in front) the directions d with B first along d
@@ -323,7 +324,7 @@ class VisibilityPolyhedron:
         B) and behind (between P and A), all in B's plane; anti() is the central projection
         through P. Directions whose back ray leaves the scene get up blocker -1. ``left_out``:
         the occluders of ``regions`` (:func:`_cone_occluders`) on the targets; the regions are
-        left out of every pair region too."""
+        left out of every pair region too. ``ttol``: each target's coincidence tolerance."""
         scene, P, eps = self.scene, self.point, self.scene.epsilon
         Q = len(T.nv)
         # point reflection through P turns the back cone into the front cone
@@ -349,7 +350,7 @@ class VisibilityPolyhedron:
         anti.labels = _resolve_clip_labels(anti, T.T2(), T.nv, T.labels)
         # a pair region narrower than ε across is an edge-on touch between two faces' cones,
         # no cell (region.narrow_thin: a wedge thin only on average is one)
-        keep = ~narrow_thin(anti.poly, anti.nv, coincidence_tolerance(extent(T.T2(), T.nv), eps)[anti.query])
+        keep = ~narrow_thin(anti.poly, anti.nv, ttol[anti.query])
         anti = anti.take(keep)
         # and so is one wholly inside a region left out (the union would leave specks of it)
         q = anti.query
