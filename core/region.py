@@ -6,7 +6,8 @@ visible region's boundary is made of
 
 * the pieces of T's edges not covered by any occluder (oriented as T), and
 * the pieces of each O_j's edges not covered by another occluder and not lying on T's
-  boundary (reversed: the visible side of an occluder edge is its outside).
+  boundary (reversed: the visible side of an occluder edge is its outside); T's side is
+  covered alongside an edge taken as lying on it.
 
 Coincident edges are the normal case in aligned scenes (a shared edge between two faces that
 project side by side, an occluder edge flush with the light's edge). They are resolved as the
@@ -198,6 +199,22 @@ def visible_boundary(verts: np.ndarray, nv: np.ndarray, query: np.ndarray, rank:
         same = ((eB[oe] - eA[oe])[:, None, :] * dirv).sum(-1) > 0
         on_line = (np.abs(d0) <= tq) & (np.abs(d1) <= tq) & same & valid[t] & (TL > tq)
         drop[oe] = on_line.any(axis=1)
+        # and the target's side is covered alongside it: the occluder reaches the target's
+        # boundary there. The side's own ends can lie farther than the tolerance from the
+        # edge's line (the two at a small angle, the edge shorter), so that the half-planes
+        # leave the side uncovered, and the region's boundary would open where the edge was
+        i, j = np.nonzero(on_line)
+        side = np.full(A.shape[:2], -1, np.int64)
+        side[e_poly, e_slot] = np.arange(E)
+        c_e = side[t[i], j]
+        L2 = np.where(TL[i, j] > 0, TL[i, j] ** 2, 1.0)
+        ta = ((eA[oe[i]] - TA[i, j]) * dirv[i, j]).sum(-1) / L2
+        tb = ((eB[oe[i]] - TA[i, j]) * dirv[i, j]).sum(-1) / L2
+        c_lo, c_hi = np.clip(np.minimum(ta, tb), 0.0, 1.0), np.clip(np.maximum(ta, tb), 0.0, 1.0)
+        k = (c_e >= 0) & (c_hi > c_lo)
+        cover = (c_e[k], c_lo[k], c_hi[k])
+    else:
+        cover = (np.zeros(0, np.int64), np.zeros(0), np.zeros(0))
 
     # --- (edge, occluder) pairs within the same query
     pe, py = expand_ranges(occ_start[e_q], occ_start[e_q] + occ_count[e_q])
@@ -206,7 +223,9 @@ def visible_boundary(verts: np.ndarray, nv: np.ndarray, query: np.ndarray, rank:
     pe, py = pe[ok], py[ok]
 
     lo, hi, nonempty = _pair_intervals(A, B, valid, nv, pe, py, eA, eB, e_q, e_rank, rank, tol)
-    pe, lo, hi = pe[nonempty], lo[nonempty], hi[nonempty]
+    pe = np.concatenate([pe[nonempty], cover[0]])
+    lo = np.concatenate([lo[nonempty], cover[1]])
+    hi = np.concatenate([hi[nonempty], cover[2]])
 
     # --- uncovered parts of each edge: [0,1] minus the union of its intervals
     # sentinels [-1,0] and [1,2] per edge make every gap lie between two sorted intervals

@@ -104,6 +104,28 @@ def test_an_occluder_side_near_a_target_side_closes_the_region():
     assert closed and np.allclose(areas, 300 - 20 * 5)
 
 
+def test_a_target_side_is_covered_alongside_an_occluder_side_dropped_as_on_it():
+    """A thin target triangle (sides 830 and 59 long at a small angle, and the long side back)
+    and an occluder cut from it by a line within the tolerance of the first side at both its
+    ends (0.94 and 0.28 off it): the occluder's corners lie on the target's other two sides,
+    each nearer its own side's line, whose crossings with the first side's are far off, so none
+    is moved onto the first side. That occluder side was dropped as on the target's boundary,
+    but the first side's start lies 1.17 off its line: the half-planes left the side wholly
+    uncovered, and the region's boundary had a hole 611 long where the dropped side was
+    (Suzanne's vertex 460: a chain of 3 pieces stayed open). The side is covered alongside
+    the dropped one now: what is left is a sliver from the start to the occluder's corner."""
+    R0, R1, R2 = np.array([0.0, 0]), np.array([830.0, 0]), np.array([889.0, 3.8])
+    O0 = R1 + 4.3 * (R2 - R1) / np.linalg.norm(R2 - R1)
+    O2 = 218.7 / np.linalg.norm(R2) * R2
+    assert 0.9 < O2[1] < 1 and 0.2 < O0[1] < 0.3
+    T2 = np.array([[R0, R1, R2]])
+    bp, on_target, _ = union_boundary(T2, np.array([3]), _one_occluder([O0, R2, O2], 3, [10, 11, 12]), np.array([1.0]))
+    closed, _ = _closes(bp, 1.0)
+    assert closed
+    first = on_target & (bp.slot == 0)
+    assert first.sum() == 1 and np.allclose(bp.a[first], [R0]) and np.allclose(bp.b[first], [[O2[0], 0]], atol=0.01)
+
+
 def test_the_cut_tip_of_a_thin_target_is_kept():
     """The tip of a thin target, cut off by an occluder's short edge (its other sides are clips
     on the target's sides): that is the wedge of 10 random boxes' vertex 20."""

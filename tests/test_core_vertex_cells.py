@@ -630,15 +630,16 @@ def test_a_triangle_two_faces_share_bounds_their_other_triangles(v):
     other's second triangle is bounded by the seam between its two triangles, which was
     dropped as a seam inside the face's region: at vertex 160 a chain of 2 pieces stayed open
     and 21 of 100,000 directions disagreed with embree, at vertex 460 7 pieces and 1,383.
-    Now no chain is open at 160 (one at 460, elsewhere: 3 pieces on face 497 with face 241
-    behind, 2 before the seams of the face behind were resolved too), and the
-    directions that disagree are only those into the shared triangle, where the two faces lie
-    at the same depth and V_P names one of them, embree perhaps the other."""
+    Now no chain is open at either (at 460 one more, elsewhere, stayed open until a target
+    side was covered alongside an occluder side taken as on it: 3 pieces on face 497 with
+    face 241 behind; test_core_region), and the directions that disagree are only those into
+    the shared triangle, where the two faces lie at the same depth and V_P names one of them,
+    embree perhaps the other."""
     from scenes import suzanne
     scene = suzanne()
     p = scene.vertices[v]
     vp = vertex_polyhedron(scene, p, include_lights=False)
-    assert len(vp.open_chains) <= {160: 0, 460: 3}[v]
+    assert not vp.open_chains
     d = directions(100_000, 7)
     got, ref = vp.face_at(d), embree_faces_through(scene, p, d)
     shared = first_into_triangle(scene, p, d, scene.vertices[[70, 137, 138]], [142, 143])
