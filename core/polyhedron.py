@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .clip import clip_halfspace, polygon_area_2d
+from .generators import expand_ranges
 from .lambert import edge_terms
 from .polygons import plane_frame, plane_frames
 from .region import coincidence_tolerance, extent, narrow_thin, thin_loop, thin_polygons, union_boundary
@@ -266,9 +267,13 @@ class VisibilityPolyhedron:
         # that edge of the target
         front.labels = _resolve_clip_labels(front, T.T2(), T.nv, T.labels)
         left_out = _cone_occluders(P, T.T2(), T.nv, T.labels, T.O, T.U, T.W, regions)
+        # where a piece of another face coincides with a target, one of the two is seen
+        # (tie_rank): the one that wins hides the other
+        Q = np.arange(len(T.nv))
+        front = _merge_occluders([front, self._coincident(T, Q, T.T2(), T.nv, T.labels)])
         if not free_back:
             # a point on a surface: its own face is the up blocker of every direction
-            pieces = _pieces(T, T.T2(), T.nv, T.labels, [front, left_out], np.arange(len(T.nv)), eps)
+            pieces = _pieces(T, T.T2(), T.nv, T.labels, [front, left_out], Q, eps)
             up = np.full(len(pieces[0]), up_value, np.int64)
         else:
             pieces, up = self._free_point_pieces(T, front, pool, left_out, regions, ttol)
@@ -315,6 +320,30 @@ class VisibilityPolyhedron:
             t = ((O - self.point) @ n) / np.where(np.abs(den) > 0, den, 1.0)
             X = self.point + (X - self.point) * t[:, None]
         return np.stack([(X - O) @ U, (X - O) @ W], 1)
+
+    def _coincident(self, T, b_of, C2, Cnv, Clabels, rows=None, edge=None, behind=False):
+        """Occluders of queries (regions C2 (Q,K,2) of targets ``b_of`` (Q,), in their frames,
+        sides labelled ``Clabels``) made of the pool pieces that coincide with a piece and win
+        the tie (:func:`tie_rank`) against the query's target piece (T.row), or against pool
+        rows ``rows`` (Q,) behind P (``behind``: the winners are carried through P onto the
+        target's plane, their sides labelled by ``edge`` (the reflected pool's labels))."""
+        pool, P, eps = self._pool, self.point, self.scene.epsilon
+        rows = T.row[b_of] if rows is None else rows
+        u, inv = np.unique(rows, return_inverse=True)
+        i, r = _coincident_rows(pool, u, tie_rank(P, pool, self.scene.n_faces), eps)
+        if len(i) == 0:
+            return ProjectedOccluders.empty()
+        # every query whose piece is u[i]
+        order = np.argsort(inv, kind="stable")
+        su = inv[order]
+        k, pos = expand_ranges(np.searchsorted(su, i, "left"), np.searchsorted(su, i, "right"))
+        q, r = order[pos], r[k]
+        b = b_of[q]
+        lab = (pool.edge if edge is None else edge)[r]
+        co = _coincident_occluders(P, pool.verts[r], pool.nv[r], lab, r, q, (T.O[b], T.U[b], T.W[b], T.normals[b]),
+                                   C2[q], Cnv[q], eps, (pool.normals[rows[q]], pool.offsets[rows[q]]) if behind else None)
+        co.labels = _resolve_clip_labels(co, C2, Cnv, Clabels)
+        return co
 
     def _free_point_pieces(self, T, front, pool, left_out, regions, ttol):
         """V-cells of a point in free space: the segments through P have a blocker at each end.
@@ -369,6 +398,10 @@ class VisibilityPolyhedron:
         bk = _back_occluders(P, C3, Cnv, anti.src, rpool, T, b_of, eps, self._folded)
         for o in (fr, bk):
             o.labels = _resolve_clip_labels(o, C2, Cnv, anti.labels)
+        # the pieces that coincide with B, and with A behind, and win the tie hide them too
+        fr = _merge_occluders([fr, self._coincident(T, b_of, C2, Cnv, anti.labels),
+                               self._coincident(T, b_of, C2, Cnv, anti.labels, rows=anti.src, edge=redge,
+                                                behind=True)])
         cut = _cone_occluders(P, C2, Cnv, anti.labels, T.O[b_of], T.U[b_of], T.W[b_of], regions)
         pairs = _pieces(T, C2, Cnv, anti.labels, [fr, bk, cut], b_of, eps)
         up_pairs = a_face[pairs[0]]
@@ -592,9 +625,28 @@ class VisibilityPolyhedron:
         segments (down blocker ahead, up blocker behind); ``vcells`` lists each once."""
         d = np.asarray(directions, float).reshape(-1, 3)
         out = np.full(len(d), -1, np.int64)
+        for s0, inside, t in self._holding(d, chunk):
+            tt = np.where(inside, t, np.inf)
+            k = np.argmin(tt, axis=1)
+            out[s0:s0 + len(k)] = np.where(np.isfinite(tt[np.arange(len(k)), k]), k, -1)
+        return out
+
+    def cells_holding(self, directions, chunk=20000) -> np.ndarray:
+        """How many of ``oriented_cells`` hold each direction (M,): 1 wherever something is
+        seen, since the cells part the sphere of directions (0 where nothing is, or the
+        direction enters P's own solid)."""
+        d = np.asarray(directions, float).reshape(-1, 3)
+        out = np.zeros(len(d), np.int64)
+        for s0, inside, t in self._holding(d, chunk):
+            out[s0:s0 + len(inside)] = inside.sum(1)
+        return out
+
+    def _holding(self, d, chunk):
+        """(start, inside (k,C), t (k,C)) for each chunk of directions d: whether each cell's
+        loops hold the direction, and where it meets the cell's frame plane."""
         cells = self.oriented_cells
         if not cells:
-            return out
+            return
         # flatten every loop edge of every cell, in the cell's 2-D frame
         ea, eb, ecell, cn, coff, cO, cU, cW = [], [], [], [], [], [], [], []
         for c, cell in enumerate(cells):
@@ -623,11 +675,7 @@ class VisibilityPolyhedron:
             with np.errstate(divide="ignore", invalid="ignore"):
                 xc = ea[None, :, 0] + (py - ea[None, :, 1]) * (eb[None, :, 0] - ea[None, :, 0]) / (eb[None, :, 1] - ea[None, :, 1])
             counts = _segment_sum(cond & (xc > px), ecell, len(cells))
-            inside = (counts % 2 == 1) & np.isfinite(t)
-            tt = np.where(inside, t, np.inf)
-            k = np.argmin(tt, axis=1)
-            out[s0:s0 + chunk] = np.where(np.isfinite(tt[np.arange(len(k)), k]), k, -1)
-        return out
+            yield s0, (counts % 2 == 1) & np.isfinite(t), t
 
     def boundary_polylines(self) -> list:
         """Every boundary loop of every V-cell as a closed (n,3) polyline on its down blocker
@@ -878,6 +926,105 @@ def _open_seams(group, up, lab, a3, b3, tol):
                     if x >= L[k]:
                         break
     return keep, np.array(src, np.int64), np.reshape(na, (-1, 3)), np.reshape(nb, (-1, 3))
+
+
+def tie_rank(P, pool, n_faces):
+    """Which of two pool pieces that coincide (in one plane, overlapping) is seen from P: the
+    lower rank. Lights first (a light flush with a surface is seen: it emits there), then the
+    pieces P sees from their front, then those it sees from behind; among equals the lower
+    face id (M,)."""
+    front = pool.normals @ P - pool.offsets > 0
+    cls = np.where(pool.face >= n_faces, 0, np.where(front, 1, 2))
+    return cls * (int(pool.face.max(initial=0)) + 1) + pool.face
+
+
+def _coincident_rows(pool, rows, rank, eps, budget=1_000_000):
+    """(i, r): pool pieces r that coincide with pool piece rows[i] and win the tie against it
+    (``rank``, :func:`tie_rank`): of another face, their bounding boxes overlapping, every
+    corner of each within eps of the other's plane. Neither hides the other by
+    the shaft's plane tests (a piece in the target's plane is seen edge-on from it)."""
+    rows = np.asarray(rows, np.int64)
+    valid = np.arange(pool.verts.shape[1])[None, :] < pool.nv[:, None]
+    out_i, out_r = [], []
+    step = max(1, budget // max(len(pool.nv), 1))
+    for s0 in range(0, len(rows), step):
+        a = rows[s0:s0 + step]
+        # boxes that overlap, by more than eps along two axes at least: pieces side by side in
+        # an axis-aligned plane (a subdivided wall) touch along one axis only
+        span = np.minimum(pool.hi[None], pool.hi[a][:, None]) - np.maximum(pool.lo[None], pool.lo[a][:, None])
+        ov = np.all(span >= -eps, axis=2) & ((span > eps).sum(2) >= 2)
+        ov &= (rank[None] < rank[a][:, None]) & (pool.face[None] != pool.face[a][:, None])
+        i, r = np.nonzero(ov)
+        if len(i) == 0:
+            continue
+        ai = a[i]
+        # r's corners against a's plane, and a's against r's
+        dr = np.einsum("nkd,nd->nk", pool.verts[r], pool.normals[ai]) - pool.offsets[ai][:, None]
+        da = np.einsum("nkd,nd->nk", pool.verts[ai], pool.normals[r]) - pool.offsets[r][:, None]
+        on = np.where(valid[r], np.abs(dr) <= eps, True).all(1) & np.where(valid[ai], np.abs(da) <= eps, True).all(1)
+        out_i.append(s0 + i[on])
+        out_r.append(r[on])
+    if not out_i:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    return np.concatenate(out_i), np.concatenate(out_r)
+
+
+def _clip_to(poly, nv, lab, C2, Cnv):
+    """Convex 2-D polygons (M,V,2) clipped to convex CCW polygons C2 (M,K,2) (Cnv (M,)) row by
+    row; the new sides are labelled CLIP_SHAFT (along C's sides)."""
+    K = C2.shape[1]
+    for k in range(K):
+        a = C2[:, k]
+        b = C2[np.arange(len(Cnv)), (k + 1) % np.maximum(Cnv, 1)]
+        m = np.stack([-(b - a)[:, 1], (b - a)[:, 0]], -1)
+        use = (k < Cnv) & (np.linalg.norm(b - a, axis=1) > 0)
+        m = np.where(use[:, None], m, 0.0)
+        d = np.where(use, -(m * a).sum(1), 1.0)
+        poly, nv, lab = clip_halfspace(poly, nv, m, d, lab, CLIP_SHAFT)
+    return poly, nv, lab
+
+
+def _coincident_occluders(P, X3, xnv, labels, src, query, frame, C2, Cnv, eps, behind=None):
+    """ProjectedOccluders of pool pieces (corners X3 (M,V,3), xnv (M,), their sides' labels
+    (M,V), pool rows ``src`` (M,)) in the plane of their query's target, whose 2-D frame is
+    ``frame`` = (O, U, W, n) (M,3 each), clipped to the query's region (C2 (M,K,2), Cnv (M,),
+    one row per piece). ``behind`` = (normals, offsets) (M,3), (M,): the pieces lie in that
+    plane behind P (a face behind P that another face coincides with, in a pair region): they
+    are clipped there to the region carried through P, then carried onto the target's plane
+    (whole, a piece reaching past the plane through P parallel to the target's would not
+    meet it)."""
+    O, U, W, n = frame
+    lab = labels.copy()
+    nv = xnv
+    if behind is not None:
+        nA, oA = behind
+        C3 = O[:, None] + C2[..., :1] * U[:, None] + C2[..., 1:] * W[:, None]
+        den = ((P - C3) * nA[:, None]).sum(-1)
+        s = (oA - nA @ P)[:, None] / np.where(np.abs(den) > 0, den, 1.0)
+        CA = P + (P - C3) * s[..., None]
+        uA, wA = plane_frames(nA)
+        OA = CA[:, 0]
+        to2 = lambda X, o, u, w: np.stack([((X - o[:, None]) * u[:, None]).sum(-1), ((X - o[:, None]) * w[:, None]).sum(-1)], -1)
+        CA2 = to2(CA, OA, uA, wA)
+        reverse_rows(CA2, Cnv.copy(), np.flatnonzero(polygon_area_2d(CA2, Cnv) < 0))
+        XA2 = to2(X3, OA, uA, wA)
+        reverse_rows(XA2, nv, np.flatnonzero(polygon_area_2d(XA2, nv) < 0), lab)
+        XA2, nv, lab = _clip_to(XA2, nv, lab, CA2, Cnv)
+        X = OA[:, None] + XA2[..., :1] * uA[:, None] + XA2[..., 1:] * wA[:, None]
+        den = ((P - X) * n[:, None]).sum(-1)
+        t = ((O - P) * n).sum(1)[:, None] / np.where(np.abs(den) > 0, den, 1.0)
+        X = P + (P - X) * t[..., None]
+    else:
+        X = X3
+    d = X - O[:, None]
+    poly = np.stack([(d * U[:, None]).sum(-1), (d * W[:, None]).sum(-1)], -1)
+    flip = polygon_area_2d(poly, nv) < 0
+    reverse_rows(poly, nv, np.flatnonzero(flip), lab)
+    if behind is None:
+        poly, nv, lab = _clip_to(poly, nv, lab, C2, Cnv)
+    keep = (nv >= 3) & (polygon_area_2d(poly, nv) > eps * eps)
+    o = np.flatnonzero(keep)[np.argsort(query[keep], kind="stable")]
+    return ProjectedOccluders(poly[o], nv[o], query[o], src[o], flip[o], lab[o])
 
 
 def _resolve_clip_labels(occ, T2, tnv, tlabels, rel_tol=1e-7):

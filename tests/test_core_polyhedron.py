@@ -332,6 +332,58 @@ def test_a_triangle_two_faces_share_bounds_the_other_triangles():
             assert sorted(h.e for h in cells[0].boundaries[0]) == [0, 1, 2, 3]
 
 
+def test_of_two_faces_that_coincide_the_one_seen_from_its_front_is_seen():
+    """Where pieces of two faces coincide (in one plane, overlapping), the shaft's plane tests
+    let neither hide the other (each is seen edge-on from the other's plane), and both faces'
+    cells held the directions into them. The one P sees from its front is seen now (of two
+    seen alike, the lower face id; a light before any face): the two quads that share a
+    triangle in opposite orientations, from free points on both sides (and under a card, so
+    that it is seen behind P too), name it ahead of P and behind it; a card on a floor (both
+    seen from the front) and a light flush with the floor name the floor and the light (the
+    light's directions named the floor before); and every direction lies in one cell, where
+    14 % to 39 % of those seen lay in two before at the points that see the triangle, and
+    21 % on the floor."""
+    import core
+    from oracles import first_into_triangle
+    # and a card above them, so that from under it the triangle is seen behind P too
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0.3], [0, 1, 0], [1, 1, -0.3],
+                  [-1, -1, 1], [2, -1, 1], [2, 2, 1], [-1, 2, 1]], float)
+    scene = core.Scene.from_polygons(V, [[0, 1, 2, 3], [0, 3, 4, 1], [5, 6, 7, 8]])
+    d = np.random.default_rng(7).normal(size=(100_000, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    n_seen = []
+    for P in ([0.3, 0.3, 2], [0.3, 0.3, -2], [0.8, 0.6, 0.7], [0.2, 0.7, -1.5], [2, 0.3, 0.05], [0.3, 0.2, 0.5]):
+        P = np.array(P, float)
+        vp = visibility_polyhedron(scene, P)
+        front = 0 if scene.face_normals[0] @ (P - V[0]) > 0 else 1
+        seen = scene.first_face(np.broadcast_to(P, d.shape), d, include_lights=True) >= 0
+        ahead = first_into_triangle(scene, P, d, V[[0, 1, 3]], [0, 1])
+        # behind P, along the segments of the directions that see something ahead
+        behind = first_into_triangle(scene, P, -d, V[[0, 1, 3]], [0, 1]) & seen
+        assert np.all(vp.face_at(d[ahead]) == front), P
+        cells = vp.cell_at(d[behind])
+        assert np.all(cells >= 0) and np.all([vp.oriented_cells[c].upface == front for c in cells]), P
+        n_seen.append((int(ahead.sum()), int(behind.sum())))
+        assert np.all(vp.cells_holding(d[seen]) == 1), P
+    assert np.all(np.sum(n_seen, 0) > 1000), n_seen
+    # a card on a floor, and a light flush with the floor
+    floor = [[-2, -2, 0], [2, -2, 0], [2, 2, 0], [-2, 2, 0]]
+    card = [[-1, -1, 0], [0, -1, 0], [0, 0, 0], [-1, 0, 0]]
+    light = core.AreaLight.from_power([[0.2, 0.2, 0], [1, 0.2, 0], [1, 1, 0], [0.2, 1, 0]], watts=10)
+    assert light.normal[2] > 0
+    scene = core.Scene.from_polygons(np.array(floor + card, float), [[0, 1, 2, 3], [4, 5, 6, 7]], [light])
+    P = np.array([0.1, 0.1, 1.0])
+    vp = visibility_polyhedron(scene, P)
+    down = d[d[:, 2] < 0]
+    x = P + down * (-P[2] / down[:, 2])[:, None]
+    on_card = (x[:, 0] > -0.99) & (x[:, 0] < -0.01) & (x[:, 1] > -0.99) & (x[:, 1] < -0.01)
+    on_light = (x[:, 0] > 0.21) & (x[:, 0] < 0.99) & (x[:, 1] > 0.21) & (x[:, 1] < 0.99)
+    on_floor = (np.abs(x[:, :2]) < 1.99).all(1)
+    got = vp.face_at(down)
+    assert np.all(got[on_card] == 0) and np.all(got[on_light] == scene.n_faces)
+    assert np.all(vp.cells_holding(down[on_floor]) == 1)
+
+
 def test_a_seam_of_the_face_behind_parts_no_two_cells():
     """Seen from a free point (Suzanne's center) and from its vertex 140, no two cells of one
     pair of faces (and frame) are parted by DIAGONAL boundaries that run back along each
