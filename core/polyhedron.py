@@ -328,9 +328,17 @@ class VisibilityPolyhedron:
         rows ``rows`` (Q,) behind P (``behind``: the winners are carried through P onto the
         target's plane, their sides labelled by ``edge`` (the reflected pool's labels))."""
         pool, P, eps = self._pool, self.point, self.scene.epsilon
+        if getattr(self, "_coincident_of", (None,))[0] is not pool:
+            self._coincident_of = (pool,) + coincident_pieces(pool, eps)
+        _, ca, cr = self._coincident_of
         rows = T.row[b_of] if rows is None else rows
         u, inv = np.unique(rows, return_inverse=True)
-        i, r = _coincident_rows(pool, u, tie_rank(P, pool, self.scene.n_faces), eps)
+        # the pieces that coincide with each u and win the tie
+        i, k = expand_ranges(np.searchsorted(ca, u, "left"), np.searchsorted(ca, u, "right"))
+        rank = tie_rank(P, pool, self.scene.n_faces)
+        r = cr[k]
+        win = rank[r] < rank[u[i]]
+        i, r = i[win], r[win]
         if len(i) == 0:
             return ProjectedOccluders.empty()
         # every query whose piece is u[i]
@@ -632,9 +640,9 @@ class VisibilityPolyhedron:
         return out
 
     def cells_holding(self, directions, chunk=20000) -> np.ndarray:
-        """How many of ``oriented_cells`` hold each direction (M,): 1 wherever something is
-        seen, since the cells part the sphere of directions (0 where nothing is, or the
-        direction enters P's own solid)."""
+        """How many of ``oriented_cells`` hold each direction (M,). The cells part the sphere
+        of directions, so it should be 1 wherever something is seen (0 where nothing is, below
+        a surface point's horizon, or where the direction enters P's own solid)."""
         d = np.asarray(directions, float).reshape(-1, 3)
         out = np.zeros(len(d), np.int64)
         for s0, inside, t in self._holding(d, chunk):
@@ -930,58 +938,72 @@ def _open_seams(group, up, lab, a3, b3, tol):
 
 def tie_rank(P, pool, n_faces):
     """Which of two pool pieces that coincide (in one plane, overlapping) is seen from P: the
-    lower rank. Lights first (a light flush with a surface is seen: it emits there), then the
-    pieces P sees from their front, then those it sees from behind; among equals the lower
-    face id (M,)."""
+    lower rank. Lights seen from their lit side first (a light flush with a surface is seen:
+    it emits there), then the pieces P sees from their front, then those it sees from behind
+    (a light's back among them); among equals the lower face id (M,)."""
     front = pool.normals @ P - pool.offsets > 0
-    cls = np.where(pool.face >= n_faces, 0, np.where(front, 1, 2))
+    cls = np.where(front, np.where(pool.face >= n_faces, 0, 1), 2)
     return cls * (int(pool.face.max(initial=0)) + 1) + pool.face
 
 
-def _coincident_rows(pool, rows, rank, eps, budget=1_000_000):
-    """(i, r): pool pieces r that coincide with pool piece rows[i] and win the tie against it
-    (``rank``, :func:`tie_rank`): of another face, their bounding boxes overlapping, every
-    corner of each within eps of the other's plane. Neither hides the other by
-    the shaft's plane tests (a piece in the target's plane is seen edge-on from it)."""
-    rows = np.asarray(rows, np.int64)
-    valid = np.arange(pool.verts.shape[1])[None, :] < pool.nv[:, None]
-    out_i, out_r = [], []
-    step = max(1, budget // max(len(pool.nv), 1))
-    for s0 in range(0, len(rows), step):
-        a = rows[s0:s0 + step]
-        # boxes that overlap, by more than eps along two axes at least: pieces side by side in
-        # an axis-aligned plane (a subdivided wall) touch along one axis only
+def coincident_pieces(pool, eps, budget=1_000_000):
+    """(a, r) sorted by a: every ordered pair of pool pieces of different faces that coincide,
+    each corner of one within eps of the other's plane and the two overlapping wider than eps
+    (:func:`core.region.narrow_thin`; pieces side by side, which meet along a line, are no
+    pair). Neither hides the other by the shaft's plane tests (a piece in the target's plane
+    is seen edge-on from it); :func:`tie_rank` says which is seen."""
+    N, V = len(pool.nv), pool.verts.shape[1]
+    valid = np.arange(V)[None, :] < pool.nv[:, None]
+    out_a, out_r = [], []
+    step = max(1, budget // max(N, 1))
+    for s0 in range(0, N, step):
+        a = np.arange(s0, min(N, s0 + step))
+        # boxes that overlap, by more than eps along two axes at least (pieces side by side
+        # in an axis-aligned plane, a subdivided wall, touch along one axis only)
         span = np.minimum(pool.hi[None], pool.hi[a][:, None]) - np.maximum(pool.lo[None], pool.lo[a][:, None])
-        ov = np.all(span >= -eps, axis=2) & ((span > eps).sum(2) >= 2)
-        ov &= (rank[None] < rank[a][:, None]) & (pool.face[None] != pool.face[a][:, None])
+        ov = np.all(span >= -eps, axis=2) & ((span > eps).sum(2) >= 2) & (pool.face[None] != pool.face[a][:, None])
         i, r = np.nonzero(ov)
-        if len(i) == 0:
-            continue
         ai = a[i]
         # r's corners against a's plane, and a's against r's
         dr = np.einsum("nkd,nd->nk", pool.verts[r], pool.normals[ai]) - pool.offsets[ai][:, None]
         da = np.einsum("nkd,nd->nk", pool.verts[ai], pool.normals[r]) - pool.offsets[r][:, None]
         on = np.where(valid[r], np.abs(dr) <= eps, True).all(1) & np.where(valid[ai], np.abs(da) <= eps, True).all(1)
-        out_i.append(s0 + i[on])
+        out_a.append(ai[on])
         out_r.append(r[on])
-    if not out_i:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    return np.concatenate(out_i), np.concatenate(out_r)
+    a = np.concatenate(out_a) if out_a else np.zeros(0, np.int64)
+    r = np.concatenate(out_r) if out_r else np.zeros(0, np.int64)
+    if len(a):
+        # the part of r inside a, in a's plane (a is CCW about its normal, and so in its frame)
+        u, w = plane_frames(pool.normals[a])
+        O = pool.verts[a, 0]
+        to2 = lambda X: np.stack([((X - O[:, None]) * u[:, None]).sum(-1), ((X - O[:, None]) * w[:, None]).sum(-1)], -1)
+        A2, R2, rnv = to2(pool.verts[a]), to2(pool.verts[r]), pool.nv[r].copy()
+        reverse_rows(R2, rnv, np.flatnonzero(polygon_area_2d(R2, rnv) < 0))
+        X2, xnv = _clip_to(R2, rnv, None, A2, pool.nv[a])
+        k = ~narrow_thin(X2, xnv, eps)
+        a, r = a[k], r[k]
+    o = np.argsort(a, kind="stable")
+    return a[o], r[o]
 
 
 def _clip_to(poly, nv, lab, C2, Cnv):
     """Convex 2-D polygons (M,V,2) clipped to convex CCW polygons C2 (M,K,2) (Cnv (M,)) row by
-    row; the new sides are labelled CLIP_SHAFT (along C's sides)."""
+    row; the new sides are labelled CLIP_SHAFT (along C's sides). A side of (nearly) zero
+    length, a clipping by-product, has a direction of rounding noise and is left out."""
     K = C2.shape[1]
+    size = extent(C2, Cnv)
     for k in range(K):
         a = C2[:, k]
         b = C2[np.arange(len(Cnv)), (k + 1) % np.maximum(Cnv, 1)]
         m = np.stack([-(b - a)[:, 1], (b - a)[:, 0]], -1)
-        use = (k < Cnv) & (np.linalg.norm(b - a, axis=1) > 0)
+        use = (k < Cnv) & (np.linalg.norm(b - a, axis=1) > 1e-9 * size)
         m = np.where(use[:, None], m, 0.0)
         d = np.where(use, -(m * a).sum(1), 1.0)
-        poly, nv, lab = clip_halfspace(poly, nv, m, d, lab, CLIP_SHAFT)
-    return poly, nv, lab
+        if lab is None:
+            poly, nv = clip_halfspace(poly, nv, m, d)
+        else:
+            poly, nv, lab = clip_halfspace(poly, nv, m, d, lab, CLIP_SHAFT)
+    return (poly, nv) if lab is None else (poly, nv, lab)
 
 
 def _coincident_occluders(P, X3, xnv, labels, src, query, frame, C2, Cnv, eps, behind=None):

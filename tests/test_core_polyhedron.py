@@ -336,26 +336,28 @@ def test_of_two_faces_that_coincide_the_one_seen_from_its_front_is_seen():
     """Where pieces of two faces coincide (in one plane, overlapping), the shaft's plane tests
     let neither hide the other (each is seen edge-on from the other's plane), and both faces'
     cells held the directions into them. The one P sees from its front is seen now (of two
-    seen alike, the lower face id; a light before any face): the two quads that share a
-    triangle in opposite orientations, from free points on both sides (and under a card, so
-    that it is seen behind P too), name it ahead of P and behind it; a card on a floor (both
-    seen from the front) and a light flush with the floor name the floor and the light (the
-    light's directions named the floor before); and every direction lies in one cell, where
-    14 % to 39 % of those seen lay in two before at the points that see the triangle, and
-    21 % on the floor."""
+    seen alike, the lower face id; a light seen from its lit side before any face): the two quads that share a
+    triangle in opposite orientations, from free points on both sides (and between two cards,
+    so that it is seen behind P too), name it ahead of P and behind it; a card facing down
+    on a floor and a light flush with the floor name the floor and the light (they named the
+    card and the floor before); and every direction lies in one cell, where 13 % to 36 % of
+    those seen lay in two before at the points that see the triangle (and from under it every
+    direction behind P into it named the other face), and 21 % of those to the floor."""
     import core
     from oracles import first_into_triangle
-    # and a card above them, so that from under it the triangle is seen behind P too
+    # and a card above them and one below, so that from between them the triangle is seen
+    # behind P too, from both sides
     V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0.3], [0, 1, 0], [1, 1, -0.3],
-                  [-1, -1, 1], [2, -1, 1], [2, 2, 1], [-1, 2, 1]], float)
-    scene = core.Scene.from_polygons(V, [[0, 1, 2, 3], [0, 3, 4, 1], [5, 6, 7, 8]])
+                  [-1, -1, 1], [2, -1, 1], [2, 2, 1], [-1, 2, 1],
+                  [-1, -1, -1], [-1, 2, -1], [2, 2, -1], [2, -1, -1]], float)
+    scene = core.Scene.from_polygons(V, [[0, 1, 2, 3], [0, 3, 4, 1], [5, 6, 7, 8], [9, 10, 11, 12]])
     d = np.random.default_rng(7).normal(size=(100_000, 3))
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     n_seen = []
-    for P in ([0.3, 0.3, 2], [0.3, 0.3, -2], [0.8, 0.6, 0.7], [0.2, 0.7, -1.5], [2, 0.3, 0.05], [0.3, 0.2, 0.5]):
+    for P in ([0.8, 0.6, 0.7], [0.2, 0.7, -0.6], [2, 0.3, 0.05], [0.3, 0.2, 0.5], [0.3, 0.2, -0.5]):
         P = np.array(P, float)
         vp = visibility_polyhedron(scene, P)
-        front = 0 if scene.face_normals[0] @ (P - V[0]) > 0 else 1
+        front = 0 if P[2] > 0 else 1           # the shared triangle lies in z = 0, face 0's copy facing up
         seen = scene.first_face(np.broadcast_to(P, d.shape), d, include_lights=True) >= 0
         ahead = first_into_triangle(scene, P, d, V[[0, 1, 3]], [0, 1])
         # behind P, along the segments of the directions that see something ahead
@@ -366,12 +368,14 @@ def test_of_two_faces_that_coincide_the_one_seen_from_its_front_is_seen():
         n_seen.append((int(ahead.sum()), int(behind.sum())))
         assert np.all(vp.cells_holding(d[seen]) == 1), P
     assert np.all(np.sum(n_seen, 0) > 1000), n_seen
-    # a card on a floor, and a light flush with the floor
+    # a card facing down on a floor (face 0, so that it is the first cell found), and a light
+    # flush with the floor
+    card = [[-1, -1, 0], [-1, 0, 0], [0, 0, 0], [0, -1, 0]]
     floor = [[-2, -2, 0], [2, -2, 0], [2, 2, 0], [-2, 2, 0]]
-    card = [[-1, -1, 0], [0, -1, 0], [0, 0, 0], [-1, 0, 0]]
     light = core.AreaLight.from_power([[0.2, 0.2, 0], [1, 0.2, 0], [1, 1, 0], [0.2, 1, 0]], watts=10)
     assert light.normal[2] > 0
-    scene = core.Scene.from_polygons(np.array(floor + card, float), [[0, 1, 2, 3], [4, 5, 6, 7]], [light])
+    scene = core.Scene.from_polygons(np.array(card + floor, float), [[0, 1, 2, 3], [4, 5, 6, 7]], [light])
+    assert scene.face_normals[0][2] < 0 < scene.face_normals[1][2]
     P = np.array([0.1, 0.1, 1.0])
     vp = visibility_polyhedron(scene, P)
     down = d[d[:, 2] < 0]
@@ -380,8 +384,17 @@ def test_of_two_faces_that_coincide_the_one_seen_from_its_front_is_seen():
     on_light = (x[:, 0] > 0.21) & (x[:, 0] < 0.99) & (x[:, 1] > 0.21) & (x[:, 1] < 0.99)
     on_floor = (np.abs(x[:, :2]) < 1.99).all(1)
     got = vp.face_at(down)
-    assert np.all(got[on_card] == 0) and np.all(got[on_light] == scene.n_faces)
+    assert np.all(got[on_card] == 1) and np.all(got[on_light] == scene.n_faces)
     assert np.all(vp.cells_holding(down[on_floor]) == 1)
+    # pieces side by side in one plane (a tilted square's two triangles) meet along a line:
+    # they are no pair; the card and the floor, and the light and the floor, are
+    from core.polyhedron import coincident_pieces, targets_and_pool
+    tilt = core.Scene.from_polygons(np.array([[0, 0, 0], [1, 0, 0.5], [1, 1, 0.7], [0, 1, 0.2]], float),
+                                    [[0, 1, 2], [0, 2, 3]])
+    assert len(coincident_pieces(targets_and_pool(tilt)[-1], tilt.epsilon)[0]) == 0
+    pool = targets_and_pool(scene)[-1]
+    a, r = coincident_pieces(pool, scene.epsilon)
+    assert sorted(zip(pool.face[a].tolist(), pool.face[r].tolist())) == [(0, 1), (1, 0), (1, 2), (2, 1)]
 
 
 def test_a_seam_of_the_face_behind_parts_no_two_cells():
