@@ -308,7 +308,8 @@ def test_a_triangle_two_faces_share_bounds_the_other_triangles():
     face's region and dropped: 2 chains stayed open at each of these 5 points (and from beside
     them 755 of 100,000 directions disagreed with embree). Now none is open and every
     direction agrees with embree, except those into the shared triangle, where the two faces
-    lie at the same depth and V_P names one of them, not always embree's. From above, where
+    lie at the same depth and V_P names the one seen from its front, not always embree's
+    (test_of_two_faces_that_coincide_the_one_seen_from_its_front_is_seen). From above, where
     both of a quad's triangles are seen, its cell is one loop of its four edges: the seam
     between them bounds nothing."""
     import core

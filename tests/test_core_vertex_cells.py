@@ -633,8 +633,8 @@ def test_a_triangle_two_faces_share_bounds_their_other_triangles(v):
     Now no chain is open at either (at 460 one more, elsewhere, stayed open until a target
     side was covered alongside an occluder side taken as on it: 3 pieces on face 497 with
     face 241 behind; test_core_region), and the directions that disagree are only those into
-    the shared triangle, where the two faces lie at the same depth and V_P names one of them,
-    embree perhaps the other."""
+    the shared triangle, where the two faces lie at the same depth and V_P names the one seen
+    from its front, embree perhaps the other."""
     from scenes import suzanne
     scene = suzanne()
     p = scene.vertices[v]
