@@ -946,6 +946,12 @@ def tie_rank(P, pool, n_faces):
     return cls * (int(pool.face.max(initial=0)) + 1) + pool.face
 
 
+def _to_frame(X, O, u, w):
+    """2-D coordinates (M,V,2) of points X (M,V,3) in the frames (O, u, w) (M,3 each)."""
+    d = X - O[:, None]
+    return np.stack([(d * u[:, None]).sum(-1), (d * w[:, None]).sum(-1)], -1)
+
+
 def coincident_pieces(pool, eps, budget=1_000_000):
     """(a, r) sorted by a: every ordered pair of pool pieces of different faces that coincide,
     each corner of one within eps of the other's plane and the two overlapping wider than eps
@@ -976,8 +982,7 @@ def coincident_pieces(pool, eps, budget=1_000_000):
         # the part of r inside a, in a's plane (a is CCW about its normal, and so in its frame)
         u, w = plane_frames(pool.normals[a])
         O = pool.verts[a, 0]
-        to2 = lambda X: np.stack([((X - O[:, None]) * u[:, None]).sum(-1), ((X - O[:, None]) * w[:, None]).sum(-1)], -1)
-        A2, R2, rnv = to2(pool.verts[a]), to2(pool.verts[r]), pool.nv[r].copy()
+        A2, R2, rnv = _to_frame(pool.verts[a], O, u, w), _to_frame(pool.verts[r], O, u, w), pool.nv[r]
         reverse_rows(R2, rnv, np.flatnonzero(polygon_area_2d(R2, rnv) < 0))
         X2, xnv = _clip_to(R2, rnv, None, A2, pool.nv[a])
         k = ~narrow_thin(X2, xnv, eps)
@@ -1012,9 +1017,9 @@ def _coincident_occluders(P, X3, xnv, labels, src, query, frame, C2, Cnv, eps, b
     ``frame`` = (O, U, W, n) (M,3 each), clipped to the query's region (C2 (M,K,2), Cnv (M,),
     one row per piece). ``behind`` = (normals, offsets) (M,3), (M,): the pieces lie in that
     plane behind P (a face behind P that another face coincides with, in a pair region): they
-    are clipped there to the region carried through P, then carried onto the target's plane
-    (whole, a piece reaching past the plane through P parallel to the target's would not
-    meet it)."""
+    are clipped there to the region carried through P before they are carried onto the
+    target's plane (a whole piece can reach past the plane through P parallel to the
+    target's, where the carry through P has no image)."""
     O, U, W, n = frame
     lab = labels.copy()
     nv = xnv
@@ -1026,10 +1031,9 @@ def _coincident_occluders(P, X3, xnv, labels, src, query, frame, C2, Cnv, eps, b
         CA = P + (P - C3) * s[..., None]
         uA, wA = plane_frames(nA)
         OA = CA[:, 0]
-        to2 = lambda X, o, u, w: np.stack([((X - o[:, None]) * u[:, None]).sum(-1), ((X - o[:, None]) * w[:, None]).sum(-1)], -1)
-        CA2 = to2(CA, OA, uA, wA)
-        reverse_rows(CA2, Cnv.copy(), np.flatnonzero(polygon_area_2d(CA2, Cnv) < 0))
-        XA2 = to2(X3, OA, uA, wA)
+        CA2 = _to_frame(CA, OA, uA, wA)
+        reverse_rows(CA2, Cnv, np.flatnonzero(polygon_area_2d(CA2, Cnv) < 0))
+        XA2 = _to_frame(X3, OA, uA, wA)
         reverse_rows(XA2, nv, np.flatnonzero(polygon_area_2d(XA2, nv) < 0), lab)
         XA2, nv, lab = _clip_to(XA2, nv, lab, CA2, Cnv)
         X = OA[:, None] + XA2[..., :1] * uA[:, None] + XA2[..., 1:] * wA[:, None]
@@ -1038,8 +1042,7 @@ def _coincident_occluders(P, X3, xnv, labels, src, query, frame, C2, Cnv, eps, b
         X = P + (P - X) * t[..., None]
     else:
         X = X3
-    d = X - O[:, None]
-    poly = np.stack([(d * U[:, None]).sum(-1), (d * W[:, None]).sum(-1)], -1)
+    poly = _to_frame(X, O, U, W)
     flip = polygon_area_2d(poly, nv) < 0
     reverse_rows(poly, nv, np.flatnonzero(flip), lab)
     if behind is None:
