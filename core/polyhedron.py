@@ -151,7 +151,7 @@ class VisibilityPolyhedron:
     vcells (list of VCell, each once), oriented_cells (a free point's cells from both ends),
     halfcells (all VE half-cells), open_chains (ids of the half-cells in chains that did not
     close, left out of the cells: none at the 320 vertices of 40 interpenetrating random
-    boxes, 3 pieces at one of Suzanne's every 20th vertex; a chain that would close into a
+    boxes nor at Suzanne's every 20th vertex; a chain that would close into a
     loop narrower than ε is dropped as such loops are, and so is one that copies pieces
     already there; one of two pieces or more whose end and start lie on one scene edge seen
     from P is closed along it where rays just inside, every 8 gaps along it, see its faces),
@@ -952,6 +952,14 @@ def _to_frame(X, O, u, w):
     return np.stack([(d * u[:, None]).sum(-1), (d * w[:, None]).sum(-1)], -1)
 
 
+def _carry(X, P, n, h):
+    """Points X (M,V,3) carried through P (central projection) onto the planes
+    {Y : (Y - P)·n = h} (n (M,3), h (M,)): where the line from P through each point meets it."""
+    den = ((X - P) * n[:, None]).sum(-1)
+    t = h[:, None] / np.where(np.abs(den) > 0, den, 1.0)
+    return P + (X - P) * t[..., None]
+
+
 def coincident_pieces(pool, eps, budget=1_000_000):
     """(a, r) sorted by a: every ordered pair of pool pieces of different faces that coincide,
     each corner of one within eps of the other's plane and the two overlapping wider than eps
@@ -1026,9 +1034,7 @@ def _coincident_occluders(P, X3, xnv, labels, src, query, frame, C2, Cnv, eps, b
     if behind is not None:
         nA, oA = behind
         C3 = O[:, None] + C2[..., :1] * U[:, None] + C2[..., 1:] * W[:, None]
-        den = ((P - C3) * nA[:, None]).sum(-1)
-        s = (oA - nA @ P)[:, None] / np.where(np.abs(den) > 0, den, 1.0)
-        CA = P + (P - C3) * s[..., None]
+        CA = _carry(C3, P, nA, oA - nA @ P)
         uA, wA = plane_frames(nA)
         OA = CA[:, 0]
         CA2 = _to_frame(CA, OA, uA, wA)
@@ -1036,10 +1042,7 @@ def _coincident_occluders(P, X3, xnv, labels, src, query, frame, C2, Cnv, eps, b
         XA2 = _to_frame(X3, OA, uA, wA)
         reverse_rows(XA2, nv, np.flatnonzero(polygon_area_2d(XA2, nv) < 0), lab)
         XA2, nv, lab = _clip_to(XA2, nv, lab, CA2, Cnv)
-        X = OA[:, None] + XA2[..., :1] * uA[:, None] + XA2[..., 1:] * wA[:, None]
-        den = ((P - X) * n[:, None]).sum(-1)
-        t = ((O - P) * n).sum(1)[:, None] / np.where(np.abs(den) > 0, den, 1.0)
-        X = P + (P - X) * t[..., None]
+        X = _carry(OA[:, None] + XA2[..., :1] * uA[:, None] + XA2[..., 1:] * wA[:, None], P, n, ((O - P) * n).sum(1))
     else:
         X = X3
     poly = _to_frame(X, O, U, W)
@@ -1086,9 +1089,7 @@ def _back_occluders(P, C3, Cnv, a_src, rpool, T, b_of, eps, folded=None):
     nA[s < 0] *= -1
     oA[s < 0] *= -1
     # central projection of C3 onto the reflected A plane
-    den = ((C3 - P) * nA[:, None]).sum(-1)
-    tt = (oA - nA @ P)[:, None] / np.where(np.abs(den) > 0, den, 1.0)
-    CA = P + (C3 - P) * tt[..., None]
+    CA = _carry(C3, P, nA, oA - nA @ P)
     u, w = plane_frames(nA)
     OA = CA[:, 0]
     fold = np.zeros(len(a_src), bool) if folded is None else folded[rpool.face[a_src]]
@@ -1099,11 +1100,7 @@ def _back_occluders(P, C3, Cnv, a_src, rpool, T, b_of, eps, folded=None):
     q = occ.query
     X = OA[q][:, None] + occ.poly[..., :1] * u[q][:, None] + occ.poly[..., 1:] * w[q][:, None]
     nB, OB = T.normals[b_of[q]], T.O[b_of[q]]
-    den = ((X - P) * nB[:, None]).sum(-1)
-    tb = ((OB - P) * nB).sum(1)[:, None] / np.where(np.abs(den) > 0, den, 1.0)
-    XB = P + (X - P) * tb[..., None]
-    d = XB - OB[:, None]
-    poly = np.stack([(d * T.U[b_of[q]][:, None]).sum(-1), (d * T.W[b_of[q]][:, None]).sum(-1)], -1)
+    poly = _to_frame(_carry(X, P, nB, ((OB - P) * nB).sum(1)), OB, T.U[b_of[q]], T.W[b_of[q]])
     area = polygon_area_2d(poly, occ.nv)
     lab = occ.labels.copy()
     flip = area < 0

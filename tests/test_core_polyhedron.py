@@ -326,7 +326,7 @@ def test_a_triangle_two_faces_share_bounds_the_other_triangles():
         ref = scene.first_face(np.broadcast_to(P, d.shape), d, include_lights=True)
         shared = first_into_triangle(scene, P, d, V[[0, 1, 3]], [0, 1])
         assert np.all(got[~shared] == ref[~shared]), P
-        assert np.isin(got[shared], [0, 1]).all(), P
+        assert np.all(got[shared] == (0 if P[2] > 0 else 1)), P      # the copy seen from its front
         if P[2] == 2:
             cells = [c for c in vp.oriented_cells if c.downface == 0]
             assert len(cells) == 1 and len(cells[0].boundaries) == 1

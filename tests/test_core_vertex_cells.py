@@ -644,7 +644,9 @@ def test_a_triangle_two_faces_share_bounds_their_other_triangles(v):
     got, ref = vp.face_at(d), embree_faces_through(scene, p, d)
     shared = first_into_triangle(scene, p, d, scene.vertices[[70, 137, 138]], [142, 143])
     assert np.all(got[~shared] == ref[~shared]), (got[~shared] != ref[~shared]).sum()
-    assert np.isin(got[shared], [142, 143]).all()
+    # the face whose copy of it P sees from its front (the triangle lies in x = 0, face 142's
+    # copy facing -x)
+    assert np.all(got[shared] == (142 if p[0] < 0 else 143))
 
 
 def test_a_side_along_an_edge_and_a_target_side_at_one_corner_leave_no_chain_open():
