@@ -960,24 +960,26 @@ def _carry(X, P, n, h):
     return P + (X - P) * t[..., None]
 
 
-def coincident_pieces(pool, eps, budget=1_000_000):
-    """(a, r) sorted by a: every ordered pair of pool pieces of different faces that coincide,
-    each corner of one within eps of the other's plane and the two overlapping wider than eps
-    (:func:`core.region.narrow_thin`; pieces side by side, which meet along a line, are no
-    pair). Neither hides the other by the shaft's plane tests (a piece in the target's plane
-    is seen edge-on from it); :func:`tie_rank` says which is seen."""
-    N, V = len(pool.nv), pool.verts.shape[1]
+def coincident_pieces(pool, eps, budget=4_000_000):
+    """(a, r) sorted by a, then r: every ordered pair of pool pieces of different faces that
+    coincide, each corner of one within eps of the other's plane and the two overlapping wider
+    than eps (:func:`core.region.narrow_thin`; pieces side by side, which meet along a line,
+    are no pair). Neither hides the other by the shaft's plane tests (a piece in the target's
+    plane is seen edge-on from it); :func:`tie_rank` says which is seen. The candidates are
+    the pairs of boxes that overlap (:func:`_box_pairs`), tested in blocks of about
+    ``budget``."""
+    V = pool.verts.shape[1]
     valid = np.arange(V)[None, :] < pool.nv[:, None]
     out_a, out_r = [], []
-    step = max(1, budget // max(N, 1))
-    for s0 in range(0, N, step):
-        a = np.arange(s0, min(N, s0 + step))
+    I, J = _box_pairs(pool.lo, pool.hi, eps)
+    for s0 in range(0, len(I), budget):
+        i, j = I[s0:s0 + budget], J[s0:s0 + budget]
         # boxes that overlap, by more than eps along two axes at least (pieces side by side
         # in an axis-aligned plane, a subdivided wall, touch along one axis only)
-        span = np.minimum(pool.hi[None], pool.hi[a][:, None]) - np.maximum(pool.lo[None], pool.lo[a][:, None])
-        ov = np.all(span >= -eps, axis=2) & ((span > eps).sum(2) >= 2) & (pool.face[None] != pool.face[a][:, None])
-        i, r = np.nonzero(ov)
-        ai = a[i]
+        span = np.minimum(pool.hi[i], pool.hi[j]) - np.maximum(pool.lo[i], pool.lo[j])
+        ov = np.all(span >= -eps, axis=1) & ((span > eps).sum(1) >= 2) & (pool.face[i] != pool.face[j])
+        i, j = i[ov], j[ov]
+        ai, r = np.concatenate([i, j]), np.concatenate([j, i])
         # r's corners against a's plane, and a's against r's
         dr = np.einsum("nkd,nd->nk", pool.verts[r], pool.normals[ai]) - pool.offsets[ai][:, None]
         da = np.einsum("nkd,nd->nk", pool.verts[ai], pool.normals[r]) - pool.offsets[r][:, None]
@@ -995,8 +997,61 @@ def coincident_pieces(pool, eps, budget=1_000_000):
         X2, xnv = _clip_to(R2, rnv, None, A2, pool.nv[a])
         k = ~narrow_thin(X2, xnv, eps)
         a, r = a[k], r[k]
-    o = np.argsort(a, kind="stable")
+    o = np.lexsort((r, a))
     return a[o], r[o]
+
+
+def _box_pairs(lo, hi, eps, per_piece=64):
+    """(i, j), i < j: every pair of boxes (lo, hi (N,3)) that overlap within eps, and some
+    that do not. The boxes are binned in a grid of cells the size of the median box: those
+    that span at most ``per_piece`` cells pair with the others of each cell they reach (each
+    pair once), the larger ones with every box. A subdivided room's wall tiles then meet
+    their neighbours only, where a sweep along one axis meets every tile of the two walls
+    square to it."""
+    N = len(lo)
+    if N < 2:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    ext = (hi - lo).max(1)
+    h = max(float(np.median(ext)), 4 * eps, 1e-300)
+    c0 = np.floor((lo - eps) / h).astype(np.int64)
+    c1 = np.floor((hi + eps) / h).astype(np.int64)
+    n = (c1 - c0 + 1)
+    many = n.astype(float).prod(1) > per_piece          # (in float: a floor in cells of a pebble)
+    small, big = np.flatnonzero(~many), np.flatnonzero(many)
+    # (piece, cell) for the small ones: every cell of each box
+    p, k = expand_ranges(np.zeros(len(small), np.int64), n[small].prod(1))
+    p = small[p]
+    nn = n[p]
+    cx = c0[p, 0] + k % nn[:, 0]
+    cy = c0[p, 1] + (k // nn[:, 0]) % nn[:, 1]
+    cz = c0[p, 2] + k // (nn[:, 0] * nn[:, 1])
+    key = np.stack([cx, cy, cz], 1)
+    key -= key.min(0)
+    span = key.max(0) + 1
+    cid = (key[:, 0] * span[1] + key[:, 1]) * span[2] + key[:, 2]
+    o = np.lexsort((p, cid))
+    cid, p = cid[o], p[o]
+    # within each cell, each member with those after it
+    first = np.flatnonzero(np.concatenate([[True], cid[1:] != cid[:-1]]))
+    end = np.repeat(np.append(first[1:], len(cid)), np.diff(np.append(first, len(cid))))
+    a, b = expand_ranges(np.arange(len(cid)) + 1, end)
+    i, j = p[a], p[b]
+    pair = np.unique(np.minimum(i, j) * N + np.maximum(i, j))
+    I, J = pair // N, pair % N
+    # the large boxes against every box, their overlap tested here (in blocks of rows)
+    is_big = np.zeros(N, bool)
+    is_big[big] = True
+    out_i, out_j = [I], [J]
+    step = max(1, 2_000_000 // N)
+    for b0 in range(0, len(big), step):
+        q = big[b0:b0 + step]
+        ov = np.all((np.minimum(hi[q][:, None], hi[None]) - np.maximum(lo[q][:, None], lo[None])) >= -eps, axis=2)
+        # (a pair of two large boxes once: from the lower)
+        ov &= ~(is_big[None] & (np.arange(N)[None] <= q[:, None]))
+        x, r = np.nonzero(ov)
+        out_i.append(np.minimum(q[x], r))
+        out_j.append(np.maximum(q[x], r))
+    return np.concatenate(out_i), np.concatenate(out_j)
 
 
 def _clip_to(poly, nv, lab, C2, Cnv):

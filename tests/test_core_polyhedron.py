@@ -398,6 +398,35 @@ def test_of_two_faces_that_coincide_the_one_seen_from_its_front_is_seen():
     assert sorted(zip(pool.face[a].tolist(), pool.face[r].tolist())) == [(0, 1), (1, 0), (1, 2), (2, 1)]
 
 
+def test_box_pairs_holds_every_pair_of_boxes_that_overlap():
+    """The candidates of :func:`core.polyhedron.coincident_pieces` (a grid of cells the size
+    of the median box; the large boxes against all): every pair of boxes that overlap within
+    eps is there, once, on random boxes of sizes 1e-4 to 10 (a floor among pebbles), on a
+    subdivided room's wall tiles, and where all boxes are one point."""
+    from core.polyhedron import _box_pairs
+    rng = np.random.default_rng(5)
+    eps = 1e-6
+    lo = rng.uniform(-5, 5, (600, 3))
+    size = 10 ** rng.uniform(-4, 1, (600, 3))
+    size[:20, 2] = 0                                   # flat ones
+    cases = [(lo, lo + size)]
+    # two walls of 30 x 30 tiles square to x, meeting a floor of tiles along an edge
+    g = np.stack(np.meshgrid(np.arange(30), np.arange(30), indexing="ij"), -1).reshape(-1, 2) / 30
+    wall = lambda x: (np.c_[np.full(900, x), g], np.c_[np.full(900, x), g + 1 / 30])
+    floor = (np.c_[g[:, :1], np.zeros(900), g[:, 1:]], np.c_[g[:, :1] + 1 / 30, np.zeros(900), g[:, 1:] + 1 / 30])
+    cases.append(tuple(np.concatenate(z) for z in zip(wall(0.0), wall(1.0), floor)))
+    cases.append((np.zeros((5, 3)), np.zeros((5, 3))))
+    for lo, hi in cases:
+        i, j = _box_pairs(lo, hi, eps)
+        assert np.all(i < j)
+        got = i * len(lo) + j
+        assert len(np.unique(got)) == len(got)
+        ov = np.all((np.minimum(hi[:, None], hi[None]) - np.maximum(lo[:, None], lo[None])) >= -eps, axis=2)
+        a, b = np.nonzero(np.triu(ov, 1))
+        assert np.isin(a * len(lo) + b, got).all()
+        assert len(got) < 0.2 * len(lo) ** 2 or len(lo) < 10
+
+
 def test_a_seam_of_the_face_behind_parts_no_two_cells():
     """Seen from a free point (Suzanne's center) and from its vertex 140, no two cells of one
     pair of faces (and frame) are parted by DIAGONAL boundaries that run back along each
