@@ -127,6 +127,17 @@ class _Faces:
         self.tri = np.concatenate(tris)
         self.tri_piece = np.concatenate(piece)
         self.oracle = RayOracle(self.tri)
+        # pieces of other faces that coincide with each piece (one plane, overlapping), as a
+        # CSR over pieces: a line crossing the shared part meets both at one depth (found once
+        # a scene: the 0-cells' walks and the 1-cells' each make their own _Faces)
+        pairs = getattr(scene, "_coincident_pieces", None)
+        if pairs is None:
+            from .polyhedron import coincident_pieces
+            from .shaft import OccluderPool
+            pairs = scene._coincident_pieces = coincident_pieces(OccluderPool.from_scene(scene), scene.epsilon)
+        a, r = pairs
+        self.tie_ptr = np.concatenate([[0], np.cumsum(np.bincount(a, minlength=len(nv)))])
+        self.tie_other = r
 
     def free_between(self, o, u, t0, t1, eps, step):
         """(M,) bool: no confirmed crossing farther than ``step`` inside (t0, t1), and none left
@@ -197,7 +208,10 @@ class _Faces:
             graze = np.abs(nu) <= 1e-12
             tstar = (sc.piece_offsets[pc] - _dot(n, o[cand])) / np.where(graze, 1.0, nu)
             x = o[cand] + tstar[:, None] * u[cand]
-            conf = ~graze & inside_face_strictly(sc, x, pc, eps) & ((tstar - cur[cand]) * sgn[cand] > 0)
+            ahead = ~graze & ((tstar - cur[cand]) * sgn[cand] > 0)
+            conf = ahead & inside_face_strictly(sc, x, pc, eps)
+            if len(self.tie_other):
+                pc, conf = self._tied(pc, conf, ahead, x, d[cand], eps)
             res_t[cand[conf]] = tstar[conf]
             res_p[cand[conf]] = pc[conf]
             active[cand[conf]] = False
@@ -208,6 +222,35 @@ class _Faces:
             if it == max_iter - 1:
                 unresolved[nxt] = True
         return res_t, res_p, unresolved, res_skip
+
+    def _tied(self, pc, conf, ahead, x, d, eps):
+        """Of the pieces crossed at x (M,3) walking along d: the piece hit (pc, confirmed where
+        ``conf``) and the pieces that coincide with it and hold x strictly inside
+        (``tie_other``), the one seen (:func:`tie_rank`'s rule, as V_P's: a piece seen from its
+        front before one seen from behind, then the lower face id). A hit near the edge of the
+        piece hit but inside one that coincides with it is confirmed on that one (stepping
+        past it would step past both). Returns the pieces and whether each is confirmed."""
+        sc = self.scene
+        k = np.flatnonzero(ahead & (self.tie_ptr[pc + 1] > self.tie_ptr[pc]))
+        if not len(k):
+            return pc, conf
+        i, slot = expand_ranges(self.tie_ptr[pc[k]], self.tie_ptr[pc[k] + 1])
+        i = k[i]
+        q = self.tie_other[slot]
+        ok = inside_face_strictly(sc, x[i], q, eps)
+        i, q = i[ok], q[ok]
+        F = int(sc.piece_face.max(initial=0)) + 1
+        P = len(sc.piece_face)
+
+        def key(p, dd):
+            back = _dot(sc.piece_normals[p], dd) >= 0
+            return (back * F + sc.piece_face[p]) * P + p
+
+        best = np.where(conf, key(pc, d), np.iinfo(np.int64).max)
+        np.minimum.at(best, i, key(q, d[i]))
+        won = best < np.iinfo(np.int64).max
+        pc = np.where(won, best % P, pc)
+        return pc, conf | won
 
 
 # ---------------------------------------------------------------------------- candidates

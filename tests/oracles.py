@@ -243,9 +243,9 @@ def vertex_cell_rays(scene, sk, seed=3, vertices=None):
     be the cell's down blocker, and along the reversed ray its up blocker (OWN: the reversed
     direction enters the vertex's own solid, or the line crosses the vertex's surface there,
     :func:`line_crosses_surface`: either way the segment ends at the vertex; a face behind
-    only where the line does not cross it). Where two faces coincide, either is the first
-    (:func:`_first_or_tied`). ``vertices``: only those vertices' cells (default all). Returns
-    (agreeing, total)."""
+    only where the line does not cross it). Where two faces coincide, the one met from its
+    front is the first (:func:`brute_first_hit`), as V_P has it. ``vertices``: only those
+    vertices' cells (default all). Returns (agreeing, total)."""
     from core.polyhedron import OWN
     from core.vertex_cells import vertex_polyhedron
     from core.vertex_one_cells import VE_V
@@ -274,27 +274,13 @@ def vertex_cell_rays(scene, sk, seed=3, vertices=None):
         O, tiny = np.repeat(P[None], len(d), 0), np.full(len(d), 1e-9 * scene.size)
         fwd, t_fwd = brute_first_hit(scene, O, d, tiny)
         back, t_back = brute_first_hit(scene, O, -d, tiny)
-        fwd_ok = _first_or_tied(scene, fwd, t_fwd, down, O, d)
-        back_up = _first_or_tied(scene, back, t_back, up, O, -d)
+        fwd_ok = fwd == down
+        back_up = back == up
         crosses = line_crosses_surface(scene, P, d)
         back_ok = np.where(up == OWN, ~vp.is_free(-d) | crosses, back_up & vp.is_free(-d) & ~crosses)
         total += len(mine)
         agree += int((fwd_ok & back_ok).sum())
     return agree, total
-
-
-def _first_or_tied(scene, hit, t_hit, want, o, u):
-    """(M,) whether face ``want`` is the first face along each ray (o, u), hit first at
-    t_hit: it is ``hit``, or it is crossed at that same t, inside or on its boundary (within
-    1e-9 of the scene's size): two faces that coincide there are both first (Suzanne's two
-    quads at its mirror plane share a triangle)."""
-    ok = hit == want
-    tol = 1e-9 * scene.size
-    # any convex piece of the face (a non-planar face's triangle), not only the one the ray is
-    # deepest in
-    for i, t, inside in _piece_crossings(scene, want, o, u, np.flatnonzero(~ok & (want >= 0) & np.isfinite(t_hit))):
-        ok[i] |= abs(t - t_hit[i]) <= tol and inside >= -tol
-    return ok
 
 
 def _to_other_sides(vp, pieces, x):
@@ -337,7 +323,10 @@ def brute_first_hit(scene, o, u, t_min, chunk=2048):
     pieces: for each ray (o, u) the first face whose closed piece it crosses at t > t_min
     (M,), against every piece. Returns (face (M,), t (M,)): -1 and inf where nothing is hit.
     A ray through a piece's boundary hits it (within 1e-12 of the scene's size); one along its
-    plane does not."""
+    plane does not. Where pieces of two faces lie in one plane (normals within 1e-6 rad, either
+    way round) and the ray crosses both within ε of the first hit, the one it meets from its
+    front is first, then the lower face id (the rule the core follows for faces that
+    coincide; among pieces that only cross there, at an angle, the nearest is first)."""
     A, B, _, owner = _pieces(scene)
     n, off = scene.piece_normals, scene.piece_offsets
     inward = np.cross(n[:, None, :], B - A)              # in-plane edge normals, into the piece
@@ -356,7 +345,17 @@ def brute_first_hit(scene, o, u, t_min, chunk=2048):
         inside = (np.einsum("mfd,fkd->mfk", x, inward) - base[None]).min(2) >= -1e-12 * scene.size
         t = np.where(ok & inside, t, np.inf)
         j = t.argmin(1)
-        tj = t[np.arange(len(oo)), j]
+        rows = np.arange(len(oo))
+        tj = t[rows, j]
+        # pieces in the first one's plane crossed within ε of it: ties, by the rule
+        with np.errstate(invalid="ignore"):
+            near = np.abs(t - tj[:, None]) * np.abs(den) <= scene.epsilon
+        m = np.flatnonzero(near.sum(1) > 1)
+        if len(m):
+            par = np.linalg.norm(np.cross(n[j[m]][:, None, :], n[None]), axis=2) <= 1e-6
+            rank = np.where(den[m] < 0, 0, 1) * (owner.max() + 1) + owner[None]
+            j[m] = np.where(near[m] & par, rank, np.iinfo(np.int64).max).argmin(1)
+            tj = t[rows, j]
         face[s:s + chunk] = np.where(np.isfinite(tj), owner[j], -1)
         t_hit[s:s + chunk] = tj
     return face, t_hit

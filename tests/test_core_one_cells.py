@@ -350,26 +350,12 @@ def test_face_exits_both_ways_in_one_pass_are_each_way_alone(interpenetrating, k
     assert found > 100, found
 
 
-def brute_force_disagreements(scene, sk, G):
-    """Rays from the outer contacts of every 0-cell and of lines inside every 1-cell (5 per
-    cell), and along the spans between the contacts of each 0-cell and of lines inside every
-    1-cell (3 per cell), cast by float64 brute force (:func:`oracles.brute_first_hit`): (rays
-    cast per kind: 0-cells, 1-cells' blockers, 1-cells' spans; disagreeing rays; which of
-    those ε explains; the kind of each). A disagreement is explained where the ray passes within 2 ε of an edge before
-    the exact hit (the ε-thickened model touches that edge, and ends the segment there or
-    lets it pass a face's rim, where the exact geometry does not), or where a face is crossed
-    within 2 steps of the contact (the exact hit, or the recorded blocker, which the caster
-    starting a step out does not see: the construction resolves the crossings at a contact,
-    its CROSS 0-cells, to within a step); a span's far contact likewise (a line within ε of
-    that edge at a shallow angle to its face crosses the face a few ε before it: on Suzanne
-    3 to 16 ε before, along one EEE cell)."""
-    from oracles import brute_first_hit, face_crossing, nearest_edge_distance
+def skeleton_rays(sk, G):
+    """The rays of :func:`brute_force_disagreements`: from the outer contacts of every 0-cell
+    and of lines inside every 1-cell, and along the spans between contacts. Returns origins,
+    directions, the blocker each must meet first (-2: a span, free), the span's length (inf
+    for a blocker ray) and the kind (0: 0-cells, 1: 1-cells' blockers, 2: 1-cells' spans)."""
     from test_core_skeleton import generator_params
-    eps = scene.epsilon
-    # a line passes within ε of its contacts, not through them: a face of a contact's own
-    # generator can be crossed a little before or after it. Within 10 ε (the construction's
-    # step) a crossing is the contact itself
-    tiny = 10 * eps
     O, D, want, span = [], [], [], []
     for i in np.flatnonzero(sk.kind < 3):
         o, u = sk.line_point[i], sk.line_dir[i]
@@ -395,7 +381,29 @@ def brute_force_disagreements(scene, sk, G):
         for a, b in zip(ts[:-1], ts[1:]):
             O.append(o + a * u), D.append(u), want.append(-2), span.append(b - a)
     O, D, want, span = np.array(O), np.array(D), np.array(want), np.array(span)
-    kind = np.repeat([0, 1, 2], [n0, n1 - n0, len(O) - n1])
+    return O, D, want, span, np.repeat([0, 1, 2], [n0, n1 - n0, len(O) - n1])
+
+
+def brute_force_disagreements(scene, sk, G):
+    """Rays from the outer contacts of every 0-cell and of lines inside every 1-cell (5 per
+    cell), and along the spans between the contacts of each 0-cell and of lines inside every
+    1-cell (3 per cell), cast by float64 brute force (:func:`oracles.brute_first_hit`): (rays
+    cast per kind: 0-cells, 1-cells' blockers, 1-cells' spans; disagreeing rays; which of
+    those ε explains; the kind of each). A disagreement is explained where the ray passes within 2 ε of an edge before
+    the exact hit (the ε-thickened model touches that edge, and ends the segment there or
+    lets it pass a face's rim, where the exact geometry does not), or where a face is crossed
+    within 2 steps of the contact (the exact hit, or the recorded blocker, which the caster
+    starting a step out does not see: the construction resolves the crossings at a contact,
+    its CROSS 0-cells, to within a step); a span's far contact likewise (a line within ε of
+    that edge at a shallow angle to its face crosses the face a few ε before it: on Suzanne
+    3 to 16 ε before, along one EEE cell)."""
+    from oracles import brute_first_hit, face_crossing, nearest_edge_distance
+    eps = scene.epsilon
+    # a line passes within ε of its contacts, not through them: a face of a contact's own
+    # generator can be crossed a little before or after it. Within 10 ε (the construction's
+    # step) a crossing is the contact itself
+    tiny = 10 * eps
+    O, D, want, span, kind = skeleton_rays(sk, G)
     face, t = brute_first_hit(scene, O, D, np.full(len(O), tiny))
     free = want == -2
     bad = np.flatnonzero(np.where(free, t < span - tiny, face != want))
@@ -427,8 +435,10 @@ def test_blockers_agree_with_brute_force_float64_ray_casting(interpenetrating):
 def test_non_planar_suzanne_against_brute_force_ray_casting():
     """Suzanne: most of its quads are not flat, and its head is open at the eyes. Every 0-cell
     ray and every span between the contacts of lines inside 1-cells agrees with float64 ray
-    casting (or ε explains it), and all but 6 of 506,960 of the 1-cells' blocker rays (on 4
-    EEE cells). This bounds the blockers at 2e-5. There were 30 of 506,800 (on 16 cells)
+    casting (or ε explains it), and all but 6 of 507,020 of the 1-cells' blocker rays (on 4
+    EEE cells). This bounds the blockers at 2e-5. Where faces 142 and 143 share a triangle,
+    the caster and the walks both take the face met from its front (2 0-cell rays and 94
+    blocker rays disagreed while the walks took embree's first hit). There were 30 of 506,800 (on 16 cells)
     while the walks left out an exit at a cell's middle (the mirror-symmetric head puts
     middle lines through edges) and their probes went through the surface where it is
     crossed on an edge. With the creases inside its quads no generators they were 0.43 % off,
@@ -446,6 +456,39 @@ def test_non_planar_suzanne_against_brute_force_ray_casting():
     assert n[0] > 30_000 and n[1] > 450_000 and n[2] > 180_000
     assert un[0] == 0 and un[2] == 0
     assert un[1] <= 2e-5 * n[1]
+
+
+def test_where_two_faces_coincide_the_blocker_is_the_one_met_from_its_front():
+    """Two non-planar quads that share one of their triangles in opposite orientations (as
+    Suzanne's faces 142 and 143 do), with three boxes above and three below: a line that
+    crosses the shared triangle meets both faces at one depth. Its blocker there is the one
+    it meets from its front (face 0's copy faces up, face 1's down), as V_P's rule has it,
+    not whichever the ray caster meets first: the walks took embree's, which named face 0 on
+    550 of the 907 blocker rays from below (and cut 23 more 1-cells where it changed its
+    mind). Every blocker ray of the 0-cells and 1-cells agrees with float64 ray casting under
+    the same rule (:func:`oracles.brute_first_hit`)."""
+    import core
+    from core.skeleton import build_skeleton
+    from oracles import box, merge, ray_triangle_t
+    quads = (np.array([[0, 0, 0], [4, 0, 0], [4, 4, 1.2], [0, 4, 0], [4, 4, -1.2]], float), [[0, 1, 2, 3], [0, 3, 4, 1]])
+    V, F = merge(quads, box((1.2, 1.0, 1.0), (0.6, 0.5, 0.4), 0.3), box((0.6, 2.0, 1.8), (0.4, 0.4, 0.3), 0.7),
+                 box((2.2, 0.6, 2.4), (0.5, 0.3, 0.3), 1.1), box((1.0, 1.6, -0.9), (0.5, 0.7, 0.4), -0.4),
+                 box((2.0, 0.8, -1.7), (0.4, 0.5, 0.3), 0.5), box((0.7, 0.7, -2.3), (0.3, 0.4, 0.3), 0.9))
+    scene = core.Scene.from_polygons(V, F)
+    sk = build_skeleton(scene)
+    n, bad, explained, kind = brute_force_disagreements(scene, sk, sk._generators)
+    assert n[0] > 1000 and n[1] > 5000, n
+    assert explained.all(), (len(bad), np.bincount(kind[~explained], minlength=3))
+    # the blocker rays that end on a quad and cross the shared triangle (0, 1, 3), in z = 0,
+    # 1e-3 inside it (not at a contact on its rim: 10 ε on, as the rays are cast): from above
+    # they name face 0, whose copy faces up, from below face 1
+    O, D, want, _, kind = skeleton_rays(sk, sk._generators)
+    t = np.array([ray_triangle_t(o, d[None], V[[0, 1, 3]])[0] for o, d in zip(O, D)])
+    x = O + np.where(np.isfinite(t), t, 0)[:, None] * D
+    into = np.isin(want, [0, 1]) & (t > 10 * scene.epsilon) & (np.minimum(x[:, :2].min(1), 4 - x[:, :2].sum(1)) > 1e-3)
+    down = D[:, 2] < 0
+    assert np.all(want[into & down] == 0) and np.all(want[into & ~down] == 1)
+    assert (into & down).sum() > 200 and (into & ~down).sum() > 200, ((into & down).sum(), (into & ~down).sum())
 
 
 def _tent(split=False):

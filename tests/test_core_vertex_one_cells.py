@@ -550,24 +550,31 @@ def test_the_cells_rays_are_cast_in_float64():
     assert agree == total > 20
 
 
-def test_two_coincident_faces_are_both_first_along_a_ray():
+def test_of_two_coincident_faces_the_ray_caster_meets_the_one_facing_it_first():
     """Where two faces coincide (Suzanne's quads 142 and 143 at its mirror plane each hold the
-    triangle of vertices 70, 137, 138, folded along its diagonal), the ray caster's first face
-    is the one of lower index, and the other is first too: the oracle takes either. A face
+    triangle of vertices 70, 137, 138, folded along its diagonal), the float64 ray caster's
+    first face is the one the ray meets from its front, then the lower face id: the rule V_P
+    and the skeleton follow, so that the oracles ask for one face there, not either. A face
     behind the first, or beside it in its plane (across an edge the ray passes 1.4e-4 from),
-    is not. (Suzanne's shared triangle is checked here; its vertex 80's cell on face 143 is
-    where the rays met face 142.)"""
-    from oracles import _first_or_tied, brute_first_hit
+    is not first, nor is a face crossed at an angle within ε of the hit."""
+    from oracles import brute_first_hit
     from scenes import suzanne
 
     tri = [[0.0, 0, 0], [1, 0, 0], [0, 1, 0]]
+    tilted = [[0.0, 0, -0.5], [1, 0, 0.5], [0, 1, -0.5]]             # z = x - 0.5
     scene = _triangles_scene([tri, tri[::-1], [[0.0, 0, -1], [1, 0, -1], [0, 1, -1]], [[1.0, 0, 0], [1, 1, 0], [0, 1, 0]]])
     # (the last shares the edge x + y = 1, in the same plane: the ray passes 1.4e-4 from it)
-    o = np.array([[0.4999, 0.4999, 1.0]] * 4)
-    u = np.array([[0.0, 0, -1]] * 4)
-    hit, t = brute_first_hit(scene, o, u, np.zeros(4))
-    assert hit.tolist() == [0] * 4 and np.allclose(t, 1)
-    assert _first_or_tied(scene, hit, t, np.array([0, 1, 2, 3]), o, u).tolist() == [True, True, False, False]
+    o = np.array([[0.4999, 0.4999, 1.0], [0.4999, 0.4999, -0.5]])
+    u = np.array([[0.0, 0, -1], [0.0, 0, 1]])
+    hit, t = brute_first_hit(scene, o, u, np.zeros(2))
+    assert hit.tolist() == [0, 1] and np.allclose(t, [1, 0.5])
+    # the copy facing down as face 0: from above the other is met from its front
+    scene = _triangles_scene([tri[::-1], tri])
+    assert brute_first_hit(scene, o, u, np.zeros(2))[0].tolist() == [1, 0]
+    # a face crossed at an angle, 0.1 ε above the first one's hit, is nearer: first
+    scene = _triangles_scene([tri, tilted])
+    hit, t = brute_first_hit(scene, np.array([[0.5 + 0.1 * scene.epsilon, 0.2, 1.0]]), np.array([[0.0, 0, -1]]), np.zeros(1))
+    assert hit[0] == 1 and t[0] < 1
     z = suzanne()
     tris, owner = z.triangles()
     shared = {frozenset(map(tuple, np.round(x, 6))) for x in tris[owner == 142]} & \
