@@ -40,7 +40,7 @@ import numpy as np
 
 from .generators import (_cross, _dot, _norm, _piece_sides, _unit, expand_ranges, points_in_pieces, polygon_boxes,
                          unique_rows)
-from .skeleton import (_Faces, _cell_lines, _crossings_out, _far, _line_edge_closest, _line_segment_closest,
+from .skeleton import (_Faces, _cell_lines, coincident_csr, _crossings_out, _far, _line_edge_closest, _line_segment_closest,
                        _first_ungrazed, _maximal_segments_rows, _pick_blockers, _ROWS, _support_span, _touches,
                        maximal_segments)
 from .workers import join_columns, map_blocks, map_dealt, map_items, map_rows, n_threads
@@ -721,15 +721,31 @@ class _NearestExit:
         self.out[rows[win]] = s[win]
 
 
-def _face_sides(loops, face):
-    """The boundary edges of each row's walk polygon: (row, start corner, end corner) flat."""
+def _face_sides(loops, face, scene):
+    """The boundary edges of each row's walk polygon (a piece index), and the sides of the
+    pieces of other faces that coincide with it (:func:`core.skeleton.coincident_csr`): where
+    the end enters or leaves one, the face seen there may change (the one met from its front
+    is seen). (row, start corner, end corner) flat."""
     P, nv = loops[:2]
     K = P.shape[1]
     rows = np.repeat(np.arange(len(face)), K)
     k = np.tile(np.arange(K), len(face))
     real = k < nv[face[rows]]
     rows, k = rows[real], k[real]
-    return rows, P[face[rows], k], P[face[rows], (k + 1) % nv[face[rows]]]
+    out = [(rows, P[face[rows], k], P[face[rows], (k + 1) % nv[face[rows]]])]
+    ptr, other = coincident_csr(scene)
+    if len(other):
+        r, j = expand_ranges(ptr[face], ptr[face + 1])
+        if len(r):
+            g = other[j]
+            pv, pnv = scene.piece_verts, scene.piece_nv
+            Kp = pv.shape[1]
+            r, k = np.repeat(r, Kp), np.tile(np.arange(Kp), len(g))
+            g = np.repeat(g, Kp)
+            real = k < pnv[g]
+            r, k, g = r[real], k[real], g[real]
+            out.append((r, pv[g, k], pv[g, (k + 1) % pnv[g]]))
+    return tuple(np.concatenate(x) for x in zip(*out))
 
 
 def _contact_planes(scene, loops, contacts, face):
@@ -776,7 +792,7 @@ def _face_exits(G, scene, loops, contacts, q, e, face, side, s_from, s_to, eps, 
         return (lam < 0) if side == 0 else (lam > 1)
 
     # the face's boundary edges
-    rows, p0, p1 = _face_sides(loops, face)
+    rows, p0, p1 = _face_sides(loops, face, scene)
     n = _cross(p0 - v[rows], p1 - v[rows])               # plane through q and the edge
     den = (n * (b[rows] - a[rows])).sum(1)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -933,7 +949,7 @@ def _eee_face_exits(G, scene, loops, contacts, sup, face, side, s_from, s_to, ep
         return pos, rows, s_, y, tau, ok
 
     # the face's boundary edges
-    rows, p0, p1 = _face_sides(loops, face)
+    rows, p0, p1 = _face_sides(loops, face, scene)
     _, r, s_, _, tau, ok = meets(rows, p0, p1 - p0)
     nearest.offer(r, s_, ok & (tau >= -1e-9) & (tau <= 1 + 1e-9))
     # pieces of other faces that meet this one: the line where the two planes meet

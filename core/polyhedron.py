@@ -960,18 +960,17 @@ def _carry(X, P, n, h):
     return P + (X - P) * t[..., None]
 
 
-def coincident_pieces(pool, eps, budget=4_000_000):
+def coincident_pieces(pool, eps, budget=1_000_000):
     """(a, r) sorted by a, then r: every ordered pair of pool pieces of different faces that
     coincide, each corner of one within eps of the other's plane and the two overlapping wider
     than eps (:func:`core.region.narrow_thin`; pieces side by side, which meet along a line,
     are no pair). Neither hides the other by the shaft's plane tests (a piece in the target's
     plane is seen edge-on from it); :func:`tie_rank` says which is seen. The candidates are
-    the pairs of boxes that overlap (:func:`_box_pairs`), tested in blocks of about
-    ``budget``."""
+    the pairs of boxes that overlap (:func:`_box_pairs`), tested in blocks of ``budget``."""
     V = pool.verts.shape[1]
     valid = np.arange(V)[None, :] < pool.nv[:, None]
     out_a, out_r = [], []
-    I, J = _box_pairs(pool.lo, pool.hi, eps)
+    I, J = _box_pairs(pool.lo, pool.hi, eps, pool.face)
     for s0 in range(0, len(I), budget):
         i, j = I[s0:s0 + budget], J[s0:s0 + budget]
         # boxes that overlap, by more than eps along two axes at least (pieces side by side
@@ -1001,18 +1000,19 @@ def coincident_pieces(pool, eps, budget=4_000_000):
     return a[o], r[o]
 
 
-def _box_pairs(lo, hi, eps, per_piece=64):
-    """(i, j), i < j: every pair of boxes (lo, hi (N,3)) that overlap within eps, and some
-    that do not. The boxes are binned in a grid of cells the size of the median box: those
-    that span at most ``per_piece`` cells pair with the others of each cell they reach (each
-    pair once), the larger ones with every box. A subdivided room's wall tiles then meet
-    their neighbours only, where a sweep along one axis meets every tile of the two walls
-    square to it."""
+def _box_pairs(lo, hi, eps, face=None, per_piece=64, budget=2_000_000):
+    """(i, j), i < j: every pair of boxes (lo, hi (N,3)) that overlap within eps, each once
+    (with ``face`` (N,), only those of different faces). The boxes are binned in a grid of
+    cells the size of the median box: those that span at most ``per_piece`` cells pair with
+    the others of each cell they reach, the larger ones with every box. A subdivided room's
+    wall tiles then meet their neighbours only, where a sweep along one axis meets every tile
+    of the two walls square to it. The pairs are formed in blocks of about ``budget``."""
     N = len(lo)
     if N < 2:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     ext = (hi - lo).max(1)
-    h = max(float(np.median(ext)), 4 * eps, 1e-300)
+    # (a cell no smaller than the scene's rounding: boxes that are all points, or ε = 0)
+    h = max(float(np.median(ext)), 4 * eps, 1e-9 * float(np.ptp(np.concatenate([lo, hi]))), 1e-300)
     c0 = np.floor((lo - eps) / h).astype(np.int64)
     c1 = np.floor((hi + eps) / h).astype(np.int64)
     n = (c1 - c0 + 1)
@@ -1031,23 +1031,36 @@ def _box_pairs(lo, hi, eps, per_piece=64):
     cid = (key[:, 0] * span[1] + key[:, 1]) * span[2] + key[:, 2]
     o = np.lexsort((p, cid))
     cid, p = cid[o], p[o]
-    # within each cell, each member with those after it
+    # within each cell, each member with those after it, kept where the boxes overlap (in
+    # blocks of about ``budget`` pairs: a crowded cell holds many that do not)
     first = np.flatnonzero(np.concatenate([[True], cid[1:] != cid[:-1]]))
     end = np.repeat(np.append(first[1:], len(cid)), np.diff(np.append(first, len(cid))))
-    a, b = expand_ranges(np.arange(len(cid)) + 1, end)
-    i, j = p[a], p[b]
-    pair = np.unique(np.minimum(i, j) * N + np.maximum(i, j))
+    start = np.arange(len(cid)) + 1
+    cum = np.cumsum(end - start)
+    pairs, s0 = [], 0
+    while s0 < len(cid):
+        s1 = min(max(int(np.searchsorted(cum, (cum[s0 - 1] if s0 else 0) + budget, side="right")), s0 + 1), len(cid))
+        a, b = expand_ranges(start[s0:s1], end[s0:s1])
+        i, j = p[a + s0], p[b]
+        ov = np.all((np.minimum(hi[i], hi[j]) - np.maximum(lo[i], lo[j])) >= -eps, axis=1)
+        if face is not None:
+            ov &= face[i] != face[j]
+        pairs.append(np.minimum(i[ov], j[ov]) * N + np.maximum(i[ov], j[ov]))
+        s0 = s1
+    pair = np.unique(np.concatenate(pairs)) if pairs else np.zeros(0, np.int64)
     I, J = pair // N, pair % N
     # the large boxes against every box, their overlap tested here (in blocks of rows)
     is_big = np.zeros(N, bool)
     is_big[big] = True
     out_i, out_j = [I], [J]
-    step = max(1, 2_000_000 // N)
+    step = max(1, budget // N)
     for b0 in range(0, len(big), step):
         q = big[b0:b0 + step]
         ov = np.all((np.minimum(hi[q][:, None], hi[None]) - np.maximum(lo[q][:, None], lo[None])) >= -eps, axis=2)
         # (a pair of two large boxes once: from the lower)
         ov &= ~(is_big[None] & (np.arange(N)[None] <= q[:, None]))
+        if face is not None:
+            ov &= face[None] != face[q][:, None]
         x, r = np.nonzero(ov)
         out_i.append(np.minimum(q[x], r))
         out_j.append(np.maximum(q[x], r))

@@ -113,6 +113,20 @@ def _closest_on(o, u, a, e, ee):
     return t, s, dist
 
 
+def coincident_csr(scene):
+    """The pieces of other faces that coincide with each convex piece of the scene (one plane,
+    overlapping: :func:`core.polyhedron.coincident_pieces`), as CSR over pieces: (ptr (P+1,),
+    pieces). Found once a scene (the 0-cells' walks and the 1-cells' each make their own
+    :class:`_Faces`, and the 1-cells' face exits ask too)."""
+    csr = getattr(scene, "_coincident_csr", None)
+    if csr is None:
+        from .polyhedron import coincident_pieces
+        from .shaft import OccluderPool
+        a, r = coincident_pieces(OccluderPool.from_scene(scene), scene.epsilon)
+        csr = scene._coincident_csr = (np.concatenate([[0], np.cumsum(np.bincount(a, minlength=len(scene.piece_nv)))]), r)
+    return csr
+
+
 class _Faces:
     """Triangles of the scene's convex pieces for embree, with float64 confirmation."""
 
@@ -127,17 +141,8 @@ class _Faces:
         self.tri = np.concatenate(tris)
         self.tri_piece = np.concatenate(piece)
         self.oracle = RayOracle(self.tri)
-        # pieces of other faces that coincide with each piece (one plane, overlapping), as a
-        # CSR over pieces: a line crossing the shared part meets both at one depth (found once
-        # a scene: the 0-cells' walks and the 1-cells' each make their own _Faces)
-        pairs = getattr(scene, "_coincident_pieces", None)
-        if pairs is None:
-            from .polyhedron import coincident_pieces
-            from .shaft import OccluderPool
-            pairs = scene._coincident_pieces = coincident_pieces(OccluderPool.from_scene(scene), scene.epsilon)
-        a, r = pairs
-        self.tie_ptr = np.concatenate([[0], np.cumsum(np.bincount(a, minlength=len(nv)))])
-        self.tie_other = r
+        # a line crossing the shared part of two pieces that coincide meets both at one depth
+        self.tie_ptr, self.tie_other = coincident_csr(scene)
 
     def free_between(self, o, u, t0, t1, eps, step):
         """(M,) bool: no confirmed crossing farther than ``step`` inside (t0, t1), and none left
@@ -226,10 +231,12 @@ class _Faces:
     def _tied(self, pc, conf, ahead, x, d, eps):
         """Of the pieces crossed at x (M,3) walking along d: the piece hit (pc, confirmed where
         ``conf``) and the pieces that coincide with it and hold x strictly inside
-        (``tie_other``), the one seen (:func:`tie_rank`'s rule, as V_P's: a piece seen from its
-        front before one seen from behind, then the lower face id). A hit near the edge of the
-        piece hit but inside one that coincides with it is confirmed on that one (stepping
-        past it would step past both). Returns the pieces and whether each is confirmed."""
+        (``tie_other``), the one seen (:func:`core.polyhedron.tie_rank`'s rule, as V_P's: a
+        piece seen from its front before one seen from behind, then the lower face id; its
+        lights are no blockers here). A hit within ε of the edge of the piece hit but inside
+        one that coincides with it is confirmed on that one, whichever ranks first (stepping
+        past it would step past both; within ε of an edge either is the face).
+        Returns the pieces and whether each is confirmed."""
         sc = self.scene
         k = np.flatnonzero(ahead & (self.tie_ptr[pc + 1] > self.tie_ptr[pc]))
         if not len(k):

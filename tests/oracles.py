@@ -323,10 +323,10 @@ def brute_first_hit(scene, o, u, t_min, chunk=2048):
     pieces: for each ray (o, u) the first face whose closed piece it crosses at t > t_min
     (M,), against every piece. Returns (face (M,), t (M,)): -1 and inf where nothing is hit.
     A ray through a piece's boundary hits it (within 1e-12 of the scene's size); one along its
-    plane does not. Where pieces of two faces lie in one plane (normals within 1e-6 rad, either
-    way round) and the ray crosses both within ε of the first hit, the one it meets from its
-    front is first, then the lower face id (the rule the core follows for faces that
-    coincide; among pieces that only cross there, at an angle, the nearest is first)."""
+    plane does not. Where pieces of two faces lie in one plane (each one's corners within ε of
+    the other's plane, either way round) and the ray crosses both within ε of the first hit,
+    the one it meets from its front is first, then the lower face id (the rule the core
+    follows for faces that coincide); of pieces that cross there at an angle, the nearest."""
     A, B, _, owner = _pieces(scene)
     n, off = scene.piece_normals, scene.piece_offsets
     inward = np.cross(n[:, None, :], B - A)              # in-plane edge normals, into the piece
@@ -352,9 +352,17 @@ def brute_first_hit(scene, o, u, t_min, chunk=2048):
             near = np.abs(t - tj[:, None]) * np.abs(den) <= scene.epsilon
         m = np.flatnonzero(near.sum(1) > 1)
         if len(m):
-            par = np.linalg.norm(np.cross(n[j[m]][:, None, :], n[None]), axis=2) <= 1e-6
+            # of those, the pieces in the first one's plane: each one's corners within ε of
+            # the other's plane (A repeats a piece's last corner as padding)
+            r, k = np.nonzero(near[m])
+            f = j[m][r]
+            dk = np.abs(np.einsum("nkd,nd->nk", A[k], n[f]) - off[f][:, None]).max(1)
+            df = np.abs(np.einsum("nkd,nd->nk", A[f], n[k]) - off[k][:, None]).max(1)
+            same = (dk <= scene.epsilon) & (df <= scene.epsilon)
+            tied = np.zeros(near[m].shape, bool)
+            tied[r[same], k[same]] = True
             rank = np.where(den[m] < 0, 0, 1) * (owner.max() + 1) + owner[None]
-            j[m] = np.where(near[m] & par, rank, np.iinfo(np.int64).max).argmin(1)
+            j[m] = np.where(tied, rank, np.iinfo(np.int64).max).argmin(1)
             tj = t[rows, j]
         face[s:s + chunk] = np.where(np.isfinite(tj), owner[j], -1)
         t_hit[s:s + chunk] = tj

@@ -466,7 +466,9 @@ def test_where_two_faces_coincide_the_blocker_is_the_one_met_from_its_front():
     not whichever the ray caster meets first: the walks took embree's, which named face 0 on
     550 of the 907 blocker rays from below (and cut 23 more 1-cells where it changed its
     mind). Every blocker ray of the 0-cells and 1-cells agrees with float64 ray casting under
-    the same rule (:func:`oracles.brute_first_hit`)."""
+    the same rule (:func:`oracles.brute_first_hit`), or ε explains it; so does every ray
+    where the pieces only partly overlap (a patch inside a floor), whose sides inside the
+    other face are where the face seen changes along a 1-cell."""
     import core
     from core.skeleton import build_skeleton
     from oracles import box, merge, ray_triangle_t
@@ -489,6 +491,25 @@ def test_where_two_faces_coincide_the_blocker_is_the_one_met_from_its_front():
     down = D[:, 2] < 0
     assert np.all(want[into & down] == 0) and np.all(want[into & ~down] == 1)
     assert (into & down).sum() > 200 and (into & ~down).sum() > 200, ((into & down).sum(), (into & ~down).sum())
+    # a patch facing down inside a floor facing up, over five boxes: the patch's sides lie
+    # inside the floor, no edge of it, so an end running on the floor from below enters the
+    # patch (which it meets from its front) where the floor has no exit; the patch's sides are
+    # exits too. Without them 34 blocker rays into the patch from below named the floor
+    floor = (np.array([[0, 0, 0], [4, 0, 0], [4, 4, 0], [0, 4, 0]], float), [[0, 1, 2, 3]])
+    patch = (np.array([[0.7, 0.9, 0], [3.1, 0.9, 0], [3.1, 3.3, 0], [0.7, 3.3, 0]], float), [[0, 3, 2, 1]])
+    V, F = merge(floor, patch, box((1.0, 1.2, -1.0), (0.5, 0.4, 0.4), 0.3), box((2.8, 2.6, -1.6), (0.4, 0.5, 0.3), 0.6),
+                 box((2.9, 1.0, -0.8), (0.3, 0.3, 0.3), 1.0), box((1.6, 2.8, -0.5), (0.3, 0.4, 0.2), 0.2),
+                 box((2.0, 2.0, -2.2), (0.6, 0.4, 0.3), 0.9))
+    scene = core.Scene.from_polygons(V, F)
+    sk = build_skeleton(scene)
+    n, bad, explained, kind = brute_force_disagreements(scene, sk, sk._generators)
+    assert n[1] > 10_000 and explained.all(), (len(bad), np.bincount(kind[~explained], minlength=3))
+    O, D, want, _, kind = skeleton_rays(sk, sk._generators)
+    t = -O[:, 2] / np.where(D[:, 2] != 0, D[:, 2], np.nan)
+    x = O + np.where(np.isfinite(t), t, 0)[:, None] * D
+    inside = (t > 10 * scene.epsilon) & np.all((x[:, :2] > [0.701, 0.901]) & (x[:, :2] < [3.099, 3.299]), 1)
+    up = (kind == 1) & inside & (D[:, 2] > 0) & np.isin(want, [0, 1])
+    assert up.sum() > 500 and np.all(want[up] == 1), (up.sum(), np.bincount(want[up]))
 
 
 def _tent(split=False):

@@ -556,7 +556,8 @@ def test_of_two_coincident_faces_the_ray_caster_meets_the_one_facing_it_first():
     first face is the one the ray meets from its front, then the lower face id: the rule V_P
     and the skeleton follow, so that the oracles ask for one face there, not either. A face
     behind the first, or beside it in its plane (across an edge the ray passes 1.4e-4 from),
-    is not first, nor is a face crossed at an angle within ε of the hit."""
+    is not first; a face crossed at an angle 0.1 ε before the hit is no tie but nearer, and
+    first."""
     from oracles import brute_first_hit
     from scenes import suzanne
 
@@ -594,8 +595,8 @@ def test_the_thin_cells_of_a_suzanne_vertex_agree_with_the_rays():
     up blocker the union got wrong: an occluder hiding a wedge of them, thin on average but
     wider than ε across, was left out, and the rays (0.2 to 1.3 ε inside) saw another face
     behind. With such wedges kept, every ray of the vertex's cells agrees. At vertex 80 a cell
-    lies on the triangle that quads 142 and 143 share: the rays meet both there, and the
-    caster names 142 (the oracle takes a face tied first on any of its triangles)."""
+    lies on the triangle that quads 142 and 143 share: the rays meet both there at one depth,
+    and V_P and the ray caster both name the one met from its front."""
     from scenes import suzanne
 
     scene = suzanne()
