@@ -32,7 +32,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from .halfedge import union_labels
-from .workers import join_columns, map_blocks
 
 TWO_PI = 2.0 * np.pi
 
@@ -129,6 +128,83 @@ def polygon_boxes(verts, nv):
     return np.where(real, verts, np.inf).min(1), np.where(real, verts, -np.inf).max(1)
 
 
+def overlapping_boxes(alo, ahi, blo, bhi, pad=0.0, per_box=64, budget=2_000_000):
+    """Every pair (i, j) of a box of A (alo, ahi (NA,3)) grown by ``pad`` and a box of B (blo,
+    bhi (NB,3)) that meet (closed: blo[j] <= ahi[i] + pad and bhi[j] >= alo[i] - pad on every
+    axis), sorted by i, then j. The boxes are binned in a grid of cells the size of the median
+    box (of those that are not points): those that span at most ``per_box`` cells meet the
+    others of each cell they reach,
+    the larger ones are tested against every box of the other set. A subdivided room's tiles
+    (or the points on them) then meet their neighbours only, not every tile of the walls square
+    to one axis. The pairs are formed in blocks of about ``budget``."""
+    z = np.zeros(0, np.int64)
+    NA, NB = len(alo), len(blo)
+    if not NA or not NB:
+        return z, z
+    alo, ahi = alo - pad, ahi + pad
+    every = np.concatenate([alo, ahi, blo, bhi])
+    origin = every.min(0)
+    ext = np.concatenate([(ahi - alo).max(1), (bhi - blo).max(1)])
+    # the median of the boxes that are not points (points in pieces: A's are all points), and
+    # a cell no smaller than the scene's rounding
+    floor = 1e-9 * float(np.ptp(every, axis=0).max())
+    wide = ext[ext > floor]
+    h = max(float(np.median(wide)) if len(wide) else 0.0, floor, 1e-300)
+
+    def cells(lo, hi):
+        c0 = np.floor((lo - origin) / h).astype(np.int64)
+        n = np.floor((hi - origin) / h).astype(np.int64) - c0 + 1
+        many = n.astype(float).prod(1) > per_box          # (in float: a floor in cells of a pebble)
+        small = np.flatnonzero(~many)
+        p, k = expand_ranges(np.zeros(len(small), np.int64), n[small].prod(1))
+        p = small[p]
+        nn = n[p]
+        key = c0[p] + np.stack([k % nn[:, 0], (k // nn[:, 0]) % nn[:, 1], k // (nn[:, 0] * nn[:, 1])], 1)
+        return p, key, np.flatnonzero(many)
+
+    pa, ka, abig = cells(alo, ahi)
+    pb, kb, bbig = cells(blo, bhi)
+    span = np.maximum(ka.max(0, initial=0), kb.max(0, initial=0)) + 1
+    cid = lambda k: (k[:, 0] * span[1] + k[:, 1]) * span[2] + k[:, 2]
+    ca, cb = cid(ka), cid(kb)
+    ob = np.argsort(cb, kind="stable")
+    cb, pb = cb[ob], pb[ob]
+    s, e = np.searchsorted(cb, ca, "left"), np.searchsorted(cb, ca, "right")
+
+    def meet(i, j):
+        return np.all((blo[j] <= ahi[i]) & (bhi[j] >= alo[i]), axis=1)
+
+    keys = []
+    cum = np.cumsum(e - s)
+    s0 = 0
+    while s0 < len(ca):
+        s1 = min(max(int(np.searchsorted(cum, (cum[s0 - 1] if s0 else 0) + budget, side="right")), s0 + 1), len(ca))
+        r, k = expand_ranges(s[s0:s1], e[s0:s1])
+        i, j = pa[s0 + r], pb[k]
+        ok = meet(i, j)
+        keys.append(i[ok] * NB + j[ok])
+        s0 = s1
+    out = [np.unique(np.concatenate(keys)) if keys else z]
+    # the large boxes of either set against every box of the other (a large A and a large B
+    # once: from A's side)
+    for big, n_other, from_a in ((abig, NB, True), (bbig, NA, False)):
+        step = max(1, budget // max(n_other, 1))
+        for b0 in range(0, len(big), step):
+            q = big[b0:b0 + step]
+            r = np.arange(n_other)
+            if from_a:
+                ok = np.all((blo[None] <= ahi[q][:, None]) & (bhi[None] >= alo[q][:, None]), axis=2)
+                x, y = np.nonzero(ok)
+                out.append(q[x] * NB + r[y])
+            else:
+                ok = np.all((blo[q][:, None] <= ahi[None]) & (bhi[q][:, None] >= alo[None]), axis=2)
+                ok &= (np.isin(r, abig, invert=True))[None]
+                x, y = np.nonzero(ok)
+                out.append(r[y] * NB + q[x])
+    key = np.unique(np.concatenate(out))
+    return key // NB, key % NB
+
+
 def _piece_sides(scene):
     """Per convex piece and corner k, the side from corner k to k+1 as (corner (P,V,3), its
     inward unit normal in the piece's plane (P,V,3), n × (b − a) / |b − a|): (x − a)·normal is
@@ -179,24 +255,16 @@ def inside_face_strictly(scene, x, pieces, tol):
     return ok
 
 
-def _in_plane_pairs(scene, x, tol, chunk=2_000_000):
-    """Pairs (i, piece) with point x[i] in the closed convex piece (within tol)."""
-    P = len(scene.piece_face)
+def _in_plane_pairs(scene, x, tol):
+    """Pairs (i, piece), sorted, with point x[i] in the closed convex piece (within tol): the
+    piece's box first (:func:`overlapping_boxes`; a flat subdivided wall puts every point of
+    it in the plane of every piece), then its plane, then its sides."""
     lo, hi = polygon_boxes(scene.piece_verts, scene.piece_nv)
-    lo, hi = lo - tol, hi + tol
-
-    def block(s, b):
-        d = x[s:s + b] @ scene.piece_normals.T - scene.piece_offsets[None]
-        I, J = np.nonzero(np.abs(d) <= tol)
-        I += s
-        # a flat subdivided wall puts every point of it in the plane of every piece: boxes first
-        inbox = np.all((x[I] >= lo[J]) & (x[I] <= hi[J]), axis=1)
-        I, J = I[inbox], J[inbox]
-        keep = points_in_pieces(scene, x[I], J, tol) if len(I) else np.zeros(0, bool)
-        return I[keep], J[keep]
-
-    z = np.zeros(0, np.int64)
-    return join_columns(map_blocks(block, len(x), max(1, chunk // max(P, 1))), (z, z))
+    I, J = overlapping_boxes(x, x, lo - tol, hi + tol)
+    on = np.abs(np.einsum("md,md->m", x[I], scene.piece_normals[J]) - scene.piece_offsets[J]) <= tol
+    I, J = I[on], J[on]
+    keep = points_in_pieces(scene, x[I], J, tol) if len(I) else np.zeros(0, bool)
+    return I[keep], J[keep]
 
 
 @dataclass

@@ -38,8 +38,8 @@ from itertools import combinations
 
 import numpy as np
 
-from .generators import (_cross, _dot, _norm, _piece_sides, _unit, expand_ranges, points_in_pieces, polygon_boxes,
-                         unique_rows)
+from .generators import (_cross, _dot, _norm, _piece_sides, _unit, expand_ranges, overlapping_boxes, points_in_pieces,
+                         polygon_boxes, unique_rows)
 from .skeleton import (_Faces, _cell_lines, coincident_csr, _crossings_out, _far, _line_edge_closest, _line_segment_closest,
                        _first_ungrazed, _maximal_segments_rows, _pick_blockers, _ROWS, _support_span, _touches,
                        maximal_segments)
@@ -621,17 +621,14 @@ def _face_contacts(scene, tol, walk):
     wface = scene.piece_face
     real = np.arange(P.shape[1])[None] < nv[:, None]
     flo, fhi = polygon_boxes(P, nv)
-    flo, fhi = flo - tol, fhi + tol
     pv, pnv = scene.piece_verts, scene.piece_nv
     preal = np.arange(pv.shape[1])[None] < pnv[:, None]
     plo, phi = polygon_boxes(pv, pnv)
-    step = max(1, 4_000_000 // max(len(pv), 1))
+    # the boxes that meet, within tol (a subdivided room's tiles meet their neighbours only)
+    F, Pc = overlapping_boxes(flo - tol, fhi + tol, plo, phi)
 
-    def block(f0, b):
-        sl = slice(f0, f0 + b)
-        ov = np.all((plo[None] <= fhi[sl, None]) & (phi[None] >= flo[sl, None]), axis=2)
-        f, p = np.nonzero(ov)
-        f += f0
+    def block(r0, b):
+        f, p = F[r0:r0 + b], Pc[r0:r0 + b]
         keep = scene.piece_face[p] != wface[f]
         f, p = f[keep], p[keep]
         # the piece's corners reach the polygon's plane from both sides (or touch it), and the
@@ -647,7 +644,7 @@ def _face_contacts(scene, tol, walk):
         return f[meet], p[meet]
 
     z = np.zeros(0, np.int64)
-    f, p = join_columns(map_blocks(block, len(P), step), (z, z))
+    f, p = join_columns(map_blocks(block, len(F), 1_000_000), (z, z))
     order = np.lexsort((p, f))
     return _csr(f[order], len(P)), p[order]
 

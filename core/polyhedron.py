@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .clip import clip_halfspace, polygon_area_2d
-from .generators import expand_ranges
+from .generators import expand_ranges, overlapping_boxes
 from .lambert import edge_terms
 from .polygons import plane_frame, plane_frames
 from .region import coincidence_tolerance, extent, narrow_thin, thin_loop, thin_polygons, union_boundary
@@ -1000,71 +1000,15 @@ def coincident_pieces(pool, eps, budget=1_000_000):
     return a[o], r[o]
 
 
-def _box_pairs(lo, hi, eps, face=None, per_piece=64, budget=2_000_000):
-    """(i, j), i < j: every pair of boxes (lo, hi (N,3)) that overlap within eps, each once
-    (with ``face`` (N,), only those of different faces). The boxes are binned in a grid of
-    cells the size of the median box: those that span at most ``per_piece`` cells pair with
-    the others of each cell they reach, the larger ones with every box. A subdivided room's
-    wall tiles then meet their neighbours only, where a sweep along one axis meets every tile
-    of the two walls square to it. The pairs are formed in blocks of about ``budget``."""
-    N = len(lo)
-    if N < 2:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    ext = (hi - lo).max(1)
-    # (a cell no smaller than the scene's rounding: boxes that are all points, or ε = 0)
-    h = max(float(np.median(ext)), 4 * eps, 1e-9 * float(np.ptp(np.concatenate([lo, hi]))), 1e-300)
-    c0 = np.floor((lo - eps) / h).astype(np.int64)
-    c1 = np.floor((hi + eps) / h).astype(np.int64)
-    n = (c1 - c0 + 1)
-    many = n.astype(float).prod(1) > per_piece          # (in float: a floor in cells of a pebble)
-    small, big = np.flatnonzero(~many), np.flatnonzero(many)
-    # (piece, cell) for the small ones: every cell of each box
-    p, k = expand_ranges(np.zeros(len(small), np.int64), n[small].prod(1))
-    p = small[p]
-    nn = n[p]
-    cx = c0[p, 0] + k % nn[:, 0]
-    cy = c0[p, 1] + (k // nn[:, 0]) % nn[:, 1]
-    cz = c0[p, 2] + k // (nn[:, 0] * nn[:, 1])
-    key = np.stack([cx, cy, cz], 1)
-    key -= key.min(0)
-    span = key.max(0) + 1
-    cid = (key[:, 0] * span[1] + key[:, 1]) * span[2] + key[:, 2]
-    o = np.lexsort((p, cid))
-    cid, p = cid[o], p[o]
-    # within each cell, each member with those after it, kept where the boxes overlap (in
-    # blocks of about ``budget`` pairs: a crowded cell holds many that do not)
-    first = np.flatnonzero(np.concatenate([[True], cid[1:] != cid[:-1]]))
-    end = np.repeat(np.append(first[1:], len(cid)), np.diff(np.append(first, len(cid))))
-    start = np.arange(len(cid)) + 1
-    cum = np.cumsum(end - start)
-    pairs, s0 = [], 0
-    while s0 < len(cid):
-        s1 = min(max(int(np.searchsorted(cum, (cum[s0 - 1] if s0 else 0) + budget, side="right")), s0 + 1), len(cid))
-        a, b = expand_ranges(start[s0:s1], end[s0:s1])
-        i, j = p[a + s0], p[b]
-        ov = np.all((np.minimum(hi[i], hi[j]) - np.maximum(lo[i], lo[j])) >= -eps, axis=1)
-        if face is not None:
-            ov &= face[i] != face[j]
-        pairs.append(np.minimum(i[ov], j[ov]) * N + np.maximum(i[ov], j[ov]))
-        s0 = s1
-    pair = np.unique(np.concatenate(pairs)) if pairs else np.zeros(0, np.int64)
-    I, J = pair // N, pair % N
-    # the large boxes against every box, their overlap tested here (in blocks of rows)
-    is_big = np.zeros(N, bool)
-    is_big[big] = True
-    out_i, out_j = [I], [J]
-    step = max(1, budget // N)
-    for b0 in range(0, len(big), step):
-        q = big[b0:b0 + step]
-        ov = np.all((np.minimum(hi[q][:, None], hi[None]) - np.maximum(lo[q][:, None], lo[None])) >= -eps, axis=2)
-        # (a pair of two large boxes once: from the lower)
-        ov &= ~(is_big[None] & (np.arange(N)[None] <= q[:, None]))
-        if face is not None:
-            ov &= face[None] != face[q][:, None]
-        x, r = np.nonzero(ov)
-        out_i.append(np.minimum(q[x], r))
-        out_j.append(np.maximum(q[x], r))
-    return np.concatenate(out_i), np.concatenate(out_j)
+def _box_pairs(lo, hi, eps, face=None):
+    """(i, j), i < j: every pair of boxes (lo, hi (N,3)) that overlap within eps (and a few
+    within 2 eps), each once; with ``face`` (N,), only those of different faces
+    (:func:`core.generators.overlapping_boxes`)."""
+    i, j = overlapping_boxes(lo, hi, lo, hi, 2 * eps)
+    keep = i < j
+    if face is not None:
+        keep &= face[i] != face[j]
+    return i[keep], j[keep]
 
 
 def _clip_to(poly, nv, lab, C2, Cnv):

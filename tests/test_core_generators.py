@@ -174,3 +174,43 @@ def test_inside_tests_of_pieces_are_the_signed_distances_to_their_sides():
         assert 0.05 < strict[sure].mean() < 0.95 and 0.05 < closed[sure].mean() < 0.95
         assert np.array_equal(inside_face_strictly(scene, x, pc, tol)[sure], strict[sure])
         assert np.array_equal(points_in_pieces(scene, x, pc, tol)[sure], closed[sure])
+
+
+def test_overlapping_boxes_are_every_pair_that_meets():
+    """:func:`core.generators.overlapping_boxes` (a grid of cells the size of the median box
+    that is not a point; the large boxes against every box) gives exactly the pairs of boxes
+    that meet, grown by pad, as the dense test over every pair does, in its order: on random
+    boxes of sizes 1e-4 to 10 with flat ones and points among them, with pads 0, 1e-6 and
+    0.3; on the corners of a subdivided floor against its tiles (A all points); on one set
+    of boxes that are all one point; and with an empty set."""
+    from core.generators import overlapping_boxes
+
+    def dense(alo, ahi, blo, bhi, pad):
+        alo, ahi = alo - pad, ahi + pad
+        return np.nonzero(np.all((blo[None] <= ahi[:, None]) & (bhi[None] >= alo[:, None]), axis=2))
+
+    rng = np.random.default_rng(1)
+    cases = []
+    for trial in range(12):
+        na, nb = rng.integers(1, 400, 2)
+        alo, blo = rng.uniform(-5, 5, (na, 3)), rng.uniform(-5, 5, (nb, 3))
+        asz, bsz = 10 ** rng.uniform(-4, 1, (na, 3)), 10 ** rng.uniform(-4, 1, (nb, 3))
+        asz[rng.random(na) < 0.3] = 0
+        bsz[rng.random(nb) < 0.1, 2] = 0
+        cases.append((alo, alo + asz, blo, blo + bsz, [0.0, 1e-6, 0.3][trial % 3]))
+    g = np.stack(np.meshgrid(np.arange(31), np.arange(31), indexing="ij"), -1).reshape(-1, 2) / 30
+    x = np.c_[g, np.zeros(len(g))]
+    t = np.stack(np.meshgrid(np.arange(30), np.arange(30), indexing="ij"), -1).reshape(-1, 2) / 30
+    cases.append((x, x, np.c_[t, np.zeros(len(t))], np.c_[t + 1 / 30, np.zeros(len(t))], 1e-6))
+    p = np.ones((5, 3))
+    cases += [(p, p, p, p, 0.0), (p[:0], p[:0], p, p, 0.0)]
+    found = 0
+    for alo, ahi, blo, bhi, pad in cases:
+        i, j = overlapping_boxes(alo, ahi, blo, bhi, pad)
+        di, dj = dense(alo, ahi, blo, bhi, pad)
+        assert np.array_equal(i, di) and np.array_equal(j, dj)
+        found += len(i)
+    assert found > 5_000
+    # the tiles' corners meet 1 to 4 tiles each (within a pad over their rounding), not every tile
+    i, j = overlapping_boxes(x, x, np.c_[t, np.zeros(len(t))], np.c_[t + 1 / 30, np.zeros(len(t))], 1e-9)
+    assert len(i) == 29 * 29 * 4 + 4 * 29 * 2 + 4
