@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .halfedge import union_labels
+from .workers import join_columns, map_blocks
 
 TWO_PI = 2.0 * np.pi
 
@@ -138,15 +139,22 @@ def overlapping_boxes(alo, ahi, blo, bhi, pad=0.0, per_box=64, budget=2_000_000)
     (or the points on them) then meet their neighbours only, not every tile of the walls square
     to one axis. The pairs are formed in blocks of about ``budget``."""
     z = np.zeros(0, np.int64)
+    # (empty boxes, lo > hi, as of a polygon without corners, meet nothing)
+    ra = np.flatnonzero(np.all(alo <= ahi, axis=1))
+    rb = np.flatnonzero(np.all(blo <= bhi, axis=1))
+    if len(ra) < len(alo) or len(rb) < len(blo):
+        i, j = overlapping_boxes(alo[ra], ahi[ra], blo[rb], bhi[rb], pad, per_box, budget)
+        return ra[i], rb[j]
     NA, NB = len(alo), len(blo)
     if not NA or not NB:
         return z, z
+    # the median of the boxes that are not points (points in pieces: A's are all points; the
+    # sizes before the pad, which would make points boxes), and a cell no smaller than the
+    # scene's rounding
+    ext = np.concatenate([(ahi - alo).max(1), (bhi - blo).max(1)])
     alo, ahi = alo - pad, ahi + pad
     every = np.concatenate([alo, ahi, blo, bhi])
     origin = every.min(0)
-    ext = np.concatenate([(ahi - alo).max(1), (bhi - blo).max(1)])
-    # the median of the boxes that are not points (points in pieces: A's are all points), and
-    # a cell no smaller than the scene's rounding
     floor = 1e-9 * float(np.ptp(every, axis=0).max())
     wide = ext[ext > floor]
     h = max(float(np.median(wide)) if len(wide) else 0.0, floor, 1e-300)
@@ -187,20 +195,21 @@ def overlapping_boxes(alo, ahi, blo, bhi, pad=0.0, per_box=64, budget=2_000_000)
     out = [np.unique(np.concatenate(keys)) if keys else z]
     # the large boxes of either set against every box of the other (a large A and a large B
     # once: from A's side)
+    small_a = np.ones(NA, bool)
+    small_a[abig] = False
     for big, n_other, from_a in ((abig, NB, True), (bbig, NA, False)):
         step = max(1, budget // max(n_other, 1))
         for b0 in range(0, len(big), step):
             q = big[b0:b0 + step]
-            r = np.arange(n_other)
             if from_a:
                 ok = np.all((blo[None] <= ahi[q][:, None]) & (bhi[None] >= alo[q][:, None]), axis=2)
                 x, y = np.nonzero(ok)
-                out.append(q[x] * NB + r[y])
+                out.append(q[x] * NB + y)
             else:
                 ok = np.all((blo[q][:, None] <= ahi[None]) & (bhi[q][:, None] >= alo[None]), axis=2)
-                ok &= (np.isin(r, abig, invert=True))[None]
+                ok &= small_a[None]
                 x, y = np.nonzero(ok)
-                out.append(r[y] * NB + q[x])
+                out.append(y * NB + q[x])
     key = np.unique(np.concatenate(out))
     return key // NB, key % NB
 
@@ -261,10 +270,16 @@ def _in_plane_pairs(scene, x, tol):
     it in the plane of every piece), then its plane, then its sides."""
     lo, hi = polygon_boxes(scene.piece_verts, scene.piece_nv)
     I, J = overlapping_boxes(x, x, lo - tol, hi + tol)
-    on = np.abs(np.einsum("md,md->m", x[I], scene.piece_normals[J]) - scene.piece_offsets[J]) <= tol
-    I, J = I[on], J[on]
-    keep = points_in_pieces(scene, x[I], J, tol) if len(I) else np.zeros(0, bool)
-    return I[keep], J[keep]
+
+    def block(r0, b):
+        i, j = I[r0:r0 + b], J[r0:r0 + b]
+        on = np.abs(np.einsum("md,md->m", x[i], scene.piece_normals[j]) - scene.piece_offsets[j]) <= tol
+        i, j = i[on], j[on]
+        keep = points_in_pieces(scene, x[i], j, tol) if len(i) else np.zeros(0, bool)
+        return i[keep], j[keep]
+
+    z = np.zeros(0, np.int64)
+    return join_columns(map_blocks(block, len(I), 1_000_000), (z, z))
 
 
 @dataclass

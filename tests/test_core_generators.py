@@ -180,37 +180,48 @@ def test_overlapping_boxes_are_every_pair_that_meets():
     """:func:`core.generators.overlapping_boxes` (a grid of cells the size of the median box
     that is not a point; the large boxes against every box) gives exactly the pairs of boxes
     that meet, grown by pad, as the dense test over every pair does, in its order: on random
-    boxes of sizes 1e-4 to 10 with flat ones and points among them, with pads 0, 1e-6 and
-    0.3; on the corners of a subdivided floor against its tiles (A all points); on one set
-    of boxes that are all one point; and with an empty set."""
+    boxes of sizes 1e-4 to 10 with flat ones, points and empty ones among them, half of them
+    on a lattice of quarters (sides that touch exactly, on cells' boundaries), with pads 0,
+    1e-6 and 0.3; on the corners of a subdivided floor against its tiles grown by a
+    tolerance (A all points, as the generators ask); on boxes that are all one point; and
+    with an empty set. Each in blocks of 1, 7 and 2 million pairs, with every box small,
+    every box large and the default."""
     from core.generators import overlapping_boxes
 
     def dense(alo, ahi, blo, bhi, pad):
-        alo, ahi = alo - pad, ahi + pad
-        return np.nonzero(np.all((blo[None] <= ahi[:, None]) & (bhi[None] >= alo[:, None]), axis=2))
+        # (an empty box, lo > hi, meets nothing)
+        ok = np.all((blo[None] <= ahi[:, None] + pad) & (bhi[None] >= alo[:, None] - pad), axis=2)
+        ok &= np.all(alo <= ahi, axis=1)[:, None] & np.all(blo <= bhi, axis=1)[None]
+        return np.nonzero(ok)
 
     rng = np.random.default_rng(1)
     cases = []
     for trial in range(12):
-        na, nb = rng.integers(1, 400, 2)
+        na, nb = rng.integers(1, 300, 2)
         alo, blo = rng.uniform(-5, 5, (na, 3)), rng.uniform(-5, 5, (nb, 3))
         asz, bsz = 10 ** rng.uniform(-4, 1, (na, 3)), 10 ** rng.uniform(-4, 1, (nb, 3))
+        if trial % 2:
+            alo, blo, asz, bsz = (np.round(v * 4) / 4 for v in (alo, blo, asz, bsz))
         asz[rng.random(na) < 0.3] = 0
         bsz[rng.random(nb) < 0.1, 2] = 0
+        bsz[rng.random(nb) < 0.05] = -1                         # empty
         cases.append((alo, alo + asz, blo, blo + bsz, [0.0, 1e-6, 0.3][trial % 3]))
     g = np.stack(np.meshgrid(np.arange(31), np.arange(31), indexing="ij"), -1).reshape(-1, 2) / 30
     x = np.c_[g, np.zeros(len(g))]
     t = np.stack(np.meshgrid(np.arange(30), np.arange(30), indexing="ij"), -1).reshape(-1, 2) / 30
-    cases.append((x, x, np.c_[t, np.zeros(len(t))], np.c_[t + 1 / 30, np.zeros(len(t))], 1e-6))
+    tlo, thi = np.c_[t, np.zeros(len(t))] - 1e-9, np.c_[t + 1 / 30, np.zeros(len(t))] + 1e-9
+    cases.append((x, x, tlo, thi, 0.0))
     p = np.ones((5, 3))
     cases += [(p, p, p, p, 0.0), (p[:0], p[:0], p, p, 0.0)]
     found = 0
     for alo, ahi, blo, bhi, pad in cases:
-        i, j = overlapping_boxes(alo, ahi, blo, bhi, pad)
         di, dj = dense(alo, ahi, blo, bhi, pad)
-        assert np.array_equal(i, di) and np.array_equal(j, dj)
+        for budget in (1, 7, 2_000_000):
+            for per_box in (0, 10 ** 9, 64):
+                i, j = overlapping_boxes(alo, ahi, blo, bhi, pad, per_box=per_box, budget=budget)
+                assert np.array_equal(i, di) and np.array_equal(j, dj), (budget, per_box)
         found += len(i)
-    assert found > 5_000
-    # the tiles' corners meet 1 to 4 tiles each (within a pad over their rounding), not every tile
-    i, j = overlapping_boxes(x, x, np.c_[t, np.zeros(len(t))], np.c_[t + 1 / 30, np.zeros(len(t))], 1e-9)
+    assert found > 3_000
+    # the tiles' corners meet 1 to 4 tiles each, not every tile, through the grid
+    i, j = overlapping_boxes(x, x, tlo, thi, per_box=8, budget=1000)
     assert len(i) == 29 * 29 * 4 + 4 * 29 * 2 + 4
