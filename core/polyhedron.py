@@ -819,8 +819,7 @@ class _Targets:
         return np.broadcast_to(P, (len(self.nv), 3))
 
     def T2(self):
-        d = self.verts - self.O[:, None]
-        return np.stack([(d * self.U[:, None]).sum(-1), (d * self.W[:, None]).sum(-1)], -1)
+        return _to_frame(self.verts, self.O, self.U, self.W)
 
 
 def _inside_cones(P, X, nv, cones):
@@ -941,9 +940,17 @@ def tie_rank(P, pool, n_faces):
     lower rank. Lights seen from their lit side first (a light flush with a surface is seen:
     it emits there), then the pieces P sees from their front, then those it sees from behind
     (a light's back among them); among equals the lower face id (M,)."""
-    front = pool.normals @ P - pool.offsets > 0
-    cls = np.where(front, np.where(pool.face >= n_faces, 0, 1), 2)
-    return cls * (int(pool.face.max(initial=0)) + 1) + pool.face
+    return seen_rank(pool.normals @ P - pool.offsets > 0, pool.face >= n_faces, pool.face,
+                     int(pool.face.max(initial=0)) + 1)
+
+
+def seen_rank(front, light, face, n_ids):
+    """The rank :func:`tie_rank` gives each piece (M,) seen from its front or not, a light or
+    not, of face id ``face`` (< ``n_ids``): lights seen from the front, then faces seen from
+    the front, then the rest, the lower face id first among equals (the skeleton's walks rank
+    the pieces that coincide by it too)."""
+    cls = np.where(front, np.where(light, 0, 1), 2)
+    return cls * n_ids + face
 
 
 def _to_frame(X, O, u, w):
@@ -976,7 +983,7 @@ def coincident_pieces(pool, eps, budget=1_000_000):
         # boxes that overlap, by more than eps along two axes at least (pieces side by side
         # in an axis-aligned plane, a subdivided wall, touch along one axis only)
         span = np.minimum(pool.hi[i], pool.hi[j]) - np.maximum(pool.lo[i], pool.lo[j])
-        ov = np.all(span >= -eps, axis=1) & ((span > eps).sum(1) >= 2) & (pool.face[i] != pool.face[j])
+        ov = np.all(span >= -eps, axis=1) & ((span > eps).sum(1) >= 2)
         i, j = i[ov], j[ov]
         ai, r = np.concatenate([i, j]), np.concatenate([j, i])
         # r's corners against a's plane, and a's against r's
@@ -1001,9 +1008,9 @@ def coincident_pieces(pool, eps, budget=1_000_000):
 
 
 def _box_pairs(lo, hi, eps, face=None):
-    """(i, j), i < j: every pair of boxes (lo, hi (N,3)) that overlap within eps (and a few
-    within 2 eps), each once; with ``face`` (N,), only those of different faces
-    (:func:`core.generators.overlapping_boxes`)."""
+    """(i, j), i < j: every pair of boxes (lo, hi (N,3)) that overlap within 2 eps (a margin
+    over the caller's own test within eps), each once; with ``face`` (N,), only those of
+    different faces (:func:`core.generators.overlapping_boxes`)."""
     i, j = overlapping_boxes(lo, hi, lo, hi, 2 * eps)
     keep = i < j
     if face is not None:

@@ -42,7 +42,9 @@ from .generators import (Generators, _cross, _dot, _norm, _unit, build_generator
                          inside_face_strictly, unique_rows)
 from .halfedge import union_labels
 from .plucker import lines_through_four_batch, plucker
+from .polyhedron import coincident_pieces, seen_rank
 from .rays import RayOracle
+from .shaft import OccluderPool
 from .vertex_one_cells import _SIDE, VERTEX_COLUMNS
 from .workers import join_columns, map_blocks, map_items, map_rows
 
@@ -120,8 +122,6 @@ def coincident_csr(scene):
     :class:`_Faces`, and the 1-cells' face exits ask too)."""
     csr = getattr(scene, "_coincident_csr", None)
     if csr is None:
-        from .polyhedron import coincident_pieces
-        from .shaft import OccluderPool
         a, r = coincident_pieces(OccluderPool.from_scene(scene), scene.epsilon)
         csr = scene._coincident_csr = (np.concatenate([[0], np.cumsum(np.bincount(a, minlength=len(scene.piece_nv)))]), r)
     return csr
@@ -250,8 +250,9 @@ class _Faces:
         P = len(sc.piece_face)
 
         def key(p, dd):
-            back = _dot(sc.piece_normals[p], dd) >= 0
-            return (back * F + sc.piece_face[p]) * P + p
+            # (no lights here: a piece's rank, then the piece, so that the least key names it)
+            front = _dot(sc.piece_normals[p], dd) < 0
+            return seen_rank(front, False, sc.piece_face[p], F) * P + p
 
         best = np.where(conf, key(pc, d), np.iinfo(np.int64).max)
         np.minimum.at(best, i, key(q, d[i]))

@@ -370,15 +370,15 @@ def brute_first_hit(scene, o, u, t_min, chunk=2048):
 
 
 def ray_triangle_t(p, d, T):
-    """Where the rays from p along d (M,3) cross triangle T (3,3), by Möller–Trumbore: t (M,),
-    inf where a ray misses it (or runs along its plane)."""
+    """Where the rays from p ((3,), or one origin a ray (M,3)) along d (M,3) cross triangle T
+    (3,3), by Möller–Trumbore: t (M,), inf where a ray misses it (or runs along its plane)."""
     e1, e2 = T[1] - T[0], T[2] - T[0]
     h = np.cross(d, e2)
     det = h @ e1
     s = p - T[0]
     q = np.cross(s, e1)
     with np.errstate(divide="ignore", invalid="ignore"):
-        u, v, t = (h @ s) / det, (d @ q) / det, (q @ e2) / det
+        u, v, t = (h * s).sum(-1) / det, (d * q).sum(-1) / det, (q @ e2) / det
     hit = (np.abs(det) > 0) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
     return np.where(hit, t, np.inf)
 

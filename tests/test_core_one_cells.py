@@ -485,7 +485,7 @@ def test_where_two_faces_coincide_the_blocker_is_the_one_met_from_its_front():
     # 1e-3 inside it (not at a contact on its rim: 10 ε on, as the rays are cast): from above
     # they name face 0, whose copy faces up, from below face 1
     O, D, want, _, kind = skeleton_rays(sk, sk._generators)
-    t = np.array([ray_triangle_t(o, d[None], V[[0, 1, 3]])[0] for o, d in zip(O, D)])
+    t = ray_triangle_t(O, D, V[[0, 1, 3]])
     x = O + np.where(np.isfinite(t), t, 0)[:, None] * D
     into = np.isin(want, [0, 1]) & (t > 10 * scene.epsilon) & (np.minimum(x[:, :2].min(1), 4 - x[:, :2].sum(1)) > 1e-3)
     down = D[:, 2] < 0

@@ -623,7 +623,7 @@ def test_a_wedge_on_a_face_seen_folded_closes():
     assert (vp.face_at(d) != embree_faces_through(scene, p, d)).sum() <= 1
 
 
-@pytest.mark.parametrize("v", [160, 460])
+@pytest.mark.parametrize("v", [160, 460, 459])
 def test_a_triangle_two_faces_share_bounds_their_other_triangles(v):
     """Suzanne's faces 142 and 143 hold one triangle (70, 137, 138) in opposite orientations,
     a fin on the head's mirror plane. Where one face's copy of it hides the other's, the
@@ -634,7 +634,9 @@ def test_a_triangle_two_faces_share_bounds_their_other_triangles(v):
     side was covered alongside an occluder side taken as on it: 3 pieces on face 497 with
     face 241 behind; test_core_region), and the directions that disagree are only those into
     the shared triangle, where the two faces lie at the same depth and V_P names the one seen
-    from its front, embree perhaps the other."""
+    from its front, embree perhaps the other: 4 of the directions from vertex 460 (x < 0) go
+    into it and name face 142, 4 from its mirror image 459 (x > 0) and name face 143 (none
+    from vertex 160)."""
     from scenes import suzanne
     scene = suzanne()
     p = scene.vertices[v]
@@ -647,6 +649,7 @@ def test_a_triangle_two_faces_share_bounds_their_other_triangles(v):
     # the face whose copy of it P sees from its front (the triangle lies in x = 0, face 142's
     # copy facing -x)
     assert np.all(got[shared] == (142 if p[0] < 0 else 143))
+    assert (shared.sum() > 0) == (v != 160)
 
 
 def test_a_side_along_an_edge_and_a_target_side_at_one_corner_leave_no_chain_open():
